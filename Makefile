@@ -1,0 +1,30 @@
+# `make test` and `make demo` each create .venv on first use (idempotent), then run.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+EXTRAS ?= dev
+
+.PHONY: test demo bench lint clean
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -c constraints.txt -e ".[$(EXTRAS)]"
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not expensive"
+
+demo: $(STAMP)
+	$(BIN)/smpc-gym demo --out out/demo
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_env.py
+	$(BIN)/python benchmarks/bench_planner.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check smpc_gym tests benchmarks
+
+clean:
+	rm -rf $(VENV) out
