@@ -1,0 +1,7 @@
+"""Agents: SMPCAgent, MPCAgent and the lane-keeping baseline (SB3 ``predict`` protocol)."""
+
+from .baseline import LaneKeepingAgent
+from .smpc_agent import MPCAgent, SMPCAgent, decode_observation, physical_to_action
+
+__all__ = ["LaneKeepingAgent", "MPCAgent", "SMPCAgent", "decode_observation",
+           "physical_to_action"]

@@ -1,0 +1,173 @@
+"""SMPC and MPC agents: the planner behind stable-baselines3's ``predict`` protocol.
+
+They read only the observation (decoded with the public layout), plus their own model of the
+vehicle (by default the env's preset, which may deliberately be changed with ``vehicle=``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from ..envs.layout import (DS_ROAD, EGO, K_OBSTACLES, OBSTACLE_FIELDS, obstacle_slots,
+                           road_info, wind_forecast)
+from ..planning import Plan, PlannerInput, PlannerSettings, QPWeights, SMPCPlanner
+from ..vehicle.params import VehicleParams, vehicle_preset
+
+
+def decode_observation(obs: np.ndarray) -> PlannerInput:
+    """Planner input from one observation vector (layout.py)."""
+    o = np.asarray(obs, dtype=float)
+    ego = o[EGO]
+    x0 = np.array([ego[0], ego[1], ego[2], ego[3], ego[4], 0.0])
+    slots = obstacle_slots(o).reshape(K_OBSTACLES, OBSTACLE_FIELDS).copy()
+    wm, ws = wind_forecast(o)
+    ey_min, ey_max, ey_ref, v_ref, kappa = road_info(o)
+    return PlannerInput(x0=x0, u_prev=ego[5:7].copy(), obstacles=slots, wind_mean=wm.copy(),
+                        wind_std=ws.copy(), ey_min=ey_min, ey_max=ey_max, ey_ref=ey_ref,
+                        v_ref=v_ref, curvature=kappa.copy(), curvature_ds=DS_ROAD)
+
+
+def physical_to_action(u: np.ndarray, params: VehicleParams) -> np.ndarray:
+    """Inverse of the env's action scaling: (delta_f, a_x) -> normalised [-1, 1]^2."""
+    a0 = u[0] / params.delta_max
+    a1 = u[1] / params.a_max if u[1] >= 0 else u[1] / -params.a_min
+    return np.clip(np.array([a0, a1], dtype=np.float32), -1.0, 1.0)
+
+
+def _env_facts(env) -> tuple[VehicleParams, float]:
+    base = env.unwrapped if hasattr(env, "unwrapped") else env
+    cfg = getattr(base, "config", None)
+    if cfg is None and hasattr(env, "get_attr"):  # SB3 VecEnv
+        cfg = env.get_attr("config")[0]
+    if cfg is None:
+        raise ValueError("SMPCAgent needs an smpc_gym env (or its ScenarioConfig) to read dt "
+                         "and the action scaling")
+    return cfg.params, cfg.dt
+
+
+def settings_from(config: dict[str, Any]) -> PlannerSettings:
+    """PlannerSettings from a flat dict (YAML presets); unknown keys are refused by name."""
+    fields = {f.name for f in dataclasses.fields(PlannerSettings)}
+    bad = sorted(set(config) - fields)
+    if bad:
+        raise ValueError(f"unknown planner option(s) {bad}; allowed: {sorted(fields)}")
+    c = dict(config)
+    if isinstance(c.get("weights"), dict):
+        c["weights"] = QPWeights(**{k: tuple(v) if isinstance(v, list) else v
+                                    for k, v in c["weights"].items()})
+    if isinstance(c.get("fallback"), list):
+        c["fallback"] = tuple(c["fallback"])
+    return PlannerSettings(**c)
+
+
+class SMPCAgent:
+    """Stochastic MPC agent (thesis 3.1.5-3.2), receding horizon.
+
+    ``SMPCAgent(env, p=0.9, horizon=50, form="linear", ...)``: keyword arguments are the fields
+    of :class:`~smpc_gym.planning.PlannerSettings`, plus ``vehicle`` (the planner's own model:
+    a preset name or VehicleParams; default the env's) and ``algorithm`` ("receding" or
+    "single": plan once per episode with the single-horizon algorithm and follow that plan).
+
+    ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``
+    accepts one observation (161,) or a batch (n, 161); each batch row has its own planner and
+    warm start, reset where ``episode_start`` is True. ``last_plan`` is the latest
+    :class:`~smpc_gym.planning.Plan` (row 0 for batches), ``plans`` one per row.
+    """
+
+    default_p = 0.9
+
+    def __init__(self, env=None, vehicle: str | VehicleParams | None = None,
+                 algorithm: str = "receding", dt: float | None = None, **config: Any):
+        if env is not None:
+            params, env_dt = _env_facts(env)
+        else:
+            params, env_dt = None, None
+        if vehicle is not None:
+            params = vehicle_preset(vehicle)
+        if params is None or (dt or env_dt) is None:
+            raise ValueError("SMPCAgent needs env=... or both vehicle=... and dt=...")
+        if algorithm not in ("receding", "single"):
+            raise ValueError(f"algorithm must be 'receding' or 'single', got {algorithm!r}")
+        config.setdefault("p", self.default_p)
+        self.settings = self._settings(config)
+        self.params, self.dt, self.algorithm = params, float(dt or env_dt), algorithm
+        self._env = env
+        self.planners: list[SMPCPlanner] = []
+        self.plans: list[Plan | None] = []
+        self._step_in_plan: list[int] = []
+
+    def _settings(self, config: dict[str, Any]) -> PlannerSettings:
+        return settings_from(config)
+
+    def _planner(self, i: int) -> SMPCPlanner:
+        while len(self.planners) <= i:
+            self.planners.append(SMPCPlanner(self.params, self.dt, self.settings, K_OBSTACLES))
+            self.plans.append(None)
+            self._step_in_plan.append(0)
+        return self.planners[i]
+
+    @property
+    def last_plan(self) -> Plan | None:
+        """The latest plan of batch row 0."""
+        return self.plans[0] if self.plans else None
+
+    @property
+    def status_counts(self) -> dict[str, int]:
+        """How often each plan status occurred, over all rows since construction."""
+        total: dict[str, int] = {}
+        for pl in self.planners:
+            for k, v in pl.counts.items():
+                total[k] = total.get(k, 0) + v
+        return total
+
+    def reset(self) -> None:
+        """Forget warm starts and passing sides (call at each new episode)."""
+        for pl in self.planners:
+            pl.reset()
+        self.plans = [None] * len(self.planners)
+        self._step_in_plan = [0] * len(self.planners)
+
+    def _act_one(self, i: int, obs: np.ndarray) -> np.ndarray:
+        pl = self._planner(i)
+        inp = decode_observation(obs)
+        if self.algorithm == "single":
+            if self.plans[i] is None:
+                self.plans[i] = pl.plan_single_horizon(inp)
+                self._step_in_plan[i] = 0
+            k = min(self._step_in_plan[i], pl.T - 1)
+            self._step_in_plan[i] += 1
+            return physical_to_action(self.plans[i].inputs[k], self.params)
+        plan = pl.step(inp)
+        self.plans[i] = plan
+        if i == 0 and self._env is not None and hasattr(self._env, "unwrapped") and hasattr(
+                self._env.unwrapped, "show_plan"):
+            self._env.unwrapped.show_plan(plan.states[:, [5, 4]])
+        return physical_to_action(plan.inputs[0], self.params)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """SB3 ``PolicyPredictor`` protocol; returns (actions, state) with state passed through."""
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        if episode_start is not None:
+            for i, start in enumerate(np.atleast_1d(episode_start)):
+                if start and i < len(self.planners):
+                    self.planners[i].reset()
+                    self.plans[i] = None
+        acts = np.stack([self._act_one(i, batch[i]) for i in range(batch.shape[0])])
+        return (acts[0] if single else acts), state
+
+
+class MPCAgent(SMPCAgent):
+    """Deterministic MPC: the same planner with p = 0.5 and Sigma = 0 (its plans touch the
+    inflated obstacle as detected)."""
+
+    default_p = 0.5
+
+    def _settings(self, config: dict[str, Any]) -> PlannerSettings:
+        config = {**config, "p": 0.5, "noise_scale": 0.0, "wind_aware": config.get(
+            "wind_aware", True)}
+        return settings_from(config)

@@ -1,0 +1,9 @@
+"""The SMPC core: fixed-pattern QP, covariance propagation, tightening, SH and RH algorithms.
+Numpy, numba, scipy and OSQP only (no gymnasium)."""
+
+from .qp import HorizonQP, QPWeights
+from .smpc import Plan, PlannerInput, PlannerSettings, SMPCPlanner
+from .uncertainty import propagate_covariance, risk_quantile
+
+__all__ = ["HorizonQP", "Plan", "PlannerInput", "PlannerSettings", "QPWeights", "SMPCPlanner",
+           "propagate_covariance", "risk_quantile"]

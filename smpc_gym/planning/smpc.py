@@ -1,0 +1,385 @@
+"""The SMPC trajectory planner of the thesis (3.1.4-3.2): single horizon and receding horizon.
+
+One iteration (given a guess of the trajectory):
+  linearise the model along the guess (LPV eq. 3.5-3.7, or the exact Jacobian: LTV) ->
+  propagate Sigma (eq. 3.14, with the wind-forecast std) -> tighten road and obstacle
+  constraints by gamma (eq. 3.19) -> write the QP values in place -> OSQP solve (warm).
+
+The thesis splits ``u = h + c`` (nominal inputs + SMPC correction, eq. 3.12-3.13, 3.20, 3.23).
+Since its cost ``||h + c||_R`` and constraints only involve ``u``, solving the tightened QP for
+``u`` directly is the same problem; the nominal ``h`` is the Sigma = 0 solve the single-horizon
+algorithm runs first.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..vehicle.dynamics import EY, NU, NX, S, VX, lpv_matrices, ltv_matrices, wind_force_gain
+from ..vehicle.noise import default_mismatch
+from ..vehicle.params import VehicleParams
+from .obstacle_constraints import LINEAR, QUADRATIC, choose_side, obstacle_halfplanes
+from .qp import HorizonQP, QPWeights
+from .uncertainty import lqr_gain, propagate_covariance, risk_quantile
+
+FORMS = {"linear": LINEAR, "quadratic": QUADRATIC}
+MODELS = ("lpv", "ltv")
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Settings of the (S)MPC planner; one docstring per field."""
+
+    horizon: int = 50
+    """Prediction horizon T (steps of the control step dt)."""
+    p: float = 0.9
+    """Risk parameter p in [0.5, 1): chance constraints hold with probability >= p."""
+    form: str = "linear"
+    """Obstacle constraint form: "linear" (eq. 3.21-3.23) or "quadratic" (eq. 3.15-3.20)."""
+    model: str = "ltv"
+    """Prediction model: "lpv" (thesis eq. 3.6, Euler) or "ltv" (exact Jacobian, Euler)."""
+    feedback: bool = True
+    """Propagate Sigma under a stabilising LQR feedback (closed-loop prediction); False is the
+    thesis's open-loop eq. 3.14."""
+    wind_aware: bool = True
+    """Use the wind forecast (mean as known disturbance, std in Sigma); False: forecast-blind."""
+    noise_scale: float = 1.0
+    """Multiplier on the model-mismatch covariance Sigma_w (0 disables it)."""
+    sigma_w: tuple[tuple[float, ...], ...] | None = None
+    """Explicit 6x6 Sigma_w; default: the shipped estimate for the planner's vehicle and dt."""
+    bias_correction: bool = False
+    """Add the fitted mismatch mean mu to the prediction (thesis 3.1.8)."""
+    iterations: int = 1
+    """Receding horizon: linearise-and-solve iterations per control step (1 = real-time
+    iteration)."""
+    sh_max_iterations: int = 15
+    """Single horizon: maximum iterations per phase (nominal, then tightened)."""
+    sh_tolerance: float = 0.05
+    """Single horizon: stop when no planned (s, e_y) point moves more than this (m)."""
+    theta_min_deg: float = 20.0
+    """Passing-side clamp of the linearisation angle (deg), see obstacle_constraints."""
+    weights: QPWeights = field(default_factory=QPWeights)
+    """QP cost weights."""
+    eps: float = 1e-3
+    """OSQP absolute and relative tolerance."""
+    max_iter: int = 4000
+    """OSQP iteration limit."""
+    slack_tolerance: float = 0.05
+    """Plans whose constraint slack exceeds this (m) are "soft" and trigger the fallback."""
+    fallback: tuple[str, ...] = ("lower_p", "brake")
+    """Fallback chain: "lower_p" re-solves at p = 0.5; "brake" holds the steering and brakes."""
+
+    def __post_init__(self) -> None:
+        risk_quantile(self.p)
+        if self.form not in FORMS:
+            raise ValueError(f"form must be one of {list(FORMS)}, got {self.form!r}")
+        if self.model not in MODELS:
+            raise ValueError(f"model must be one of {list(MODELS)}, got {self.model!r}")
+        if int(self.horizon) != self.horizon or not 2 <= self.horizon <= 400:
+            raise ValueError(f"horizon must be an integer in [2, 400], got {self.horizon!r}")
+        if int(self.iterations) != self.iterations or self.iterations < 1:
+            raise ValueError(f"iterations must be an integer >= 1, got {self.iterations!r}")
+        if not (self.noise_scale >= 0 and np.isfinite(self.noise_scale)):
+            raise ValueError(f"noise_scale must be finite and >= 0, got {self.noise_scale!r}")
+        bad = set(self.fallback) - {"lower_p", "brake"}
+        if bad:
+            raise ValueError(f"unknown fallback(s) {sorted(bad)}; allowed: lower_p, brake")
+
+
+@dataclass
+class PlannerInput:
+    """What the planner knows at one control step, in its frame (s = 0 at the ego)."""
+
+    x0: np.ndarray
+    """Measured state [vx, vy, r, e_psi, e_y, 0]."""
+    u_prev: np.ndarray
+    """Input applied last [delta_f, a_x]."""
+    obstacles: np.ndarray
+    """(K, 10) slots as in the observation layout, positions relative to the ego."""
+    wind_mean: np.ndarray
+    """(H,) forecast lateral wind at t = dt .. H dt (m/s)."""
+    wind_std: np.ndarray
+    """(H,) its std (m/s)."""
+    ey_min: float
+    ey_max: float
+    ey_ref: float
+    v_ref: float
+    curvature: np.ndarray
+    """Curvature samples ahead (1/m) at ds = 0, curvature_ds, ..."""
+    curvature_ds: float = 5.0
+
+
+@dataclass
+class Plan:
+    """Result of one planning call."""
+
+    states: np.ndarray
+    """(T+1, 6) planned nominal trajectory z_k (s relative to the ego at planning time)."""
+    inputs: np.ndarray
+    """(T, 2) planned inputs."""
+    sigma: np.ndarray
+    """(T+1, 6, 6) predicted covariance Sigma_k."""
+    gamma_road: np.ndarray
+    """(T,) tightening of the road bounds at steps 1..T (m)."""
+    gamma_obstacles: np.ndarray
+    """(K, T) tightening of each obstacle half-plane (m)."""
+    normals: np.ndarray
+    """(K, T, 2) obstacle half-plane normals on (s, e_y)."""
+    rhs: np.ndarray
+    """(K, T) half-plane right-hand sides (n.(s, e_y) >= rhs)."""
+    obstacle_centers: np.ndarray
+    """(K, T, 2) predicted obstacle centres used."""
+    active: np.ndarray
+    """(K,) slots holding an obstacle."""
+    status: str
+    """"optimal", "soft" (slack used), "lower_p", "brake"."""
+    solver_status: str
+    p_used: float
+    iterations: int
+    solve_time: float
+    """Wall time of the whole planning call (s)."""
+    max_slack: float
+    sides: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+class SMPCPlanner:
+    """Chance-constrained MPC planner (p = 0.5 and Sigma = 0 give the deterministic MPC)."""
+
+    def __init__(self, params: VehicleParams, dt: float, settings: PlannerSettings,
+                 n_obstacles: int = 5):
+        self.params, self.dt, self.cfg = params, dt, settings
+        self.T, self.K = settings.horizon, n_obstacles
+        self._p = params.as_array()
+        u_min = np.array([-params.delta_max, params.a_min])
+        u_max = np.array([params.delta_max, params.a_max])
+        du = np.array([params.delta_rate_max, params.a_rate_max]) * dt
+        self.qp = HorizonQP(self.T, self.K, settings.weights, u_min, u_max, du,
+                            eps=settings.eps, max_iter=settings.max_iter)
+        self.u_min, self.u_max = u_min, u_max
+        if settings.sigma_w is not None:
+            sw = np.asarray(settings.sigma_w, float)
+            if sw.shape != (6, 6):
+                raise ValueError(f"sigma_w must be 6x6, got shape {sw.shape}")
+            mu = np.zeros(6)
+        else:
+            noise = default_mismatch(params.name, round(dt, 6))
+            sw, mu = noise.sigma_w, noise.mu
+        self.sigma_w = settings.noise_scale * sw
+        self.mu = mu if settings.bias_correction else np.zeros(6)
+        self._gains: dict[int, np.ndarray] = {}
+        self.counts: Counter[str] = Counter()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the warm start and the passing sides (new episode)."""
+        self._prev: Plan | None = None
+        self._prev_z: np.ndarray | None = None
+        self._sides: list[tuple[float, float, int]] = []
+
+    # --- pieces ---------------------------------------------------------------------------
+    def _gain(self, vx: float) -> np.ndarray:
+        key = int(round(max(vx, 2.0)))
+        if key not in self._gains:
+            A, B, _ = lpv_matrices(np.array([float(key)]), np.zeros(1), self.dt, self._p)
+            Q = np.diag([1.0, 1.0, 1.0, 10.0, 1.0, 1e-2])
+            R = np.diag([100.0, 1.0])
+            self._gains[key] = lqr_gain(A[0], B[0], Q, R)
+        return self._gains[key]
+
+    def _assign_sides(self, inp: PlannerInput, s_shift: float) -> np.ndarray:
+        sides = np.ones(self.K)
+        new: list[tuple[float, float, int]] = []
+        for j in range(self.K):
+            o = inp.obstacles[j]
+            if o[0] < 0.5:
+                continue
+            s_o, e_o = o[1], inp.x0[EY] + o[2]
+            prev = None
+            for ps, pe, side in self._sides:
+                if abs(ps - s_shift - s_o) < 6.0 and abs(pe - e_o) < 1.5:
+                    prev = side
+                    break
+            side = choose_side(e_o, o[6], inp.x0[EY], inp.ey_min, inp.ey_max, prev)
+            sides[j] = side
+            new.append((s_o + o[3] * self.dt, e_o + o[4] * self.dt, side))
+        self._sides = new
+        return sides
+
+    def _iterate(self, inp: PlannerInput, Xg: np.ndarray, Ug: np.ndarray, zq: float,
+                 sides: np.ndarray, warm: np.ndarray | None):
+        T, K, dt, cfg = self.T, self.K, self.dt, self.cfg
+        H = inp.wind_mean.shape[0]
+        idx = np.minimum(np.arange(T), H - 1)
+        w_mean = inp.wind_mean[idx] if cfg.wind_aware else np.zeros(T)
+        w_std = inp.wind_std[idx] if cfg.wind_aware else np.zeros(T)
+        s_grid = np.arange(inp.curvature.shape[0]) * inp.curvature_ds
+        s_pts = Xg[:T, S]
+        kappa = np.interp(s_pts, s_grid, inp.curvature)
+        dkap = np.interp(s_pts, s_grid, np.gradient(inp.curvature, inp.curvature_ds)) \
+            if inp.curvature.shape[0] > 1 else np.zeros(T)
+        if cfg.model == "lpv":
+            A, B, E = lpv_matrices(Xg[:T, VX].copy(), kappa, dt, self._p)
+            gain = np.array([wind_force_gain(v, self._p) for v in Xg[:T, VX]])
+            c = E * (gain * w_mean)[:, None]
+            Ew = E * gain[:, None]
+        else:
+            zeros = np.zeros(T)
+            A, B, c, Ew = ltv_matrices(Xg[:T].copy(), Ug.copy(), kappa, dkap, zeros, w_mean, dt,
+                                       self._p)
+        c = c + self.mu
+        W = self.sigma_w[None] + (w_std**2)[:, None, None] * Ew[:, :, None] * Ew[:, None, :]
+        Kfb = self._gain(inp.x0[VX]) if cfg.feedback else np.zeros((NU, NX))
+        Sigma = np.zeros((T + 1, NX, NX))
+        if zq > 0:
+            propagate_covariance(A, B, Kfb, W, Sigma)
+        g_road = zq * np.sqrt(np.maximum(Sigma[1:, EY, EY], 0.0))
+        lb, ub = inp.ey_min + g_road, inp.ey_max - g_road
+        mid = 0.5 * (lb + ub)
+        lb, ub = np.minimum(lb, mid), np.maximum(ub, mid)
+        # obstacles: predicted centres and their covariance along the horizon (steps 1..T)
+        t = (np.arange(T) + 1) * dt
+        ob = inp.obstacles
+        active = ob[:, 0] > 0.5
+        centers = np.empty((K, T, 2))
+        centers[:, :, 0] = ob[:, 1:2] + ob[:, 3:4] * t
+        centers[:, :, 1] = inp.x0[EY] + ob[:, 2:3] + ob[:, 4:5] * t
+        Sig_obs = np.zeros((K, T, 2, 2))
+        grow = (ob[:, 9:10] * t) ** 2
+        Sig_obs[:, :, 0, 0] = ob[:, 7:8] ** 2 + grow
+        Sig_obs[:, :, 1, 1] = ob[:, 8:9] ** 2 + grow
+        Sig_ego = Sigma[1:][:, [S, EY]][:, :, [S, EY]].copy()
+        n = np.zeros((K, T, 2))
+        rhs = np.zeros((K, T))
+        gam = np.zeros((K, T))
+        obstacle_halfplanes(FORMS[cfg.form], Xg[1:, [S, EY]].copy(), centers,
+                            ob[:, 5:7].copy(), sides, Sig_ego, Sig_obs, zq,
+                            np.deg2rad(cfg.theta_min_deg), active, n, rhs, gam)
+        x_ref = np.zeros((T, NX))
+        x_ref[:, VX] = inp.v_ref
+        x_ref[:, EY] = inp.ey_ref
+        self.qp.set_values(inp.x0, A, B, c, inp.u_prev, x_ref, lb, ub, n, rhs)
+        res = self.qp.solve(warm)
+        return res, dict(sigma=Sigma, gamma_road=g_road, gamma_obstacles=gam, normals=n,
+                         rhs=rhs, obstacle_centers=centers, active=active)
+
+    def _initial_guess(self, inp: PlannerInput) -> tuple[np.ndarray, np.ndarray]:
+        T = self.T
+        X = np.zeros((T + 1, NX))
+        v = max(inp.x0[VX], 1.0)
+        X[:, VX] = v
+        X[:, EY] = inp.ey_ref
+        X[:, S] = v * self.dt * np.arange(T + 1)
+        X[0] = inp.x0
+        return X, np.zeros((T, NU))
+
+    def _finish(self, res, extra, p, iters, t0, sides) -> Plan:
+        ok = res.info.status_val in (1, 2) and res.x is not None and np.all(np.isfinite(res.x))
+        if ok:
+            X, U, er, eo = self.qp.split(res.x)
+            slack = float(max(er.max(initial=0.0), eo.max(initial=0.0)))
+            status = "optimal" if slack <= self.cfg.slack_tolerance else "soft"
+        else:
+            X = np.zeros((self.T + 1, NX))
+            U = np.zeros((self.T, NU))
+            slack, status = float("inf"), "failed"
+        return Plan(states=X.copy(), inputs=U.copy(), status=status,
+                    solver_status=str(res.info.status), p_used=p, iterations=iters,
+                    solve_time=time.perf_counter() - t0, max_slack=slack, sides=sides, **extra)
+
+    def _run(self, inp: PlannerInput, Xg, Ug, p: float, sides, warm, max_iter: int,
+             tol: float | None, t0: float) -> tuple[Plan, np.ndarray | None]:
+        """Up to ``max_iter`` linearise-solve iterations from the guess (stop early when the
+        plan moves less than ``tol``)."""
+        zq = risk_quantile(p)
+        res, extra = None, None
+        z = warm
+        for it in range(1, max_iter + 1):
+            res, extra = self._iterate(inp, Xg, Ug, zq, sides, z)
+            if res.info.status_val not in (1, 2) or not np.all(np.isfinite(res.x)):
+                break
+            X, U, _, _ = self.qp.split(res.x)
+            moved = float(np.max(np.abs(X[:, [S, EY]] - Xg[:, [S, EY]])))
+            Xg, Ug, z = X.copy(), U.copy(), res.x.copy()
+            if tol is not None and moved < tol:
+                break
+        plan = self._finish(res, extra, p, it, t0, sides)
+        return plan, (res.x.copy() if plan.status != "failed" else None)
+
+    def _with_fallback(self, inp, Xg, Ug, sides, warm, max_iter, tol, t0) -> Plan:
+        cfg = self.cfg
+        plan, z = self._run(inp, Xg, Ug, cfg.p, sides, warm, max_iter, tol, t0)
+        if plan.status == "soft" and "lower_p" in cfg.fallback and cfg.p > 0.5:
+            alt, z2 = self._run(inp, Xg, Ug, 0.5, sides, warm, max_iter, tol, t0)
+            if alt.status != "failed" and alt.max_slack < plan.max_slack:
+                alt.status = "lower_p"
+                plan, z = alt, z2
+        if plan.status == "failed" and "brake" in cfg.fallback:
+            plan = self._braking_plan(inp, plan, t0)
+            z = None
+        self.counts[plan.status] += 1
+        self._prev, self._prev_z = plan, z
+        return plan
+
+    def _braking_plan(self, inp: PlannerInput, failed: Plan, t0: float) -> Plan:
+        """Fallback when no QP solution exists: hold the steering of the previous plan (or the
+        last input) and brake as hard as the jerk limit allows."""
+        T, dt, prm = self.T, self.dt, self.params
+        U = np.zeros((T, NU))
+        if self._prev is not None and self._prev.status != "brake":
+            U[:, 0] = np.r_[self._prev.inputs[1:, 0], self._prev.inputs[-1:, 0]]
+        else:
+            U[:, 0] = inp.u_prev[0]
+        a = inp.u_prev[1] - prm.a_rate_max * dt * (np.arange(T) + 1)
+        U[:, 1] = np.maximum(a, prm.a_min)
+        X = np.repeat(inp.x0[None], T + 1, axis=0)
+        v = np.maximum(inp.x0[VX] + np.cumsum(np.r_[0.0, U[:, 1]]) * dt, 0.0)
+        X[:, VX] = v
+        X[:, S] = np.cumsum(np.r_[0.0, v[:-1]]) * dt
+        failed.states, failed.inputs, failed.status = X, U, "brake"
+        failed.solve_time = time.perf_counter() - t0
+        return failed
+
+    # --- the two algorithms ---------------------------------------------------------------
+    def plan_single_horizon(self, inp: PlannerInput) -> Plan:
+        """Single horizon (thesis 3.2, Algorithm 1): from the centre line at constant speed,
+        iterate the nominal problem (Sigma = 0) until the trajectory stops changing, then
+        propagate Sigma along it, tighten, and iterate the tightened problem to convergence."""
+        t0 = time.perf_counter()
+        self.reset()
+        sides = self._assign_sides(inp, 0.0)
+        Xg, Ug = self._initial_guess(inp)
+        cfg = self.cfg
+        nominal, z = self._run(inp, Xg, Ug, 0.5, sides, None, cfg.sh_max_iterations,
+                               cfg.sh_tolerance, t0)
+        self.nominal = nominal
+        if cfg.p == 0.5 or nominal.status == "failed":
+            self.counts[nominal.status] += 1
+            self._prev, self._prev_z = nominal, z
+            return nominal
+        plan = self._with_fallback(inp, nominal.states, nominal.inputs, sides, z,
+                                   cfg.sh_max_iterations, cfg.sh_tolerance, t0)
+        plan.iterations += nominal.iterations
+        return plan
+
+    def step(self, inp: PlannerInput) -> Plan:
+        """Receding horizon (thesis 3.2): shift the previous plan as the guess, run
+        ``iterations`` linearise-solve iterations, return the plan (apply its first input).
+        The first call of an episode runs the single-horizon algorithm instead."""
+        if self._prev is None or self._prev.status == "brake":
+            return self.plan_single_horizon(inp)
+        t0 = time.perf_counter()
+        prev = self._prev
+        ds = float(prev.states[1, S])
+        Xg = np.vstack([prev.states[1:], prev.states[-1:] + (prev.states[-1] - prev.states[-2])])
+        Xg[:, S] -= ds
+        Xg[0] = inp.x0
+        Ug = np.vstack([prev.inputs[1:], prev.inputs[-1:]])
+        warm = self.qp.shifted(self._prev_z) if self._prev_z is not None else None
+        if warm is not None:
+            warm[S:NX * (self.T + 1):NX] -= ds
+        sides = self._assign_sides(inp, ds)
+        return self._with_fallback(inp, Xg, Ug, sides, warm, self.cfg.iterations, None, t0)
