@@ -143,6 +143,8 @@ class Plan:
     solve_time: float
     """Wall time of the whole planning call (s)."""
     max_slack: float
+    qp_iterations: int = 0
+    """OSQP iterations of the last solve."""
     sides: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
@@ -288,7 +290,8 @@ class SMPCPlanner:
             slack, status = float("inf"), "failed"
         return Plan(states=X.copy(), inputs=U.copy(), status=status,
                     solver_status=str(res.info.status), p_used=p, iterations=iters,
-                    solve_time=time.perf_counter() - t0, max_slack=slack, sides=sides, **extra)
+                    solve_time=time.perf_counter() - t0, max_slack=slack, sides=sides,
+                    qp_iterations=int(res.info.iter), **extra)
 
     def _run(self, inp: PlannerInput, Xg, Ug, p: float, sides, warm, max_iter: int,
              tol: float | None, t0: float) -> tuple[Plan, np.ndarray | None]:
