@@ -8,7 +8,8 @@ the shifted previous solution.
 Rows (OSQP form ``l <= A z <= u``):
   initial state (6), dynamics ``x_{k+1} - A_k x_k - B_k u_k = c_k`` (6T, eq. 3.7/3.13a),
   input boxes (2T) and rates (2T, incl. the step from the last applied input, eq. 3.9),
-  road bounds ``e_y +- eps <= / >= bound`` (2T, eq. 3.8 tightened), obstacle half-planes
+  road bounds ``e_y +- eps <= / >= bound`` (2T, eq. 3.8 tightened), comfort bounds
+  ``|r| <= a_y,max / vx`` sharing the road slack (2T), obstacle half-planes
   ``n_s s + n_e e_y + eps >= rhs`` (K T, eq. 3.21-3.23 tightened), slacks ``>= 0``.
 """
 
@@ -20,8 +21,9 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from ..vehicle.dynamics import EY, NU, NX, S
+from ..vehicle.dynamics import EY, NU, NX, R, S
 
+YAW_SLACK_SCALE = 0.1  # rad/s of yaw-rate bound relaxed per unit of the step's road slack
 BIG = 1e9  # finite "infinity": bounds never switch type, so OSQP never re-classifies a row
 
 
@@ -140,6 +142,13 @@ class HorizonQP:
             add(r + 1, self.ix(k + 1, EY), ("one",))
             add(r + 1, self.ier + k, ("one",))
             r += 2
+        self.r_yaw = r
+        for k in range(T):  # lateral-acceleration comfort bound on the yaw rate (soft)
+            add(r, self.ix(k + 1, R), ("one",))
+            add(r, self.ier + k, ("yslack",))
+            add(r + 1, self.ix(k + 1, R), ("one",))
+            add(r + 1, self.ier + k, ("yslack_p",))
+            r += 2
         self.r_obs = r
         for j in range(K):
             for k in range(T):
@@ -167,6 +176,10 @@ class HorizonQP:
                 data[p] = 1.0
             elif tag[0] == "mone":
                 data[p] = -1.0
+            elif tag[0] == "yslack":
+                data[p] = -YAW_SLACK_SCALE
+            elif tag[0] == "yslack_p":
+                data[p] = YAW_SLACK_SCALE
             elif tag[0] == "A":
                 a_idx[tag[1], tag[2], tag[3]] = p
             elif tag[0] == "B":
@@ -185,12 +198,14 @@ class HorizonQP:
         self.l[self.r_slack:] = 0.0
 
     # --- per-step values -------------------------------------------------------------------
-    def set_values(self, x0, A, B, c, u_prev, x_ref, ey_lb, ey_ub, obs_n, obs_rhs) -> None:
+    def set_values(self, x0, A, B, c, u_prev, x_ref, ey_lb, ey_ub, obs_n, obs_rhs,
+                   r_max) -> None:
         """Write the step's numbers into the fixed pattern.
 
         ``A`` (T,6,6), ``B`` (T,6,2), ``c`` (T,6) prediction model; ``x_ref`` (T,6) reference for
         x_1..x_T; ``ey_lb``, ``ey_ub`` (T,) tightened road bounds; ``obs_n`` (K,T,2) half-plane
-        normals on (s, e_y) and ``obs_rhs`` (K,T) right-hand sides (tightened)."""
+        normals on (s, e_y) and ``obs_rhs`` (K,T) right-hand sides (tightened); ``r_max`` (T,)
+        yaw-rate bound a_y,max / vx (rad/s)."""
         T = self.T
         Ax = self.Ax
         Ax[self.a_idx] = -A
@@ -207,8 +222,10 @@ class HorizonQP:
         ru[:NU] += u_prev
         l[self.r_rate:self.r_road] = rl
         u[self.r_rate:self.r_road] = ru
-        u[self.r_road:self.r_obs:2] = ey_ub
-        l[self.r_road + 1:self.r_obs:2] = ey_lb
+        u[self.r_road:self.r_yaw:2] = ey_ub
+        l[self.r_road + 1:self.r_yaw:2] = ey_lb
+        u[self.r_yaw:self.r_obs:2] = r_max
+        l[self.r_yaw + 1:self.r_obs:2] = -r_max
         l[self.r_obs:self.r_slack] = obs_rhs.reshape(-1)
         q = self.q
         qd = np.asarray(self.w.q, float)

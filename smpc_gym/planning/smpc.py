@@ -34,7 +34,7 @@ MODELS = ("lpv", "ltv")
 class PlannerSettings:
     """Settings of the (S)MPC planner; one docstring per field."""
 
-    horizon: int = 50
+    horizon: int = 80
     """Prediction horizon T (steps of the control step dt)."""
     p: float = 0.9
     """Risk parameter p in [0.5, 1): chance constraints hold with probability >= p."""
@@ -60,6 +60,8 @@ class PlannerSettings:
     """Single horizon: maximum iterations per phase (nominal, then tightened)."""
     sh_tolerance: float = 0.05
     """Single horizon: stop when no planned (s, e_y) point moves more than this (m)."""
+    a_lat_max: float = 4.0
+    """Comfort bound on the planned lateral acceleration |vx r| (m/s^2), soft."""
     theta_min_deg: float = 20.0
     """Passing-side clamp of the linearisation angle (deg), see obstacle_constraints."""
     weights: QPWeights = field(default_factory=QPWeights)
@@ -263,7 +265,8 @@ class SMPCPlanner:
         x_ref = np.zeros((T, NX))
         x_ref[:, VX] = inp.v_ref
         x_ref[:, EY] = inp.ey_ref
-        self.qp.set_values(inp.x0, A, B, c, inp.u_prev, x_ref, lb, ub, n, rhs)
+        r_max = cfg.a_lat_max / np.maximum(Xg[1:, VX], 1.0)
+        self.qp.set_values(inp.x0, A, B, c, inp.u_prev, x_ref, lb, ub, n, rhs, r_max)
         res = self.qp.solve(warm)
         return res, dict(sigma=Sigma, gamma_road=g_road, gamma_obstacles=gam, normals=n,
                          rhs=rhs, obstacle_centers=centers, active=active)
