@@ -63,7 +63,7 @@ class HorizonQP:
         self.q = np.zeros(self.nz)
         self.q[self.ier:] = weights.slack_linear
         self.solver = osqp.OSQP()
-        self.solver.setup(self.P, self.q, self.A, self.l, self.u, verbose=False, polish=False,
+        self.solver.setup(self.P, self.q, self.A, self.l, self.u, verbose=False, polishing=False,
                           eps_abs=eps, eps_rel=eps, warm_starting=True, max_iter=max_iter,
                           check_termination=10, adaptive_rho=True, rho=0.1, adaptive_rho_interval=25)
         self.x_prev: np.ndarray | None = None
@@ -238,7 +238,7 @@ class HorizonQP:
         """Solve; returns the OSQP result. ``warm_x`` is a primal warm start."""
         if warm_x is not None:
             self.solver.warm_start(x=warm_x)
-        return self.solver.solve()
+        return self.solver.solve(raise_error=False)
 
     def split(self, z: np.ndarray):
         """(states (T+1,6), inputs (T,2), road slack (T,), obstacle slack (K,T)) of a solution."""

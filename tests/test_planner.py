@@ -1,0 +1,198 @@
+"""SMPC planner: QP correctness, chance-constraint calibration, monotonicity, fallbacks,
+closed loop."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.special import ndtri
+
+import smpc_gym  # noqa: F401
+from smpc_gym.agents import LaneKeepingAgent, MPCAgent, SMPCAgent, decode_observation
+from smpc_gym.planning import PlannerSettings, SMPCPlanner, propagate_covariance
+from smpc_gym.planning.qp import BIG
+from smpc_gym.vehicle import VEHICLE_PRESETS, lpv_matrices
+
+
+def _obs(env_id="smpc_gym/StaticObstacle-v0", seed=0, **kw):
+    env = gym.make(env_id, **kw)
+    obs, _ = env.reset(seed=seed)
+    return env, obs
+
+
+def _planner(**kw):
+    return SMPCPlanner(VEHICLE_PRESETS["car"], 0.05, PlannerSettings(**kw))
+
+
+def test_qp_solution_equals_independent_solver():
+    clarabel = pytest.importorskip("clarabel")
+    env, obs = _obs(obstacles=[{"s0": 35.0}])
+    pl = SMPCPlanner(VEHICLE_PRESETS["car"], 0.05, PlannerSettings(horizon=20, p=0.9, eps=1e-7,
+                                                                   max_iter=200000))
+    plan = pl.plan_single_horizon(decode_observation(obs))
+    assert plan.status in ("optimal", "soft")
+    qp = pl.qp
+    A, lo, up, q = qp.rebuild_matrices()
+    P = sp.triu(qp.P) + sp.triu(qp.P, 1).T
+    # Clarabel form: A x + s = b, s in cones. Equalities, then two-sided rows as two inequalities.
+    eq = np.isclose(lo, up)
+    ineq_u = ~eq & (up < BIG / 2)
+    ineq_l = ~eq & (lo > -BIG / 2)
+    Aeq, Au, Al = A[eq], A[ineq_u], -A[ineq_l]
+    Acl = sp.vstack([Aeq, Au, Al]).tocsc()
+    b = np.r_[lo[eq], up[ineq_u], -lo[ineq_l]]
+    cones = [clarabel.ZeroConeT(int(eq.sum())), clarabel.NonnegativeConeT(int(ineq_u.sum()
+                                                                               + ineq_l.sum()))]
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    sol = clarabel.DefaultSolver(P.tocsc(), q, Acl, b, cones, s).solve()
+    X_ref = np.asarray(sol.x)[: qp.iu].reshape(-1, 6)
+    res = qp.solver.solve()
+    X = res.x[: qp.iu].reshape(-1, 6)
+    np.testing.assert_allclose(X[:, [4, 5]], X_ref[:, [4, 5]], atol=2e-3)
+
+
+def test_halfplane_chance_constraint_monte_carlo_rate():
+    """Under the planner's own linear Gaussian model, a tightened half-plane g.x <= l - gamma
+    (eq. 3.19) is violated by the true (noisy) state with probability 1 - p."""
+    rng = np.random.default_rng(0)
+    p_car = VEHICLE_PRESETS["car"].as_array()
+    T = 30
+    A, B, _ = lpv_matrices(np.full(T, 20.0), np.zeros(T), 0.05, p_car)
+    W = np.repeat((np.diag([1e-4, 4e-3, 4e-4, 4e-6, 1e-5, 1e-5]))[None], T, 0)
+    Sigma = propagate_covariance(A, B, np.zeros((2, 6)), W, np.zeros((T + 1, 6, 6)))
+    g = np.array([0, 0, 0, 0, 1.0, 0.2])
+    n = 20000
+    e = np.zeros((n, 6))
+    L = np.linalg.cholesky(W[0])
+    for k in range(T):
+        e = e @ A[k].T + rng.standard_normal((n, 6)) @ L.T
+    std = np.sqrt(g @ Sigma[T] @ g)
+    assert np.std(e @ g) == pytest.approx(std, rel=0.03)  # eq. 3.14 propagation is right
+    for p in (0.8, 0.9, 0.95, 0.99):
+        gamma = ndtri(p) * std
+        rate = np.mean(e @ g > gamma)  # nominal at the tightened bound: z.g = l - gamma
+        assert abs(rate - (1 - p)) < 4 * np.sqrt(p * (1 - p) / n) + 1e-3
+
+
+def _clearance_of_plan(plan):
+    X = plan.states[1:]
+    c = plan.obstacle_centers[0]
+    a, b = 4.8, 1.9
+    return float(np.min(np.hypot((X[:, 5] - c[:, 0]) / a, (X[:, 4] - c[:, 1]) / b)))
+
+
+def test_p_half_reproduces_mpc_and_clearance_grows_with_p():
+    env, obs = _obs(obstacles=[{"s0": 45.0}])
+    inp = decode_observation(obs)
+    mpc = SMPCPlanner(VEHICLE_PRESETS["car"], 0.05, PlannerSettings(p=0.5, noise_scale=0.0))
+    smpc05 = _planner(p=0.5)
+    a, b = mpc.plan_single_horizon(inp), smpc05.plan_single_horizon(inp)
+    np.testing.assert_allclose(a.states, b.states, atol=1e-6)
+    assert np.all(b.gamma_obstacles == 0) and np.all(b.gamma_road == 0)
+    clear = [_clearance_of_plan(_planner(p=p).plan_single_horizon(inp))
+             for p in (0.5, 0.7, 0.9, 0.99)]
+    assert all(c2 > c1 for c1, c2 in zip(clear, clear[1:], strict=False)), clear
+    assert clear[0] == pytest.approx(1.0, abs=0.03)  # MPC touches the inflated ellipse
+
+
+def test_margin_grows_with_obstacle_place_in_horizon():
+    """Open-loop Sigma grows along the horizon (eq. 3.14): later obstacle, larger gamma."""
+    gam = []
+    for s0 in (25.0, 45.0, 65.0):
+        env, obs = _obs(obstacles=[{"s0": s0}], detection={"offset_std_s": 0.0,
+                        "offset_std_ey": 0.0, "jitter_std_s": 0.0, "jitter_std_ey": 0.0})
+        plan = _planner(p=0.95, feedback=False).plan_single_horizon(decode_observation(obs))
+        k = int(np.argmin(np.abs(plan.states[1:, 5] - plan.obstacle_centers[0, :, 0])))
+        gam.append(plan.gamma_obstacles[0, k])
+    assert gam[0] < gam[1] < gam[2], gam
+
+
+def test_trace_of_sigma_and_gamma_available_and_sigma_bounded_with_feedback():
+    env, obs = _obs()
+    inp = decode_observation(obs)
+    ol = _planner(p=0.9, feedback=False, horizon=80).plan_single_horizon(inp)
+    cl = _planner(p=0.9, feedback=True, horizon=80).plan_single_horizon(inp)
+    assert ol.sigma.shape == (81, 6, 6) and ol.gamma_road.shape == (80,)
+    assert np.all(np.diff(ol.sigma[:, 4, 4]) >= -1e-12)  # grows open loop
+    assert cl.sigma[-1, 4, 4] < ol.sigma[-1, 4, 4]
+
+
+def test_quadratic_form_is_more_conservative_and_both_avoid():
+    env, obs = _obs(obstacles=[{"s0": 45.0}])
+    inp = decode_observation(obs)
+    lin = _planner(p=0.9, form="linear").plan_single_horizon(inp)
+    quad = _planner(p=0.9, form="quadratic").plan_single_horizon(inp)
+    assert _clearance_of_plan(lin) > 1.0 and _clearance_of_plan(quad) > 1.0
+    assert _clearance_of_plan(quad) >= _clearance_of_plan(lin) - 1e-3
+
+
+def test_infeasible_setup_returns_fallback_status_not_exception():
+    # obstacle across the whole road right in front: no way around
+    env, obs = _obs(obstacles=[{"s0": 12.0, "e_y": 1.75, "width": 12.0}])
+    pl = _planner(p=0.99)
+    plan = pl.step(decode_observation(obs))
+    assert plan.status in ("soft", "lower_p", "brake")
+    assert np.all(np.isfinite(plan.inputs))
+    assert sum(pl.counts.values()) == 1
+
+
+def test_forecast_aware_planner_holds_lane_better_in_gust():
+    def lateral_rms(wind_aware):
+        env = gym.make("smpc_gym/Crosswind-v0", obstacles=[], wind={"random_sign": False,
+                       "turbulence_std": 0.0, "forecast_bias_std": 0.0,
+                       "forecast_location_std": 0.0})
+        ag = SMPCAgent(env, p=0.9, wind_aware=wind_aware, horizon=40)
+        obs, _ = env.reset(seed=0)
+        ey = []
+        for _ in range(220):
+            a, _ = ag.predict(obs)
+            obs, r, te, tr, info = env.step(a)
+            ey.append(info["state"][4])
+        return float(np.sqrt(np.mean(np.square(ey[80:]))))
+
+    assert lateral_rms(True) < 0.8 * lateral_rms(False)
+
+
+def _collisions(agent_cls, env_id, seeds, **kw):
+    n = 0
+    for seed in seeds:
+        env = gym.make(env_id)
+        ag = agent_cls(env, **kw)
+        obs, _ = env.reset(seed=seed)
+        for _ in range(400):
+            a, _ = ag.predict(obs)
+            obs, r, te, tr, info = env.step(a)
+            if te or tr:
+                break
+        n += int(info["collision"])
+    return n
+
+
+@pytest.mark.parametrize("env_id", ["smpc_gym/StaticObstacle-v0", "smpc_gym/Crosswind-v0"])
+def test_closed_loop_smpc_safer_than_mpc(env_id):
+    seeds = range(6)
+    smpc99 = _collisions(SMPCAgent, env_id, seeds, p=0.99)
+    smpc = _collisions(SMPCAgent, env_id, seeds)
+    mpc = _collisions(MPCAgent, env_id, seeds)
+    assert smpc99 == 0
+    assert smpc <= mpc
+
+
+def test_evaluate_policy_runs_agents_unchanged():
+    ev = pytest.importorskip("stable_baselines3.common.evaluation")
+    env = gym.make("smpc_gym/StaticObstacle-v0")
+    for ag in (SMPCAgent(env, horizon=40), LaneKeepingAgent(env)):
+        mean, std = ev.evaluate_policy(ag, env, n_eval_episodes=1, deterministic=True)
+        assert np.isfinite(mean)
+
+
+def test_batched_predict_and_bad_settings():
+    env, obs = _obs()
+    ag = SMPCAgent(env, horizon=30)
+    acts, _ = ag.predict(np.stack([obs, obs]), episode_start=np.array([True, True]))
+    assert acts.shape == (2, 2) and np.allclose(acts[0], acts[1], atol=1e-4)
+    with pytest.raises(ValueError, match="risk parameter p must be in"):
+        SMPCAgent(env, p=1.0)
+    with pytest.raises(ValueError, match="unknown planner option"):
+        SMPCAgent(env, horizn=10)
