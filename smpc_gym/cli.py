@@ -21,6 +21,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.cmd == "demo":
         import smpc_gym  # noqa: F401 - registers the envs
+
         from .demo import main as demo
 
         demo(args.out, tuple(range(args.seeds)))

@@ -45,7 +45,8 @@ class RoadSpec:
         if not (np.all(np.isfinite(ks)) and np.all(np.isfinite(kv))):
             raise ValueError("road curvature knots must be finite")
         if np.any(np.diff(ks) <= 0):
-            raise ValueError(f"road.curvature_s must be strictly increasing, got {self.curvature_s}")
+            raise ValueError(
+                f"road.curvature_s must be strictly increasing, got {self.curvature_s}")
         if np.any(np.abs(kv) > 0.05):
             raise ValueError("road.curvature must satisfy |kappa| <= 0.05 1/m (radius >= 20 m)")
         if self.margin < 0:

@@ -5,8 +5,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from smpc_gym.vehicle import (VEHICLE_PRESETS, aero_side_force, continuous_jacobian,
-                              lpv_matrices, ltv_matrices, rk4_step, vehicle_preset, vehicle_rhs)
+from smpc_gym.vehicle import (
+    VEHICLE_PRESETS,
+    aero_side_force,
+    continuous_jacobian,
+    lpv_matrices,
+    ltv_matrices,
+    rk4_step,
+    vehicle_preset,
+    vehicle_rhs,
+)
 
 KS, KV = np.array([0.0, 1e4]), np.array([0.0, 0.0])
 

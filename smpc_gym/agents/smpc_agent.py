@@ -11,8 +11,15 @@ from typing import Any
 
 import numpy as np
 
-from ..envs.layout import (DS_ROAD, EGO, K_OBSTACLES, OBSTACLE_FIELDS, obstacle_slots,
-                           road_info, wind_forecast)
+from ..envs.layout import (
+    DS_ROAD,
+    EGO,
+    K_OBSTACLES,
+    OBSTACLE_FIELDS,
+    obstacle_slots,
+    road_info,
+    wind_forecast,
+)
 from ..planning import Plan, PlannerInput, PlannerSettings, QPWeights, SMPCPlanner
 from ..vehicle.params import VehicleParams, vehicle_preset
 

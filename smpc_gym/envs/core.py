@@ -19,8 +19,18 @@ from ..obstacles.ellipse import signed_distance
 from ..obstacles.streams import waypoint_positions
 from ..vehicle.dynamics import interp1, rk4_step
 from ..wind import forecast_along, mean_profile
-from .layout import (DS_ROAD, H_FORECAST, K_OBSTACLES, OBST0, OBSTACLE_FIELDS, R_ROAD, ROAD0,
-                     SENSOR_RANGE_AHEAD, SENSOR_RANGE_BEHIND, WIND0)
+from .layout import (
+    DS_ROAD,
+    H_FORECAST,
+    K_OBSTACLES,
+    OBST0,
+    OBSTACLE_FIELDS,
+    R_ROAD,
+    ROAD0,
+    SENSOR_RANGE_AHEAD,
+    SENSOR_RANGE_BEHIND,
+    WIND0,
+)
 
 # --- per-env state vector ---------------------------------------------------------------
 (S_VX, S_VY, S_R, S_EPSI, S_EY, S_S, S_DELTA, S_AX, S_AY, S_T, S_TURB, S_STEP) = range(12)

@@ -65,7 +65,8 @@ class HorizonQP:
         self.solver = osqp.OSQP()
         self.solver.setup(self.P, self.q, self.A, self.l, self.u, verbose=False, polishing=False,
                           eps_abs=eps, eps_rel=eps, warm_starting=True, max_iter=max_iter,
-                          check_termination=10, adaptive_rho=True, rho=0.1, adaptive_rho_interval=25)
+                          check_termination=10, adaptive_rho=True, rho=0.1,
+                          adaptive_rho_interval=25)
         self.x_prev: np.ndarray | None = None
 
     # --- indices ---------------------------------------------------------------------------

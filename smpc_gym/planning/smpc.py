@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..vehicle.dynamics import EY, NU, NX, S, VX, lpv_matrices, ltv_matrices, wind_force_gain
+from ..vehicle.dynamics import EY, NU, NX, VX, S, lpv_matrices, ltv_matrices, wind_force_gain
 from ..vehicle.noise import default_mismatch
 from ..vehicle.params import VehicleParams
 from .obstacle_constraints import LINEAR, QUADRATIC, choose_side, obstacle_halfplanes
@@ -303,7 +303,9 @@ class SMPCPlanner:
         zq = risk_quantile(p)
         res, extra = None, None
         z = warm
-        for it in range(1, max_iter + 1):
+        it = 0
+        while it < max_iter:
+            it += 1
             res, extra = self._iterate(inp, Xg, Ug, zq, sides, z)
             if res.info.status_val not in (1, 2) or not np.all(np.isfinite(res.x)):
                 break

@@ -15,8 +15,7 @@ from math import atan, atan2, cos, sin
 import numpy as np
 from numba import njit, prange
 
-from .params import (P_A, P_AREA, P_B, P_BSAT, P_CF, P_CR, P_CYB, P_IZ, P_M, P_RHO, P_VMIN,
-                     P_XCP)
+from .params import P_A, P_AREA, P_B, P_BSAT, P_CF, P_CR, P_CYB, P_IZ, P_M, P_RHO, P_VMIN, P_XCP
 
 NX, NU = 6, 2
 VX, VY, R, EPSI, EY, S = range(6)
@@ -197,7 +196,7 @@ def continuous_jacobian(x, u, kappa, dkappa_ds, w_x, w_y, p):
     ``dkappa_ds`` is the curvature slope at s (1/m^2). Valid where vx > vx_min, |beta| < beta_sat
     and 1 - kappa e_y > MIN_DEN (elsewhere the guards make f flat in those directions).
     """
-    vx, vy, r, ep, ey, s = x[0], x[1], x[2], x[3], x[4], x[5]
+    vx, vy, r, ep, ey = x[0], x[1], x[2], x[3], x[4]
     delta = u[0]
     m, iz, a, b, cf, cr = p[P_M], p[P_IZ], p[P_A], p[P_B], p[P_CF], p[P_CR]
     vxe = max(vx, p[P_VMIN])

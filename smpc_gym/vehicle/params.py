@@ -88,7 +88,7 @@ class VehicleParams:
 
     @property
     def neutral_steer_point(self) -> float:
-        """d_n = (C_r b - C_f a)/(C_f + C_r): distance of the neutral-steer point BEHIND the CoG (m)."""
+        """d_n = (C_r b - C_f a)/(C_f + C_r): neutral-steer point BEHIND the CoG (m)."""
         return (self.C_r * self.b - self.C_f * self.a) / (self.C_f + self.C_r)
 
     @property
@@ -99,7 +99,7 @@ class VehicleParams:
 
     @property
     def critical_speed(self) -> float:
-        """Speed above which an oversteering vehicle is unstable, sqrt(L/|K|) (m/s); inf otherwise."""
+        """Speed above which an oversteering vehicle is unstable, sqrt(L/|K|) (m/s), else inf."""
         k = self.understeer_gradient
         return float(np.sqrt(self.wheelbase / -k)) if k < -1e-12 else float("inf")
 
