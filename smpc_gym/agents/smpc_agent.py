@@ -178,3 +178,21 @@ class MPCAgent(SMPCAgent):
         config = {**config, "p": 0.5, "noise_scale": 0.0, "wind_aware": config.get(
             "wind_aware", True)}
         return settings_from(config)
+
+
+def load_agent_presets(path: str) -> dict[str, PlannerSettings]:
+    """Read a YAML file of named planner presets (root ``agents/smpc.yaml``); every entry is
+    validated, and a bad one is refused naming the entry and the file."""
+    import yaml
+
+    with open(path) as f:
+        data = yaml.safe_load(f) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping of preset names to settings")
+    out = {}
+    for name, cfg in data.items():
+        try:
+            out[name] = settings_from(dict(cfg or {}))
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"{path}: preset {name!r}: {e}") from None
+    return out

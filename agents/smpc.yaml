@@ -1,0 +1,15 @@
+# SMPC agent presets: each key is a preset name, its mapping the PlannerSettings fields.
+smpc_p0.9:
+  p: 0.9
+smpc_p0.99:
+  p: 0.99
+smpc_blind:
+  p: 0.9
+  wind_aware: false
+smpc_quadratic:
+  p: 0.9
+  form: quadratic
+smpc_thesis_open_loop:
+  p: 0.9
+  model: lpv
+  feedback: false

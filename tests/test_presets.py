@@ -1,0 +1,31 @@
+"""Root presets: every shipped preset is valid; a bad one is refused naming entry and file."""
+
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+import yaml
+
+import smpc_gym  # noqa: F401
+from smpc_gym.agents import load_agent_presets
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_shipped_agent_presets_load():
+    presets = load_agent_presets(str(ROOT / "agents" / "smpc.yaml"))
+    assert presets["smpc_p0.99"].p == 0.99 and presets["smpc_blind"].wind_aware is False
+
+
+def test_bad_agent_preset_names_entry_and_file(tmp_path):
+    f = tmp_path / "bad.yaml"
+    f.write_text("good: {p: 0.9}\nbroken: {p: 1.5}\n")
+    with pytest.raises(ValueError, match="bad.yaml: preset 'broken': risk parameter p"):
+        load_agent_presets(str(f))
+
+
+def test_shipped_scenario_presets_construct():
+    data = yaml.safe_load((ROOT / "envs" / "scenarios.yaml").read_text())
+    for name, entry in data.items():
+        env = gym.make(entry["id"], **entry.get("kwargs", {}))
+        assert env.reset(seed=0)[0].shape == (161,), name
