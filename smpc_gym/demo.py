@@ -71,12 +71,10 @@ def _plot(scn: str, results: dict, out: Path) -> None:
         for j in np.flatnonzero(plan.active):
             c = plan.obstacle_centers[j, -1]
             g = float(plan.gamma_obstacles[j].max())
-            a_b = None
             for rr in (g, 0.0):
                 ax.add_patch(Ellipse((s0 + c[0], c[1]), 2 * (4.8 + rr), 2 * (1.9 + rr),
                                      fc="none", ec="tab:red" if rr else "tab:orange",
                                      ls="--" if rr else "-"))
-            del a_b
     ax.set_xlabel("s (m)")
     ax.set_ylabel("e_y (m)")
     ax.legend(fontsize=7)

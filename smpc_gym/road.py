@@ -11,8 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .vehicle.dynamics import interp1
-
 
 @dataclass(frozen=True)
 class RoadSpec:
@@ -98,7 +96,3 @@ class RoadSpec:
         inside = (np.asarray(s) > ks[0]) & (np.asarray(s) < ks[-1])
         return np.where(inside, slope[idx], 0.0)
 
-
-def curvature_scalar(s: float, ks: np.ndarray, kv: np.ndarray) -> float:
-    """kappa(s) for one s via the compiled interpolation (no array allocation)."""
-    return interp1(s, ks, kv)

@@ -67,7 +67,6 @@ class HorizonQP:
                           eps_abs=eps, eps_rel=eps, warm_starting=True, max_iter=max_iter,
                           check_termination=10, adaptive_rho=True, rho=0.1,
                           adaptive_rho_interval=25)
-        self.x_prev: np.ndarray | None = None
 
     # --- indices ---------------------------------------------------------------------------
     def ix(self, k: int, i: int) -> int:
