@@ -3,7 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-EXTRAS ?= dev,rl
+EXTRAS ?= dev,rl,highway
 
 .PHONY: test demo bench lint clean
 

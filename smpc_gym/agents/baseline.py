@@ -7,7 +7,7 @@ import numpy as np
 from ..envs.layout import EGO, road_info
 from ..planning.uncertainty import lqr_gain
 from ..vehicle.dynamics import lpv_matrices
-from .smpc_agent import _env_facts, physical_to_action
+from .smpc_agent import _env_config, physical_to_action
 
 
 class LaneKeepingAgent:
@@ -15,7 +15,8 @@ class LaneKeepingAgent:
     curvature feed-forward steering ``L kappa``. Ignores obstacles and wind forecasts."""
 
     def __init__(self, env, q=(1.0, 1.0, 1.0, 20.0, 2.0), r=(200.0, 1.0)):
-        self.params, self.dt = _env_facts(env)
+        cfg = _env_config(env)
+        self.params, self.dt = cfg.params, cfg.dt
         self._p = self.params.as_array()
         self.Q = np.diag([*q, 1e-3])
         self.R = np.diag(r)

@@ -22,6 +22,7 @@ from ..envs.layout import (
 )
 from ..planning import Plan, PlannerInput, PlannerSettings, QPWeights, SMPCPlanner
 from ..vehicle.params import VehicleParams, vehicle_preset
+from .lane_choice import LaneChoiceSettings, LaneChooser
 
 
 def decode_observation(obs: np.ndarray) -> PlannerInput:
@@ -44,7 +45,7 @@ def physical_to_action(u: np.ndarray, params: VehicleParams) -> np.ndarray:
     return np.clip(np.array([a0, a1], dtype=np.float32), -1.0, 1.0)
 
 
-def _env_facts(env) -> tuple[VehicleParams, float]:
+def _env_config(env):
     base = env.unwrapped if hasattr(env, "unwrapped") else env
     cfg = getattr(base, "config", None)
     if cfg is None and hasattr(env, "get_attr"):  # SB3 VecEnv
@@ -52,7 +53,7 @@ def _env_facts(env) -> tuple[VehicleParams, float]:
     if cfg is None:
         raise ValueError("SMPCAgent needs an smpc_gym env (or its ScenarioConfig) to read dt "
                          "and the action scaling")
-    return cfg.params, cfg.dt
+    return cfg
 
 
 def settings_from(config: dict[str, Any]) -> PlannerSettings:
@@ -87,11 +88,13 @@ class SMPCAgent:
     default_p = 0.9
 
     def __init__(self, env=None, vehicle: str | VehicleParams | None = None,
-                 algorithm: str = "receding", dt: float | None = None, **config: Any):
-        if env is not None:
-            params, env_dt = _env_facts(env)
-        else:
-            params, env_dt = None, None
+                 algorithm: str = "receding", dt: float | None = None,
+                 lane_choice: LaneChoiceSettings | dict | None = None, **config: Any):
+        scenario = _env_config(env) if env is not None else None
+        params = scenario.params if scenario is not None else None
+        env_dt = scenario.dt if scenario is not None else None
+        if scenario is not None and "traffic" not in config:
+            config["traffic"] = scenario.name == "Highway"
         if vehicle is not None:
             params = vehicle_preset(vehicle)
         if params is None or (dt or env_dt) is None:
@@ -102,6 +105,15 @@ class SMPCAgent:
         self.settings = self._settings(config)
         self.params, self.dt, self.algorithm = params, float(dt or env_dt), algorithm
         self._env = env
+        self._lanes = None
+        if self.settings.traffic and scenario is not None and scenario.road.n_lanes > 1:
+            road = scenario.road
+            lc = LaneChoiceSettings(**lane_choice) if isinstance(lane_choice, dict) else \
+                lane_choice
+            home = road.reference_lane if scenario.target_lane is None else scenario.target_lane
+            self._lanes = (np.array([road.lane_center(i) for i in range(road.n_lanes)]), home,
+                           road.lane_width, lc)
+        self.choosers: list[LaneChooser] = []
         self.planners: list[SMPCPlanner] = []
         self.plans: list[Plan | None] = []
         self._step_in_plan: list[int] = []
@@ -112,6 +124,8 @@ class SMPCAgent:
     def _planner(self, i: int) -> SMPCPlanner:
         while len(self.planners) <= i:
             self.planners.append(SMPCPlanner(self.params, self.dt, self.settings, K_OBSTACLES))
+            if self._lanes is not None:
+                self.choosers.append(LaneChooser(*self._lanes[:3], self.dt, self._lanes[3]))
             self.plans.append(None)
             self._step_in_plan.append(0)
         return self.planners[i]
@@ -134,12 +148,17 @@ class SMPCAgent:
         """Forget warm starts and passing sides (call at each new episode)."""
         for pl in self.planners:
             pl.reset()
+        for ch in self.choosers:
+            ch.reset()
         self.plans = [None] * len(self.planners)
         self._step_in_plan = [0] * len(self.planners)
 
     def _act_one(self, i: int, obs: np.ndarray) -> np.ndarray:
         pl = self._planner(i)
         inp = decode_observation(obs)
+        if self.choosers:
+            lane = self.choosers[i](inp.obstacles, inp.x0[4], inp.x0[0], inp.v_ref)
+            inp.ey_ref = float(self.choosers[i].centres[lane])
         if self.algorithm == "single":
             if self.plans[i] is None:
                 self.plans[i] = pl.plan_single_horizon(inp)
@@ -163,6 +182,8 @@ class SMPCAgent:
             for i, start in enumerate(np.atleast_1d(episode_start)):
                 if start and i < len(self.planners):
                     self.planners[i].reset()
+                    if self.choosers:
+                        self.choosers[i].reset()
                     self.plans[i] = None
         acts = np.stack([self._act_one(i, batch[i]) for i in range(batch.shape[0])])
         return (acts[0] if single else acts), state

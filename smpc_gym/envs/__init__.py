@@ -12,6 +12,9 @@ from .road_env import RoadEnv
 from .vector import RoadVectorEnv
 
 MAX_EPISODE_STEPS = {"StaticObstacle": 300, "Crosswind": 400, "CurvedRoad": 400}
+TRAFFIC_ENVS = {"HighwayTraffic": ("smpc_gym.envs.highway:make_highway_traffic_env", 800),
+                "HighwayReplay": ("smpc_gym.envs.highway:make_highway_replay_env", 800)}
+"""Traffic scenarios: entry point and max episode steps (40 s at dt = 0.05 s)."""
 
 
 def make_scenario_env(scenario: str, **kwargs: Any) -> RoadEnv:
@@ -39,6 +42,10 @@ def register_envs() -> None:
             max_episode_steps=steps,
             kwargs={"scenario": name},
         )
+    for name, (entry, steps) in TRAFFIC_ENVS.items():
+        env_id = f"smpc_gym/{name}-v0"
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry, max_episode_steps=steps)
 
 
 __all__ = ["OBS_DIM", "RoadEnv", "RoadVectorEnv", "SCENARIOS", "ScenarioConfig", "register_envs"]

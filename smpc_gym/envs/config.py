@@ -186,3 +186,16 @@ CURVED_ROAD = ScenarioConfig(
 
 SCENARIOS: dict[str, ScenarioConfig] = {
     "StaticObstacle": STATIC_OBSTACLE, "Crosswind": CROSSWIND, "CurvedRoad": CURVED_ROAD}
+
+#: Multi-lane highway for highway-env traffic (HighwayTraffic-v0, HighwayReplay-v0): three 4 m
+#: lanes (highway-env's network), the ego starting in the middle lane at 25 m/s among slower
+#: IDM/MOBIL traffic, and a moderate crosswind with gusts.
+HIGHWAY = ScenarioConfig(
+    name="Highway",
+    road=RoadSpec(n_lanes=3, lane_width=4.0, reference_lane=0),
+    wind=WindSpec(
+        mean=2.0,
+        components=(WindComponent("gust", s0=300.0, length=40.0, amplitude=5.0),
+                    WindComponent("zone", s0=600.0, length=150.0, amplitude=4.0)),
+        turbulence_std=1.0, turbulence_time=2.0, forecast_bias_std=0.5, random_sign=True),
+    target_lane=1, v_ref=25.0, v0=25.0, v0_jitter=0.0, e_y0_jitter=0.0)

@@ -136,6 +136,12 @@ class RoadEnv(gym.Env):
     # --- Gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        episode = (options or {}).get("episode")
+        if episode is not None:
+            if not hasattr(self.stream, "select"):
+                raise ValueError("options['episode'] needs a recorded obstacle stream "
+                                 "(smpc_gym/HighwayReplay-v0)")
+            self.stream.select(int(episode))
         rng = self.np_random
         cfg = self.config
         child = rng.integers(0, 2**63 - 1, size=3)
@@ -148,6 +154,7 @@ class RoadEnv(gym.Env):
         self._cfg = constants(cfg, self._wind)
         self._st = initial_state(cfg, rng)
         self._st[core.S_TURB] = self._wind.turbulence
+        self.stream.advance(0.0, self._st[:6])
         self._plan = None
         fr = self.stream.frame(0.0)
         self._frame = fr

@@ -19,6 +19,11 @@ onto the PASSING SIDE: its polar angle in the ellipse's normalised coordinates i
 boundary. The half-plane is then slanted so the plan can go around, never a wall across the
 lane.
 
+Traffic (``PlannerSettings.traffic``): a moving vehicle ahead in the ego's target lane is
+FOLLOWED rather than passed (side 0): ``s <= s_o(t) - a - gap - gamma`` with the time gap
+``gap = time_gap * v_s`` (the vertical half-plane n = (-1, 0)); a vehicle behind in the ego's
+lane (side 2) gets no constraint, as it is the follower's task to keep its distance.
+
 ``Sigma`` here is the sum of the ego's (s, e_y) covariance at step k and the obstacle's
 position covariance (detection std, growing with lead time for a moving obstacle).
 """
@@ -37,20 +42,21 @@ LINEAR, QUADRATIC = 0, 1
 
 @njit(cache=True)
 def obstacle_halfplanes(form, pts, centers, axes, sides, Sig_ego, Sig_obs, zq, theta_min,
-                        active, out_n, out_rhs, out_gamma):
+                        active, out_n, out_rhs, out_gamma, gaps):
     """Fill normals ``out_n`` (K, T, 2), right-hand sides ``out_rhs`` (K, T) and tightenings
     ``out_gamma`` (K, T, in m) for each obstacle slot j and step k.
 
     ``pts`` (T, 2) linearisation points (s, e_y); ``centers`` (K, T, 2) predicted obstacle
     centres; ``axes`` (K, 2) inflated semi-axes (a along s, b along e_y); ``sides`` (K,) +1
-    pass left / -1 pass right; ``Sig_ego`` (T, 2, 2); ``Sig_obs`` (K, T, 2, 2); ``zq`` =
+    pass left / -1 pass right / 0 follow (stay ``gaps`` (K,) m behind) / 2 ignore;
+    ``Sig_ego`` (T, 2, 2); ``Sig_obs`` (K, T, 2, 2); ``zq`` =
     Phi^{-1}(p); inactive slots get a void row (n = 0, rhs = -1e9)."""
     K, T = centers.shape[0], centers.shape[1]
     S = np.empty((2, 2))
     n = np.empty(2)
     for j in range(K):
         for k in range(T):
-            if not active[j]:
+            if not active[j] or sides[j] == 2:
                 out_n[j, k, 0] = 0.0
                 out_n[j, k, 1] = 0.0
                 out_rhs[j, k] = -1e9
@@ -58,6 +64,12 @@ def obstacle_halfplanes(form, pts, centers, axes, sides, Sig_ego, Sig_obs, zq, t
                 continue
             a, b = axes[j, 0], axes[j, 1]
             so, eo = centers[j, k, 0], centers[j, k, 1]
+            if sides[j] == 0:  # follow: -s >= -(s_o - a - gap) + gamma
+                gam = zq * sqrt(max(Sig_ego[k, 0, 0] + Sig_obs[j, k, 0, 0], 0.0))
+                out_n[j, k, 0], out_n[j, k, 1] = -1.0, 0.0
+                out_rhs[j, k] = -(so - a - gaps[j]) + gam
+                out_gamma[j, k] = gam
+                continue
             u = (pts[k, 0] - so) / a
             v = (pts[k, 1] - eo) / b
             rho = sqrt(u * u + v * v)
@@ -112,3 +124,16 @@ def choose_side(e_o: float, b: float, ey_ego: float, ey_min: float, ey_max: floa
     if abs(ey_ego - e_o) > 0.5 * b and room[ego_side] >= 0.0:
         return ego_side
     return 1 if left >= right else -1
+
+
+def traffic_side(ds: float, e_o: float, v_s: float, a: float, b: float, ey_ego: float,
+                 ey_ref: float) -> int | None:
+    """Traffic rule before :func:`choose_side`: 0 = follow a moving vehicle ahead that occupies
+    the target lane while the ego is behind it; 2 = ignore a vehicle behind in the ego's
+    lane; None = no rule applies (pass on a side)."""
+    overlaps_ego = abs(ey_ego - e_o) < b
+    if v_s > 1.0 and ds > 0.0 and overlaps_ego and abs(ey_ref - e_o) < b:
+        return 0
+    if ds < -0.5 * a and overlaps_ego:
+        return 2
+    return None

@@ -226,7 +226,8 @@ class HorizonQP:
         l[self.r_road + 1:self.r_yaw:2] = ey_lb
         u[self.r_yaw:self.r_obs:2] = r_max
         l[self.r_yaw + 1:self.r_obs:2] = -r_max
-        l[self.r_obs:self.r_slack] = obs_rhs.reshape(-1)
+        # an exploding prediction (bad linearisation) must not break OSQP's l <= u: clip
+        l[self.r_obs:self.r_slack] = np.clip(obs_rhs.reshape(-1), -BIG, 0.1 * BIG)
         q = self.q
         qd = np.asarray(self.w.q, float)
         qs = np.outer(np.r_[np.ones(T - 1), self.w.q_terminal], qd)

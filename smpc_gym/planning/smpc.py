@@ -22,7 +22,13 @@ import numpy as np
 from ..vehicle.dynamics import EY, NU, NX, VX, S, lpv_matrices, ltv_matrices, wind_force_gain
 from ..vehicle.noise import default_mismatch
 from ..vehicle.params import VehicleParams
-from .obstacle_constraints import LINEAR, QUADRATIC, choose_side, obstacle_halfplanes
+from .obstacle_constraints import (
+    LINEAR,
+    QUADRATIC,
+    choose_side,
+    obstacle_halfplanes,
+    traffic_side,
+)
 from .qp import HorizonQP, QPWeights
 from .uncertainty import lqr_gain, propagate_covariance, risk_quantile
 
@@ -74,6 +80,12 @@ class PlannerSettings:
     """Plans whose constraint slack exceeds this (m) are "soft" and trigger the fallback."""
     fallback: tuple[str, ...] = ("lower_p", "brake")
     """Fallback chain: "lower_p" re-solves at p = 0.5; "brake" holds the steering and brakes."""
+    traffic: bool = False
+    """Traffic rules (highway scenes): follow a moving vehicle ahead in the target lane with
+    ``time_gap`` instead of passing it, ignore vehicles behind in the ego's lane; the agent
+    then also picks the target lane (overtaking). False: the thesis's pass-on-a-side rule."""
+    time_gap: float = 1.0
+    """Traffic: following time gap behind a leader (s), on top of the inflated ellipse."""
 
     def __post_init__(self) -> None:
         risk_quantile(self.p)
@@ -85,6 +97,8 @@ class PlannerSettings:
             raise ValueError(f"horizon must be an integer in [2, 400], got {self.horizon!r}")
         if int(self.iterations) != self.iterations or self.iterations < 1:
             raise ValueError(f"iterations must be an integer >= 1, got {self.iterations!r}")
+        if not (np.isfinite(self.time_gap) and 0.0 <= self.time_gap <= 5.0):
+            raise ValueError(f"time_gap must be in [0, 5] s, got {self.time_gap!r}")
         if not (self.noise_scale >= 0 and np.isfinite(self.noise_scale)):
             raise ValueError(f"noise_scale must be finite and >= 0, got {self.noise_scale!r}")
         bad = set(self.fallback) - {"lower_p", "brake"}
@@ -202,6 +216,11 @@ class SMPCPlanner:
             if o[0] < 0.5:
                 continue
             s_o, e_o = o[1], inp.x0[EY] + o[2]
+            if self.cfg.traffic:
+                rule = traffic_side(s_o, e_o, o[3], o[5], o[6], inp.x0[EY], inp.ey_ref)
+                if rule is not None:
+                    sides[j] = rule
+                    continue
             prev = None
             for ps, pe, side in self._sides:
                 if abs(ps - s_shift - s_o) < 6.0 and abs(pe - e_o) < 1.5:
@@ -221,6 +240,8 @@ class SMPCPlanner:
         w_mean = inp.wind_mean[idx] if cfg.wind_aware else np.zeros(T)
         w_std = inp.wind_std[idx] if cfg.wind_aware else np.zeros(T)
         s_grid = np.arange(inp.curvature.shape[0]) * inp.curvature_ds
+        Xg = Xg.copy()
+        Xg[:, VX] = np.maximum(Xg[:, VX], 1.0)  # linearise away from the vx = 0 singularity
         s_pts = Xg[:T, S]
         kappa = np.interp(s_pts, s_grid, inp.curvature)
         dkap = np.interp(s_pts, s_grid, np.gradient(inp.curvature, inp.curvature_ds)) \
@@ -261,7 +282,8 @@ class SMPCPlanner:
         gam = np.zeros((K, T))
         obstacle_halfplanes(FORMS[cfg.form], Xg[1:, [S, EY]].copy(), centers,
                             ob[:, 5:7].copy(), sides, Sig_ego, Sig_obs, zq,
-                            np.deg2rad(cfg.theta_min_deg), active, n, rhs, gam)
+                            np.deg2rad(cfg.theta_min_deg), active, n, rhs, gam,
+                            cfg.time_gap * np.maximum(ob[:, 3], 0.0))
         x_ref = np.zeros((T, NX))
         x_ref[:, VX] = inp.v_ref
         x_ref[:, EY] = inp.ey_ref
@@ -364,7 +386,10 @@ class SMPCPlanner:
         nominal, z = self._run(inp, Xg, Ug, 0.5, sides, None, cfg.sh_max_iterations,
                                cfg.sh_tolerance, t0)
         self.nominal = nominal
-        if cfg.p == 0.5 or nominal.status == "failed":
+        if nominal.status == "failed" and "brake" in cfg.fallback:
+            nominal = self._braking_plan(inp, nominal, t0)
+            z = None
+        if cfg.p == 0.5 or nominal.status in ("failed", "brake"):
             self.counts[nominal.status] += 1
             self._prev, self._prev_z = nominal, z
             return nominal
@@ -377,7 +402,7 @@ class SMPCPlanner:
         """Receding horizon (thesis 3.2): shift the previous plan as the guess, run
         ``iterations`` linearise-solve iterations, return the plan (apply its first input).
         The first call of an episode runs the single-horizon algorithm instead."""
-        if self._prev is None or self._prev.status == "brake":
+        if self._prev is None or self._prev.status in ("brake", "failed"):
             return self.plan_single_horizon(inp)
         t0 = time.perf_counter()
         prev = self._prev

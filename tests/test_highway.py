@@ -1,0 +1,210 @@
+"""highway-env traffic: frames, live co-simulation, recording and replay, the SMPC in traffic."""
+
+import subprocess
+import sys
+import zipfile
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import smpc_gym  # noqa: F401
+from smpc_gym.envs.highway import default_recording_path, make_highway_replay_env
+from smpc_gym.obstacles.highway import (
+    HighwayScene,
+    TrafficRecording,
+    from_highway,
+    record_traffic,
+    to_highway,
+)
+
+LIVE = "smpc_gym/HighwayTraffic-v0"
+REPLAY = "smpc_gym/HighwayReplay-v0"
+
+
+def test_frame_round_trip_and_directions():
+    rng = np.random.default_rng(0)
+    s, ey, psi = rng.uniform(0, 500, 50), rng.uniform(-4, 8, 50), rng.uniform(-0.3, 0.3, 50)
+    x, y, h = to_highway(s, ey, psi, x0=37.0, y_ref=8.0)
+    s2, ey2, psi2 = from_highway(x, y, h, x0=37.0, y_ref=8.0)
+    np.testing.assert_allclose(np.c_[s2, ey2, psi2], np.c_[s, ey, psi], atol=1e-12)
+    # left of the reference (e_y > 0) is toward highway-env's lane 0, i.e. smaller y
+    assert to_highway(0.0, 4.0, 0.0, 0.0, 8.0)[1] == 4.0
+    # a left heading (e_psi > 0) is a negative highway-env heading (its y points down)
+    assert to_highway(0.0, 0.0, 0.1, 0.0, 8.0)[2] < 0
+
+
+def test_live_ego_pose_round_trip_through_highway_env():
+    pytest.importorskip("highway_env")
+    env = gym.make(LIVE)
+    env.reset(seed=3)
+    stream = env.unwrapped.stream
+    for k in range(30):
+        _, _, te, _, _ = env.step(np.array([0.04 * np.sin(k / 5), 0.2], np.float32))
+        assert not te
+    st = env.unwrapped.state
+    stream.write_ego(st)
+    ego = stream.ego_vehicle
+    s, ey, psi = from_highway(ego.position[0], ego.position[1], ego.heading,
+                              stream._sim.x0, stream._sim.y_ref)
+    np.testing.assert_allclose([s, ey, psi], [st[5], st[4], st[3]], atol=1e-9)
+    assert ego.speed == pytest.approx(np.hypot(st[0], st[1]))
+    env.close()
+
+
+def test_live_obstacles_equal_highway_vehicles_and_traffic_reacts():
+    pytest.importorskip("highway_env")
+    env = gym.make(LIVE)
+    env.reset(seed=1)
+    stream = env.unwrapped.stream
+    for _ in range(40):
+        env.step(np.zeros(2, np.float32))
+    fr = env.unwrapped._frame
+    sim = stream._sim
+    others = sim.others()
+    assert fr.active.sum() == len(others) == HighwayScene().vehicles_count
+    for v in others:
+        s, ey, _ = from_highway(v.position[0], v.position[1], 0.0, sim.x0, sim.y_ref)
+        slot = stream._slots[id(v)]
+        np.testing.assert_allclose(fr.pos[slot], [s, ey], atol=1e-9)
+        np.testing.assert_allclose(fr.vel[slot], [v.velocity[0], -v.velocity[1]], atol=1e-9)
+        np.testing.assert_allclose(fr.half[slot], [v.LENGTH / 2, v.WIDTH / 2])
+    # the ego's speed as written is what highway-env's IDM vehicles see
+    assert stream.ego_vehicle.speed == pytest.approx(np.hypot(*env.unwrapped.state[:2]))
+
+
+def _episode(env_id, seed, n=60, **kw):
+    env = gym.make(env_id, **kw)
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(7)
+    rows = [obs]
+    for _ in range(n):
+        obs, r, te, tr, info = env.step(rng.uniform(-0.3, 0.3, 2).astype(np.float32))
+        rows.append(np.r_[obs, r, info["clearance"]])
+        if te or tr:
+            break
+    env.close()
+    return np.concatenate(rows)
+
+
+@pytest.mark.parametrize("env_id", [LIVE, REPLAY])
+def test_same_seed_same_episode(env_id):
+    if env_id == LIVE:
+        pytest.importorskip("highway_env")
+    a, b = _episode(env_id, 5), _episode(env_id, 5)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, _episode(env_id, 6))
+
+
+@pytest.mark.parametrize("env_id", [LIVE, REPLAY])
+def test_check_env(env_id):
+    if env_id == LIVE:
+        pytest.importorskip("highway_env")
+    env = gym.make(env_id)
+    check_env(env.unwrapped)
+    env.close()
+
+
+def test_collision_agrees_with_highway_env_crash_flag():
+    """Full throttle straight ahead until our clearance says collision: highway-env's own
+    rectangle check must agree (our inflated ellipse lies inside the rectangles' Minkowski
+    sum, so ours never fires without theirs)."""
+    pytest.importorskip("highway_env")
+    hits = 0
+    for seed in range(6):
+        env = gym.make(LIVE, traffic={"vehicles_density": 2.0})
+        env.reset(seed=seed)
+        stream = env.unwrapped.stream
+        for _ in range(800):
+            _, _, te, _, info = env.step(np.array([0.0, 1.0], np.float32))
+            if te:
+                break
+        if info["reason"] == "collision":
+            hits += 1
+            stream.write_ego(env.unwrapped.state)
+            ego = stream.ego_vehicle
+            for v in stream._sim.others():
+                ego.handle_collisions(v, 0.0)
+            assert stream.ego_crashed, f"seed {seed}: our collision, highway-env sees none"
+        env.close()
+    assert hits >= 2
+
+
+def test_recording_roundtrip_and_exact_replay(tmp_path):
+    pytest.importorskip("highway_env")
+    rec = record_traffic(HighwayScene(vehicles_count=8), [11, 12], duration=3.0)
+    path = rec.save(tmp_path / "r.npz")
+    env = make_highway_replay_env(path)
+    for e in range(2):
+        env.reset(seed=0, options={"episode": e})
+        np.testing.assert_array_equal(env._frame.pos, rec.pos[e, 0].astype(float))
+        for k in range(1, 60):
+            env.step(np.zeros(2, np.float32))
+            np.testing.assert_array_equal(env._frame.pos, rec.pos[e, k].astype(float))
+            np.testing.assert_array_equal(env._frame.vel, rec.vel[e, k].astype(float))
+    # the recorded traffic is highway-env's: vehicles move at highway speeds, mostly in lanes
+    v = rec.vel[..., 0][rec.active]
+    assert 15 < np.median(v) < 35
+
+
+def test_shipped_recording_works_without_highway_env():
+    code = ("import sys; sys.modules['highway_env'] = None\n"
+            "import gymnasium as gym, numpy as np, smpc_gym\n"
+            "env = gym.make('smpc_gym/HighwayReplay-v0'); env.reset(seed=0)\n"
+            "for _ in range(50): env.step(np.zeros(2, np.float32))\n"
+            "print('ok', env.unwrapped.stream.rec.n_episodes)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("ok")
+
+
+def test_bad_input_is_refused_with_names(tmp_path):
+    with pytest.raises(ValueError, match="unknown traffic option.*'lanes'"):
+        HighwayScene.from_options({"lanes": 3})
+    with pytest.raises(ValueError, match="vehicles_count"):
+        HighwayScene(vehicles_count=-1)
+    good = default_recording_path()
+    trunc = tmp_path / "trunc.npz"
+    trunc.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(ValueError, match="trunc.npz.*corrupt or truncated"):
+        TrafficRecording.load(trunc)
+    rec = TrafficRecording.load(good)
+    old = tmp_path / "old.npz"
+    rec.save(old)
+    with zipfile.ZipFile(old) as z:
+        parts = {n: z.read(n) for n in z.namelist()}
+    np.save(tmp_path / "v.npy", np.int64(99))
+    parts["format_version.npy"] = (tmp_path / "v.npy").read_bytes()
+    with zipfile.ZipFile(old, "w") as z:
+        for n, b in parts.items():
+            z.writestr(n, b)
+    with pytest.raises(ValueError, match="format version 99.*reads version 1"):
+        TrafficRecording.load(old)
+    with pytest.raises(ValueError, match="recording episode must be in"):
+        gym.make(REPLAY).reset(seed=0, options={"episode": 10_000})
+    with pytest.raises(ValueError, match="lanes"):
+        make_highway_replay_env(road={"n_lanes": 2, "lane_width": 4.0})
+
+
+def test_smpc_drives_replay_without_collision():
+    """Thesis planner in recorded highway-env traffic (3 lanes, 20 vehicles, moderate density,
+    gusty crosswind): 40 s per episode on fixed episodes, no collision, no road departure."""
+    from smpc_gym.agents import SMPCAgent
+
+    env = gym.make(REPLAY)
+    agent = SMPCAgent(env)
+    for e in range(3):
+        obs, _ = env.reset(seed=e, options={"episode": e})
+        agent.reset()
+        steps, min_clear = 0, np.inf
+        while True:
+            a, _ = agent.predict(obs)
+            obs, _, te, tr, info = env.step(a)
+            steps += 1
+            min_clear = min(min_clear, info["clearance"])
+            if te or tr:
+                break
+        assert info["reason"] == "", f"episode {e}: {info['reason']} after {steps} steps"
+        assert steps == 800 and min_clear > 0
