@@ -3,7 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-EXTRAS ?= dev,rl,highway
+EXTRAS ?= dev,rl,highway,ray
 
 .PHONY: test demo bench lint clean
 

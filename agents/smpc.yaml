@@ -13,3 +13,6 @@ smpc_thesis_open_loop:
   p: 0.9
   model: lpv
   feedback: false
+mpc:
+  p: 0.5
+  noise_scale: 0.0

@@ -8,3 +8,7 @@ Crosswind_bus:
   kwargs: {vehicle: bus}
 CurvedRoad:
   id: smpc_gym/CurvedRoad-v0
+HighwayReplay:
+  id: smpc_gym/HighwayReplay-v0
+HighwayTraffic:
+  id: smpc_gym/HighwayTraffic-v0

@@ -26,7 +26,36 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--traffic", default="{}", help="JSON of HighwayScene options")
     r.add_argument("--ego-lane", type=int, default=1, help="our lane index (0 = rightmost)")
     r.add_argument("--out", default="traffic.npz")
+    t = sub.add_parser("train", help="train a stable-baselines3 baseline (PPO or SAC)")
+    t.add_argument("--algo", choices=["ppo", "sac"], required=True)
+    t.add_argument("--env", required=True, help="env id, e.g. smpc_gym/Crosswind-v0")
+    t.add_argument("--timesteps", type=int, default=None, help="default: the preset's")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seeds", default=None, help="several seeds, e.g. 0,1,2 (learning curves)")
+    t.add_argument("--n-envs", type=int, default=None)
+    t.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations")
+    t.add_argument("--workers", type=int, default=1, help="parallel runs (with --seeds)")
+    t.add_argument("--backend", choices=["process", "ray"], default="process")
+    t.add_argument("--hyperparams", default=None, help="rl-zoo yaml (default agents/<algo>.yaml)")
+    t.add_argument("--out", default=None)
+    t.add_argument("--no-progress", action="store_true")
+    b = sub.add_parser("bench", help="the SMPC-vs-RL benchmark (default suite: a few minutes)")
+    b.add_argument("suite", nargs="?", default=None, help="suite YAML (default: built in)")
+    b.add_argument("--agents", default=None, help="comma-separated agent names")
+    b.add_argument("--envs", default=None, help="comma-separated scenario names")
+    b.add_argument("--episodes", type=int, default=None, help="seeds per (scenario, agent)")
+    b.add_argument("--workers", type=int, default=1)
+    b.add_argument("--backend", choices=["process", "ray"], default="process")
+    b.add_argument("--out", default="out/bench")
+    pl = sub.add_parser("plot", help="regenerate figures from a results folder")
+    pl.add_argument("folder")
     args = ap.parse_args(argv)
+    if args.cmd == "train":
+        return _train(args)
+    if args.cmd == "bench":
+        return _bench(args)
+    if args.cmd == "plot":
+        return _plot(args)
     if args.cmd == "record-traffic":
         return _record_traffic(args)
     if args.cmd == "demo":
@@ -60,6 +89,90 @@ def main(argv: list[str] | None = None) -> int:
                   f"{np.array2string(sd, precision=4)} -> {f}")
         return 0
     return 2
+
+
+def _train(args: argparse.Namespace) -> int:
+    import smpc_gym  # noqa: F401
+
+    try:
+        from .agents.training import TrainingRun, train_many
+    except ImportError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    common = dict(timesteps=args.timesteps, n_envs=args.n_envs, eval_freq=args.eval_freq,
+                  hyperparams=args.hyperparams)
+    try:
+        if args.seeds:
+            seeds = [int(s) for s in args.seeds.split(",")]
+            name = args.env.split("/")[-1].split("-")[0]
+            train_many(args.algo, args.env, seeds, args.out or f"runs/curves_{args.algo}_{name}",
+                       workers=args.workers, backend=args.backend, **common)
+            return 0
+        run = TrainingRun(args.algo, args.env, seed=args.seed, out=args.out,
+                          progress=not args.no_progress, **common)
+        res = run.run()
+    except (ValueError, FileNotFoundError, ImportError) as exc:
+        print(f"train: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.algo} on {args.env}: eval return {res['return']:.1f} +- "
+          f"{res['return_std']:.1f}, cost {res['cost']:.1f}, collision rate "
+          f"{res['collision_rate']:.2f}, {res['steps_per_s']:.0f} env steps/s -> {run.out}")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import time
+
+    from .benchmark import load_suite, run_suite, write_report
+
+    def split(v: str | None) -> list[str] | None:
+        return [x.strip() for x in v.split(",") if x.strip()] if v else None
+
+    try:
+        suite = load_suite(args.suite, split(args.agents), split(args.envs), args.episodes)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"bench: {exc}", file=sys.stderr)
+        return 2
+    n = len(suite.tasks())
+    print(f"suite {suite.name!r}: {len(suite.scenarios)} scenarios x {len(suite.agents)} agents "
+          f"x {len(suite.seeds)} seeds = {n} episodes -> {args.out}", file=sys.stderr)
+    t0 = time.perf_counter()
+    try:
+        rows = run_suite(suite, args.out, args.workers, args.backend)
+    except ValueError as exc:
+        print(f"bench: {exc}", file=sys.stderr)
+        return 2
+    wall = time.perf_counter() - t0
+    written = write_report(args.out)
+    failed = sum(r["status"] != "ok" for r in rows)
+    print(f"{len(rows)} episodes ({failed} failed) in {wall:.1f} s with {args.workers} "
+          f"worker(s), backend {args.backend}; report: {written[0]}")
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    folder = Path(args.folder)
+    if not folder.is_dir():
+        print(f"plot: {folder} is not a folder", file=sys.stderr)
+        return 2
+    written = []
+    if list(folder.glob("*/curve.csv")):
+        from .agents.training import plot_learning_curves
+
+        written += plot_learning_curves(folder)
+    if (folder / "episodes.csv").is_file():
+        from .benchmark.report import write_report
+
+        written += write_report(folder)
+    if not written:
+        print(f"plot: nothing to plot in {folder} (no */curve.csv, no episodes.csv)",
+              file=sys.stderr)
+        return 2
+    for w in written:
+        print(w)
+    return 0
 
 
 def _record_traffic(args: argparse.Namespace) -> int:

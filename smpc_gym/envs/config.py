@@ -199,3 +199,7 @@ HIGHWAY = ScenarioConfig(
                     WindComponent("zone", s0=600.0, length=150.0, amplitude=4.0)),
         turbulence_std=1.0, turbulence_time=2.0, forecast_bias_std=0.5, random_sign=True),
     target_lane=1, v_ref=25.0, v0=25.0, v0_jitter=0.0, e_y0_jitter=0.0)
+
+EVAL_SEEDS: tuple[int, ...] = tuple(range(10_000, 10_010))
+"""Episode seeds of every evaluation: RL training's periodic evaluation, the learning-curve
+reference lines and the default benchmark suite use these, so all face the same episodes."""

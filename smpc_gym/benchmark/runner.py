@@ -1,0 +1,229 @@
+"""The benchmark runner: each episode is a pure function of (scenario, agent, seed).
+
+Episodes run as executor tasks (:mod:`smpc_gym.executor`: a process pool or Ray); each
+finished episode is appended to ``episodes.csv`` and fsynced at once, with its trajectory in
+``trajectories/``, so a killed run loses nothing and resumes where it stopped. A
+``manifest.json`` records the suite, its digest, versions and the machine; a resumed run with
+another suite digest or smpc-gym version is refused. An exception inside an episode becomes a
+``failed`` row carrying the error; a worker process that dies is retried once, then recorded
+as failed; the run continues either way.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import json
+import os
+import platform
+import time
+import traceback
+from concurrent.futures import as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .metrics import METRICS, episode_metrics
+from .suite import Suite
+
+KEY = ("scenario", "agent", "seed")
+COLUMNS = (*KEY, "status", "error", "reason", "steps", *METRICS, "nominal_risk",
+           "plan_status")
+
+
+def make_agent(spec: dict[str, Any], env, scenario: str):
+    """Build the agent of a resolved suite entry for ``env``."""
+    kind = spec["kind"]
+    if kind == "smpc":
+        from ..agents import SMPCAgent
+
+        return SMPCAgent(env, **spec["config"])
+    if kind == "lane_keeping":
+        from ..agents import LaneKeepingAgent
+
+        return LaneKeepingAgent(env)
+    if kind == "rl":
+        from ..agents.rl import load_rl_agent
+
+        return load_rl_agent(spec["checkpoints"][scenario])
+    if kind == "factory":
+        mod, _, fn = spec["factory"].partition(":")
+        return getattr(importlib.import_module(mod), fn)(env)
+    raise ValueError(f"unknown agent kind {kind!r}")
+
+
+def run_episode(task: dict[str, Any], out: str | None = None,
+                keep_obstacles: bool = False) -> dict[str, Any]:
+    """Run one episode and return its row (never raises: errors become a failed row)."""
+    import gymnasium as gym
+
+    import smpc_gym  # noqa: F401 - the registry, in any worker
+
+    row: dict[str, Any] = {k: task[k] for k in KEY}
+    try:
+        env = gym.make(task["env"]["id"], **task["env"]["kwargs"])
+        agent = make_agent(task["agent_spec"], env, task["scenario"])
+        cfg = env.unwrapped.config
+        obs, info = env.reset(seed=task["seed"])
+        if hasattr(agent, "reset"):
+            agent.reset()
+        st0 = info["state"]
+        rec: dict[str, list] = {k: [] for k in ("cost", "collision", "offroad", "bound",
+                                                "clearance", "a_lat", "jerk", "steer_rate",
+                                                "reward", "step_time")}
+        s, ey = [st0[5]], [st0[4]]
+        obstacles = []
+        while True:
+            t0 = time.perf_counter()
+            action, _ = agent.predict(obs, deterministic=True)
+            rec["step_time"].append(time.perf_counter() - t0)
+            obs, r, te, tr, info = env.step(action)
+            for k, src in (("cost", "cost"), ("collision", "collision"),
+                           ("offroad", "offroad"), ("bound", "bound_violation"),
+                           ("clearance", "clearance"), ("a_lat", "a_lat"), ("jerk", "jerk"),
+                           ("steer_rate", "steer_rate")):
+                rec[k].append(float(info[src]))
+            rec["reward"].append(float(r))
+            s.append(info["state"][5])
+            ey.append(info["state"][4])
+            if keep_obstacles:
+                fr = env.unwrapped._frame
+                obstacles.append(np.where(fr.active[:, None], fr.pos, np.nan))
+            if te or tr:
+                break
+        rec["s"], rec["e_y"] = s, ey
+        row.update(episode_metrics(rec, cfg.dt, cfg.e_ref))
+        row.update(status="ok", error="", reason=info["reason"])
+        settings = getattr(agent, "settings", None)
+        row["nominal_risk"] = 1.0 - settings.p if settings is not None else float("nan")
+        counts = getattr(agent, "status_counts", None)
+        row["plan_status"] = json.dumps(counts) if counts else ""
+        if out is not None:
+            folder = Path(out) / "trajectories"
+            folder.mkdir(parents=True, exist_ok=True)
+            name = f"{task['scenario']}__{task['agent']}__{task['seed']}"
+            extra = {"obstacles": np.array(obstacles, np.float32)} if keep_obstacles else {}
+            tmp = folder / f"{name}.tmp.npz"
+            np.savez_compressed(tmp, s=np.array(s, np.float32), e_y=np.array(ey, np.float32),
+                                step_time=np.array(rec["step_time"], np.float32),
+                                bounds=np.array(cfg.road.bounds(0.5 * cfg.params.width)),
+                                e_ref=cfg.e_ref, **extra)
+            os.replace(tmp, folder / f"{name}.npz")
+        env.close()
+    except Exception as exc:  # noqa: BLE001 - an episode's failure is data, not a crash
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}",
+                   reason="", steps=0)
+        row["traceback"] = traceback.format_exc(limit=5)
+    return row
+
+
+def _episode_task(task: dict[str, Any], out: str) -> dict[str, Any]:
+    """Executor entry (module-level, picklable)."""
+    return run_episode(task, out, keep_obstacles=task["seed"] == task.get("first_seed"))
+
+
+def versions() -> dict[str, str]:
+    """Versions of the packages that shape the results."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("smpc-gym", "numpy", "scipy", "osqp", "gymnasium", "numba",
+                "stable-baselines3", "torch", "highway-env", "ray"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = ""
+    return out
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """Episode rows of a results file; a later row for the same key replaces an earlier one
+    (a failed episode retried on resume)."""
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    last: dict[tuple, dict] = {}
+    for r in rows:
+        r["seed"] = int(r["seed"])
+        last[(r["scenario"], r["agent"], r["seed"])] = r
+    return list(last.values())
+
+
+def _check_manifest(out: Path, suite: Suite, vers: dict[str, str]) -> None:
+    path = out / "manifest.json"
+    if not path.is_file():
+        return
+    old = json.loads(path.read_text())
+    if old.get("digest") != suite.digest or old.get("versions", {}).get("smpc-gym") != vers[
+            "smpc-gym"]:
+        raise ValueError(f"{out} holds results of another suite or version (suite "
+                         f"{old.get('suite', {}).get('name')!r} digest {old.get('digest')}, "
+                         f"smpc-gym {old.get('versions', {}).get('smpc-gym')}); this run is "
+                         f"{suite.name!r} digest {suite.digest}, smpc-gym {vers['smpc-gym']}. "
+                         "Use another --out.")
+
+
+def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "process",
+              progress: bool = True, max_episodes: int | None = None) -> list[dict[str, Any]]:
+    """Run every task not yet in ``out/episodes.csv``; return all rows of the suite.
+    ``max_episodes`` stops after that many new episodes (as a kill would)."""
+    from tqdm import tqdm
+
+    from ..executor import make_executor
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    vers = versions()
+    _check_manifest(out, suite, vers)
+    manifest = {"suite": asdict(suite), "digest": suite.digest, "versions": vers,
+                "machine": {"platform": platform.platform(), "python": platform.python_version(),
+                            "cpus": os.cpu_count()},
+                "backend": backend, "workers": workers,
+                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    path = out / "episodes.csv"
+    done = {(r["scenario"], r["agent"], r["seed"]) for r in read_rows(path)
+            if r["status"] == "ok"}
+    first = suite.seeds[0]
+    pending = [dict(t, first_seed=first) for t in suite.tasks()
+               if (t["scenario"], t["agent"], t["seed"]) not in done]
+    if max_episodes is not None:
+        pending = pending[:max_episodes]
+    new_file = not path.is_file()
+    attempts: dict[tuple, int] = {}
+    bar = tqdm(total=len(pending), desc=f"bench {suite.name}", unit="episode",
+               disable=not progress)
+    with path.open("a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+        if new_file:
+            w.writeheader()
+        while pending:
+            ex = make_executor(backend, workers)
+            futures = {ex.submit(_episode_task, t, str(out)): t for t in pending}
+            pending = []
+            try:
+                for fut in as_completed(futures):
+                    t = futures[fut]
+                    key = (t["scenario"], t["agent"], t["seed"])
+                    try:
+                        row = fut.result()
+                    except (BrokenProcessPool, Exception) as exc:  # noqa: BLE001 - worker died
+                        attempts[key] = attempts.get(key, 0) + 1
+                        if attempts[key] < 2:
+                            pending.append(t)
+                            continue
+                        row = {**{k: t[k] for k in KEY}, "status": "failed", "steps": 0,
+                               "error": f"worker died: {type(exc).__name__}: {exc}"}
+                    w.writerow(row)
+                    f.flush()
+                    os.fsync(f.fileno())
+                    bar.update()
+            finally:
+                ex.shutdown()
+    bar.close()
+    keys = {(t["scenario"], t["agent"], t["seed"]) for t in suite.tasks()}
+    return [r for r in read_rows(path) if (r["scenario"], r["agent"], r["seed"]) in keys]

@@ -1,0 +1,164 @@
+"""The benchmark: metrics on known trajectories, determinism across workers and backends,
+resume after a kill, the report, and refusal of bad suites before any episode runs."""
+
+import csv
+
+import numpy as np
+import pytest
+import yaml
+
+import smpc_gym  # noqa: F401
+from smpc_gym.benchmark import METRICS, episode_metrics, load_suite, run_suite, write_report
+from smpc_gym.benchmark.metrics import mean_ci, wilson_ci
+from smpc_gym.benchmark.report import TABLE_METRICS
+
+TIMING = {"step_time_median", "step_time_p95", "step_time_max", "real_time_factor"}
+SMALL = {"name": "small",
+         "scenarios": [{"Short": {"id": "smpc_gym/StaticObstacle-v0",
+                                  "kwargs": {"max_episode_steps": 40}}}],
+         "agents": ["smpc_p0.9", "lane_keeping"], "seeds": [3, 4, 5]}
+
+
+def _suite(tmp_path, data=SMALL, name="suite.yaml"):
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data))
+    return load_suite(p)
+
+
+def _table(rows):
+    out = {}
+    for r in rows:
+        out[(r["scenario"], r["agent"], int(r["seed"]))] = {
+            k: v for k, v in r.items() if k not in TIMING and k != "plan_status"}
+    return out
+
+
+def _rec(n, **kw):
+    base = {k: np.zeros(n) for k in ("cost", "collision", "offroad", "bound", "a_lat", "jerk",
+                                     "steer_rate", "reward")}
+    base["clearance"] = np.full(n, np.inf)
+    base["step_time"] = np.full(n, 1e-3)
+    base.update(kw)
+    return base
+
+
+def test_metrics_on_hand_made_trajectories():
+    n = 10
+    s = np.arange(n + 1) * 1.0
+    m = episode_metrics(_rec(n, s=s, e_y=np.full(n + 1, 0.5)), dt=0.05, e_ref=0.0)
+    assert m["ey_rms"] == pytest.approx(0.5)
+    assert m["path_length"] == pytest.approx(10.0) and m["length_ratio"] == pytest.approx(1.0)
+    assert m["collision"] == 0 and m["violation_rate"] == 0
+    assert m["real_time_factor"] == pytest.approx(50.0)  # 0.05 s simulated per 1 ms
+    # a 3-4-5 zig-zag: path 5 per 4 of progress
+    ey = np.array([0.0, 3.0] * 5 + [0.0])
+    s = np.arange(n + 1) * 4.0
+    cost = np.zeros(n)
+    cost[[2, 5]] = 1
+    a_lat = np.array([1.0, -1.0] * 5)
+    m = episode_metrics(_rec(n, s=s, e_y=ey, cost=cost, a_lat=a_lat,
+                             collision=np.eye(n)[5], clearance=np.linspace(5, -1, n)),
+                        dt=0.05, e_ref=0.0)
+    assert m["length_ratio"] == pytest.approx(1.25)
+    assert m["violation_rate"] == pytest.approx(0.2) and m["any_violation"] == 1
+    assert m["collision"] == 1 and m["min_clearance"] == pytest.approx(-1.0)
+    assert m["a_lat_max"] == 1.0 and m["a_lat_rms"] == pytest.approx(1.0)
+    assert set(METRICS) <= set(m)
+
+
+def test_confidence_intervals_known_values():
+    p, lo, hi = wilson_ci(0, 10)
+    assert p == 0 and lo == 0 and hi == pytest.approx(0.2775, abs=1e-3)
+    p, lo, hi = wilson_ci(5, 10)
+    assert (lo, hi) == pytest.approx((0.2366, 0.7634), abs=1e-3)
+    m, lo, hi = mean_ci(np.array([1.0, 2.0, 3.0]))
+    assert m == 2.0 and hi - m == pytest.approx(1.96 / np.sqrt(3))
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref")
+    suite = _suite(out)
+    return suite, _table(run_suite(suite, out / "run", workers=1, progress=False)), out / "run"
+
+
+def test_same_results_with_two_workers(reference, tmp_path):
+    suite, ref, _ = reference
+    rows = run_suite(suite, tmp_path / "w2", workers=2, progress=False)
+    assert _table(rows) == ref
+    assert all(r["status"] == "ok" for r in rows) and len(rows) == 6
+
+
+def test_same_results_on_ray(reference, tmp_path):
+    pytest.importorskip("ray")
+    suite, ref, _ = reference
+    rows = run_suite(suite, tmp_path / "ray", workers=2, backend="ray", progress=False)
+    assert _table(rows) == ref
+
+
+def test_killed_run_resumes_to_the_same_table(reference, tmp_path):
+    suite, ref, _ = reference
+    out = tmp_path / "resume"
+    part = run_suite(suite, out, workers=1, progress=False, max_episodes=2)
+    assert len(part) == 2
+    rows = run_suite(suite, out, workers=1, progress=False)
+    assert _table(rows) == ref
+    with open(out / "episodes.csv") as f:
+        assert len(list(csv.DictReader(f))) == 6  # nothing re-run, nothing lost
+
+
+def test_report_has_every_metric_and_figure(reference):
+    _, _, run = reference
+    written = write_report(run)
+    text = (run / "report.md").read_text()
+    for m in list(TABLE_METRICS) + list(METRICS):
+        assert m in text
+    names = {p.name for p in written}
+    for fig in ("metrics_Short.png", "trajectories_Short.png", "step_times.png",
+                "violation_vs_risk.png"):
+        assert fig in names and (run / fig).stat().st_size > 5000
+        assert f"({fig})" in text
+
+
+def test_other_suite_is_never_mixed_into_a_resumed_run(reference, tmp_path):
+    _, _, run = reference
+    other = _suite(tmp_path, {**SMALL, "seeds": [7]})
+    with pytest.raises(ValueError, match="another suite or version"):
+        run_suite(other, run, progress=False)
+
+
+def test_bad_suites_are_refused_before_any_episode(tmp_path):
+    with pytest.raises(ValueError, match="bad.yaml: unknown agent 'smcp'"):
+        _suite(tmp_path, {**SMALL, "agents": ["smcp"]}, "bad.yaml")
+    with pytest.raises(ValueError, match="bad2.yaml: unknown scenario 'Nowhere'"):
+        _suite(tmp_path, {**SMALL, "scenarios": ["Nowhere"]}, "bad2.yaml")
+    with pytest.raises(ValueError, match="bad3.yaml: scenario 'X'.*does not construct"):
+        _suite(tmp_path, {**SMALL, "scenarios": [{"X": {"id": "smpc_gym/Crosswind-v0",
+                                                        "kwargs": {"wnd": 1}}}]}, "bad3.yaml")
+    with pytest.raises(FileNotFoundError, match="no checkpoint '/nope.zip'"):
+        _suite(tmp_path, {**SMALL, "agents": ["ppo:/nope.zip"]}, "bad4.yaml")
+    (tmp_path / "broken.yaml").write_text("agents: [a\n")
+    with pytest.raises(ValueError, match="broken.yaml: malformed YAML"):
+        load_suite(tmp_path / "broken.yaml")
+    with pytest.raises(ValueError, match="no shipped checkpoint for scenario 'Short'"):
+        _suite(tmp_path, {**SMALL, "agents": ["ppo"]}, "bad5.yaml")
+
+
+def test_failing_episode_is_recorded_and_the_run_continues(tmp_path, monkeypatch):
+    (tmp_path / "flaky_agent.py").write_text(
+        "class Flaky:\n"
+        "    def __init__(self, env):\n"
+        "        self.n = 0\n"
+        "    def predict(self, obs, state=None, episode_start=None, deterministic=True):\n"
+        "        self.n += 1\n"
+        "        if self.n > 5 and obs[4] > -99:\n"
+        "            raise RuntimeError('boom at step 6')\n"
+        "        return [0.0, 0.0], state\n"
+        "def make(env):\n"
+        "    return Flaky(env)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    suite = _suite(tmp_path, {**SMALL, "agents": ["flaky_agent:make", "lane_keeping"]})
+    rows = run_suite(suite, tmp_path / "out", workers=2, progress=False)
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert len(failed) == 3 and all("boom at step 6" in r["error"] for r in failed)
+    assert sum(r["status"] == "ok" for r in rows) == 3
