@@ -1,7 +1,7 @@
 # SAC hyperparameters in rl-zoo format (hyperparams/sac.yml): one key per env id plus default.
 # Read by `smpc-gym train --algo sac` and by rl_zoo3 (`--conf-file agents/sac.yaml`).
 default: &sac_default
-  n_timesteps: !!float 5e4
+  n_timesteps: !!float 1.5e5
   policy: 'MlpPolicy'
   n_envs: 1
   learning_rate: !!float 7.3e-4

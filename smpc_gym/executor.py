@@ -17,13 +17,13 @@ from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Any
 
 BACKENDS = ("process", "ray")
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                "NUMBA_NUM_THREADS")
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def _pin_threads() -> None:
-    for k in _THREAD_VARS:
-        os.environ[k] = "1"
+    import numba
+
+    numba.set_num_threads(1)
     try:
         import torch
         torch.set_num_threads(1)
@@ -51,7 +51,7 @@ class RayExecutor(Executor):
                 kw["num_cpus"] = num_cpus
                 # Ray's socket paths must stay under 107 bytes: a short folder of our own
                 kw["_temp_dir"] = tmp_dir or tempfile.mkdtemp(prefix="smpcray_")
-            env = {k: "1" for k in _THREAD_VARS}
+            env = {k: "1" for k in (*_THREAD_VARS, "NUMBA_NUM_THREADS")}
             kw["runtime_env"] = {"env_vars": env}
             ray.init(**kw)
             self._owns = True
@@ -78,7 +78,8 @@ def make_executor(backend: str = "process", workers: int = 1, address: str | Non
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     if backend == "ray":
         return RayExecutor(address=address, num_cpus=workers, tmp_dir=tmp_dir)
-    # spawned workers read these when they import numpy/numba (the parent's are loaded already)
+    # spawned workers read these when they import numpy (the parent's BLAS is loaded already,
+    # so this does not change it); numba and torch are pinned in the worker's initializer
     for k in _THREAD_VARS:
         os.environ[k] = "1"
     return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),

@@ -140,8 +140,9 @@ def test_bad_suites_are_refused_before_any_episode(tmp_path):
     (tmp_path / "broken.yaml").write_text("agents: [a\n")
     with pytest.raises(ValueError, match="broken.yaml: malformed YAML"):
         load_suite(tmp_path / "broken.yaml")
-    with pytest.raises(ValueError, match="no shipped checkpoint for scenario 'Short'"):
-        _suite(tmp_path, {**SMALL, "agents": ["ppo"]}, "bad5.yaml")
+    with pytest.raises(ValueError, match="no shipped checkpoint for scenario 'Bend'"):
+        _suite(tmp_path, {**SMALL, "scenarios": [{"Bend": {"id": "smpc_gym/CurvedRoad-v0"}}],
+                          "agents": ["ppo"]}, "bad5.yaml")
 
 
 def test_failing_episode_is_recorded_and_the_run_continues(tmp_path, monkeypatch):

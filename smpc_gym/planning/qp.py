@@ -49,8 +49,11 @@ class HorizonQP:
     """Fixed-pattern QP over a horizon of ``T`` steps with ``K`` obstacle slots."""
 
     def __init__(self, T: int, K: int, weights: QPWeights, u_min, u_max, du_max,
-                 eps: float = 1e-3, max_iter: int = 4000):
+                 eps: float = 1e-3, max_iter: int = 4000, a_pattern: np.ndarray | None = None,
+                 b_pattern: np.ndarray | None = None):
         self.T, self.K, self.w = T, K, weights
+        self.a_pattern = np.ones((NX, NX), bool) if a_pattern is None else np.asarray(a_pattern)
+        self.b_pattern = np.ones((NX, NU), bool) if b_pattern is None else np.asarray(b_pattern)
         nx_all = NX * (T + 1)
         self.iu = nx_all
         self.ier = nx_all + NU * T
@@ -118,10 +121,12 @@ class HorizonQP:
         for k in range(T):
             for i in range(NX):
                 add(r, self.ix(k + 1, i), ("one",))
-                for j in range(NX):
-                    add(r, self.ix(k, j), ("A", k, i, j))
+                for j in range(NX):  # only the model's structural nonzeros
+                    if self.a_pattern[i, j]:
+                        add(r, self.ix(k, j), ("A", k, i, j))
                 for j in range(NU):
-                    add(r, self.iuu(k, j), ("B", k, i, j))
+                    if self.b_pattern[i, j]:
+                        add(r, self.iuu(k, j), ("B", k, i, j))
                 r += 1
         self.r_box = r
         for k in range(T):
@@ -166,8 +171,8 @@ class HorizonQP:
         pos = np.empty(n, dtype=np.int64)
         pos[ids.data.astype(np.int64) - 1] = np.arange(n)
         data = np.zeros(n)
-        a_idx = np.zeros((T, NX, NX), dtype=np.int64)
-        b_idx = np.zeros((T, NX, NU), dtype=np.int64)
+        a_idx = np.full((T, NX, NX), -1, dtype=np.int64)  # -1: not stored (structural zero)
+        b_idx = np.full((T, NX, NU), -1, dtype=np.int64)
         os_idx = np.zeros((K, T), dtype=np.int64)
         oe_idx = np.zeros((K, T), dtype=np.int64)
         for e, tag in enumerate(tags):
@@ -198,42 +203,10 @@ class HorizonQP:
         self.l[self.r_slack:] = 0.0
 
     # --- per-step values -------------------------------------------------------------------
-    def set_values(self, x0, A, B, c, u_prev, x_ref, ey_lb, ey_ub, obs_n, obs_rhs,
-                   r_max) -> None:
-        """Write the step's numbers into the fixed pattern.
-
-        ``A`` (T,6,6), ``B`` (T,6,2), ``c`` (T,6) prediction model; ``x_ref`` (T,6) reference for
-        x_1..x_T; ``ey_lb``, ``ey_ub`` (T,) tightened road bounds; ``obs_n`` (K,T,2) half-plane
-        normals on (s, e_y) and ``obs_rhs`` (K,T) right-hand sides (tightened); ``r_max`` (T,)
-        yaw-rate bound a_y,max / vx (rad/s)."""
-        T = self.T
-        Ax = self.Ax
-        Ax[self.a_idx] = -A
-        Ax[self.b_idx] = -B
-        Ax[self.os_idx] = obs_n[..., 0]
-        Ax[self.oe_idx] = obs_n[..., 1]
-        l, u = self.l, self.u
-        l[:NX] = u[:NX] = x0
-        l[self.r_dyn:self.r_box] = u[self.r_dyn:self.r_box] = c.reshape(-1)
-        du = self.du_max
-        rl = np.tile(-du, T)
-        ru = np.tile(du, T)
-        rl[:NU] += u_prev
-        ru[:NU] += u_prev
-        l[self.r_rate:self.r_road] = rl
-        u[self.r_rate:self.r_road] = ru
-        u[self.r_road:self.r_yaw:2] = ey_ub
-        l[self.r_road + 1:self.r_yaw:2] = ey_lb
-        u[self.r_yaw:self.r_obs:2] = r_max
-        l[self.r_yaw + 1:self.r_obs:2] = -r_max
-        # an exploding prediction (bad linearisation) must not break OSQP's l <= u: clip
-        l[self.r_obs:self.r_slack] = np.clip(obs_rhs.reshape(-1), -BIG, 0.1 * BIG)
-        q = self.q
-        qd = np.asarray(self.w.q, float)
-        qs = np.outer(np.r_[np.ones(T - 1), self.w.q_terminal], qd)
-        q[NX:self.iu] = (-2.0 * qs * x_ref).reshape(-1)
-        q[self.iu:self.iu + NU] = -2.0 * np.asarray(self.w.rd, float) * u_prev
-        self.solver.update(q=q, l=l, u=u, Ax=Ax)
+    def push(self) -> None:
+        """Hand the values written into ``Ax``, ``l``, ``u``, ``q`` (by
+        :func:`~smpc_gym.planning.assemble.stage_values`) to OSQP."""
+        self.solver.update(q=self.q, l=self.l, u=self.u, Ax=self.Ax)
 
     def solve(self, warm_x: np.ndarray | None = None):
         """Solve; returns the OSQP result. ``warm_x`` is a primal warm start."""

@@ -14,23 +14,19 @@ algorithm runs first.
 from __future__ import annotations
 
 import time
+import warnings
 from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..vehicle.dynamics import EY, NU, NX, VX, S, lpv_matrices, ltv_matrices, wind_force_gain
+from ..vehicle.dynamics import EY, NU, NX, VX, S, lpv_matrices, structural_pattern
 from ..vehicle.noise import default_mismatch
 from ..vehicle.params import VehicleParams
-from .obstacle_constraints import (
-    LINEAR,
-    QUADRATIC,
-    choose_side,
-    obstacle_halfplanes,
-    traffic_side,
-)
-from .qp import HorizonQP, QPWeights
-from .uncertainty import lqr_gain, propagate_covariance, risk_quantile
+from .assemble import stage_values
+from .obstacle_constraints import LINEAR, QUADRATIC, choose_side, traffic_side
+from .qp import BIG, HorizonQP, QPWeights
+from .uncertainty import lqr_gain, risk_quantile
 
 FORMS = {"linear": LINEAR, "quadratic": QUADRATIC}
 MODELS = ("lpv", "ltv")
@@ -175,8 +171,10 @@ class SMPCPlanner:
         u_min = np.array([-params.delta_max, params.a_min])
         u_max = np.array([params.delta_max, params.a_max])
         du = np.array([params.delta_rate_max, params.a_rate_max]) * dt
-        self.qp = HorizonQP(self.T, self.K, settings.weights, u_min, u_max, du,
-                            eps=settings.eps, max_iter=settings.max_iter)
+        self._box = (u_min, u_max, du)
+        self._pattern = structural_pattern(self._p)
+        self._qps: dict[int, HorizonQP] = {}
+        self.qp = self._qp_for(self.K)
         self.u_min, self.u_max = u_min, u_max
         if settings.sigma_w is not None:
             sw = np.asarray(settings.sigma_w, float)
@@ -189,6 +187,10 @@ class SMPCPlanner:
         self.sigma_w = settings.noise_scale * sw
         self.mu = mu if settings.bias_correction else np.zeros(6)
         self._gains: dict[int, np.ndarray] = {}
+        self._no_gain = np.zeros((NU, NX))
+        self._theta_min = float(np.deg2rad(settings.theta_min_deg))
+        self._qd = np.asarray(settings.weights.q, float)
+        self._rd = np.asarray(settings.weights.rd, float)
         self.counts: Counter[str] = Counter()
         self.reset()
 
@@ -199,6 +201,16 @@ class SMPCPlanner:
         self._sides: list[tuple[float, float, int]] = []
 
     # --- pieces ---------------------------------------------------------------------------
+    def _qp_for(self, k_obs: int) -> HorizonQP:
+        """The QP with ``k_obs`` obstacle slots (built once per count, on first use): inactive
+        observation slots cost no rows, which keeps the OSQP factorisation small."""
+        if k_obs not in self._qps:
+            s = self.cfg
+            self._qps[k_obs] = HorizonQP(self.T, k_obs, s.weights, *self._box, eps=s.eps,
+                                         max_iter=s.max_iter, a_pattern=self._pattern[0],
+                                         b_pattern=self._pattern[1])
+        return self._qps[k_obs]
+
     def _gain(self, vx: float) -> np.ndarray:
         key = int(round(max(vx, 2.0)))
         if key not in self._gains:
@@ -234,64 +246,37 @@ class SMPCPlanner:
 
     def _iterate(self, inp: PlannerInput, Xg: np.ndarray, Ug: np.ndarray, zq: float,
                  sides: np.ndarray, warm: np.ndarray | None):
-        T, K, dt, cfg = self.T, self.K, self.dt, self.cfg
-        H = inp.wind_mean.shape[0]
-        idx = np.minimum(np.arange(T), H - 1)
-        w_mean = inp.wind_mean[idx] if cfg.wind_aware else np.zeros(T)
-        w_std = inp.wind_std[idx] if cfg.wind_aware else np.zeros(T)
-        s_grid = np.arange(inp.curvature.shape[0]) * inp.curvature_ds
-        Xg = Xg.copy()
-        Xg[:, VX] = np.maximum(Xg[:, VX], 1.0)  # linearise away from the vx = 0 singularity
-        s_pts = Xg[:T, S]
-        kappa = np.interp(s_pts, s_grid, inp.curvature)
-        dkap = np.interp(s_pts, s_grid, np.gradient(inp.curvature, inp.curvature_ds)) \
-            if inp.curvature.shape[0] > 1 else np.zeros(T)
-        if cfg.model == "lpv":
-            A, B, E = lpv_matrices(Xg[:T, VX].copy(), kappa, dt, self._p)
-            gain = np.array([wind_force_gain(v, self._p) for v in Xg[:T, VX]])
-            c = E * (gain * w_mean)[:, None]
-            Ew = E * gain[:, None]
-        else:
-            zeros = np.zeros(T)
-            A, B, c, Ew = ltv_matrices(Xg[:T].copy(), Ug.copy(), kappa, dkap, zeros, w_mean, dt,
-                                       self._p)
-        c = c + self.mu
-        W = self.sigma_w[None] + (w_std**2)[:, None, None] * Ew[:, :, None] * Ew[:, None, :]
-        Kfb = self._gain(inp.x0[VX]) if cfg.feedback else np.zeros((NU, NX))
-        Sigma = np.zeros((T + 1, NX, NX))
-        if zq > 0:
-            propagate_covariance(A, B, Kfb, W, Sigma)
-        g_road = zq * np.sqrt(np.maximum(Sigma[1:, EY, EY], 0.0))
-        lb, ub = inp.ey_min + g_road, inp.ey_max - g_road
-        mid = 0.5 * (lb + ub)
-        lb, ub = np.minimum(lb, mid), np.maximum(ub, mid)
-        # obstacles: predicted centres and their covariance along the horizon (steps 1..T)
-        t = (np.arange(T) + 1) * dt
-        ob = inp.obstacles
-        active = ob[:, 0] > 0.5
-        centers = np.empty((K, T, 2))
-        centers[:, :, 0] = ob[:, 1:2] + ob[:, 3:4] * t
-        centers[:, :, 1] = inp.x0[EY] + ob[:, 2:3] + ob[:, 4:5] * t
-        Sig_obs = np.zeros((K, T, 2, 2))
-        grow = (ob[:, 9:10] * t) ** 2
-        Sig_obs[:, :, 0, 0] = ob[:, 7:8] ** 2 + grow
-        Sig_obs[:, :, 1, 1] = ob[:, 8:9] ** 2 + grow
-        Sig_ego = Sigma[1:][:, [S, EY]][:, :, [S, EY]].copy()
-        n = np.zeros((K, T, 2))
-        rhs = np.zeros((K, T))
-        gam = np.zeros((K, T))
-        obstacle_halfplanes(FORMS[cfg.form], Xg[1:, [S, EY]].copy(), centers,
-                            ob[:, 5:7].copy(), sides, Sig_ego, Sig_obs, zq,
-                            np.deg2rad(cfg.theta_min_deg), active, n, rhs, gam,
-                            cfg.time_gap * np.maximum(ob[:, 3], 0.0))
-        x_ref = np.zeros((T, NX))
-        x_ref[:, VX] = inp.v_ref
-        x_ref[:, EY] = inp.ey_ref
-        r_max = cfg.a_lat_max / np.maximum(Xg[1:, VX], 1.0)
-        self.qp.set_values(inp.x0, A, B, c, inp.u_prev, x_ref, lb, ub, n, rhs, r_max)
-        res = self.qp.solve(warm)
+        """One linearise-solve iteration: the compiled stage pass fills the QP in place."""
+        T, K, cfg, w = self.T, self.K, self.cfg, self.cfg.weights
+        order = np.flatnonzero(inp.obstacles[:, 0] > 0.5)
+        if order.size == 0:
+            order = np.array([-1])
+        qp = self._qp_for(order.size)
+        if warm is not None and warm.size != qp.nz:  # obstacle count changed: keep x, u
+            warm = np.concatenate([warm[:qp.ieo], np.zeros(qp.nz - qp.ieo)])
+        self.qp = qp
+        Kfb = self._gain(inp.x0[VX]) if cfg.feedback else self._no_gain
+        Sigma = np.empty((T + 1, NX, NX))
+        g_road, n = np.empty(T), np.empty((K, T, 2))
+        rhs, gam, centers = np.empty((K, T)), np.empty((K, T)), np.empty((K, T, 2))
+        miss = stage_values(cfg.model == "ltv", cfg.wind_aware, FORMS[cfg.form], Xg, Ug, inp.x0,
+                     inp.u_prev, inp.obstacles, inp.wind_mean, inp.wind_std, inp.curvature,
+                     float(inp.curvature_ds), inp.ey_min, inp.ey_max, inp.ey_ref, inp.v_ref,
+                     self.dt, self._p, self.mu, self.sigma_w, Kfb, zq, self._theta_min,
+                     cfg.a_lat_max, sides.astype(np.float64), cfg.time_gap, order,
+                     qp.Ax, qp.l, qp.u, qp.q, qp.a_idx, qp.b_idx, qp.os_idx, qp.oe_idx,
+                     qp.r_dyn, qp.r_rate, qp.r_road, qp.r_yaw, qp.r_obs, qp.r_slack, qp.iu,
+                     qp.du_max, self._qd, float(w.q_terminal), self._rd, BIG,
+                     Sigma, g_road, n, rhs, gam, centers)
+        if miss > 1e-12:  # a structural zero of the model was not one: say so, keep driving
+            if not self.counts["pattern_miss"]:
+                warnings.warn(f"model entry {miss:g} outside the QP's stored sparsity pattern; "
+                              "the plan uses the truncated model", RuntimeWarning, stacklevel=2)
+            self.counts["pattern_miss"] += 1
+        qp.push()
+        res = qp.solve(warm)
         return res, dict(sigma=Sigma, gamma_road=g_road, gamma_obstacles=gam, normals=n,
-                         rhs=rhs, obstacle_centers=centers, active=active)
+                         rhs=rhs, obstacle_centers=centers, active=inp.obstacles[:, 0] > 0.5)
 
     def _initial_guess(self, inp: PlannerInput) -> tuple[np.ndarray, np.ndarray]:
         T = self.T
