@@ -47,6 +47,12 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--workers", type=int, default=1)
     b.add_argument("--backend", choices=["process", "ray"], default="process")
     b.add_argument("--out", default="out/bench")
+    st = sub.add_parser("study", help="reproduce one of the thesis's studies")
+    st.add_argument("name", help="risk, location, crosswind, uncertainty or forms")
+    st.add_argument("--config", default=None, help="YAML of the study's options "
+                    "(default: benchmarks/studies/<name>.yaml if present)")
+    st.add_argument("--quick", action="store_true", help="the reduced form the tests run")
+    st.add_argument("--out", default="docs/studies")
     pl = sub.add_parser("plot", help="regenerate figures from a results folder")
     pl.add_argument("folder")
     args = ap.parse_args(argv)
@@ -54,6 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         return _train(args)
     if args.cmd == "bench":
         return _bench(args)
+    if args.cmd == "study":
+        return _study(args)
     if args.cmd == "plot":
         return _plot(args)
     if args.cmd == "record-traffic":
@@ -147,6 +155,33 @@ def _bench(args: argparse.Namespace) -> int:
     failed = sum(r["status"] != "ok" for r in rows)
     print(f"{len(rows)} episodes ({failed} failed) in {wall:.1f} s with {args.workers} "
           f"worker(s), backend {args.backend}; report: {written[0]}")
+    return 0
+
+
+def _study(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import yaml
+
+    import smpc_gym  # noqa: F401
+
+    from .studies import run_study
+
+    path = Path(args.config) if args.config else Path("benchmarks/studies") / f"{args.name}.yaml"
+    config = {}
+    if path.is_file() and not args.quick:
+        config = yaml.safe_load(path.read_text()) or {}
+    elif args.config:
+        print(f"study: config {path} not found", file=sys.stderr)
+        return 2
+    try:
+        res = run_study(args.name, args.out, quick=args.quick, config=config)
+    except ValueError as exc:
+        print(f"study: {exc}", file=sys.stderr)
+        return 2
+    for k, v in res.claims.items():
+        print(f"[{'yes' if v else 'NO '}] {k}")
+    print(f"-> {Path(args.out) / (args.name + '.md')}")
     return 0
 
 

@@ -1,0 +1,65 @@
+"""The thesis's studies in reduced form: each runs, writes its files, and its key claim holds
+on its own numbers."""
+
+import pytest
+
+import smpc_gym  # noqa: F401
+from smpc_gym.studies import STUDIES, run_study
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    return tmp_path_factory.mktemp("studies")
+
+
+def _files_written(out, name):
+    for ext in ("csv", "md", "png"):
+        assert (out / f"{name}.{ext}").stat().st_size > 100
+
+
+def test_risk_clearance_grows_with_p_and_boundary_falls_with_uncertainty(out):
+    res = run_study("risk", out, quick=True)
+    _files_written(out, "risk")
+    sweep = [r for r in res.rows if r["part"] == "p_sweep"]
+    clear = [r["planned_clearance_m"] for r in sweep]
+    assert clear == sorted(clear) and clear[-1] > clear[0] + 0.2
+    assert res.claims["the largest feasible p falls as the uncertainty grows"]
+
+
+def test_location_margin_grows_with_place_in_horizon(out):
+    res = run_study("location", out, quick=True)
+    _files_written(out, "location")
+    gam = [r["gamma_m"] for r in res.rows]
+    assert gam == sorted(gam) and gam[-1] > gam[0] + 0.05
+    assert res.rows[-1]["margin_over_mpc_m"] > res.rows[0]["margin_over_mpc_m"]
+
+
+def test_crosswind_forecast_aware_beats_blind(out):
+    res = run_study("crosswind", out, quick=True)
+    _files_written(out, "crosswind")
+    by = {r["agent"]: r["ey_rms_m"] for r in res.rows}
+    assert by["SMPC forecast-aware"] < 0.5 * by["SMPC forecast-blind"]
+
+
+def test_uncertainty_band_exit_falls_with_sigma_scale(out):
+    res = run_study("uncertainty", out, quick=True)
+    _files_written(out, "uncertainty")
+    lo, hi = res.rows
+    assert hi["band_exit_rate_20"] < lo["band_exit_rate_20"]
+    assert hi["z_std_20"] < lo["z_std_20"]  # a wider Sigma normalises the same errors more
+
+
+def test_forms_quadratic_needs_no_fewer_iterations(out):
+    res = run_study("forms", out, quick=True)
+    _files_written(out, "forms")
+    sh = {r["form"]: r for r in res.rows if r["mode"] == "single_horizon"}
+    assert sh["quadratic"]["iterations"] >= sh["linear"]["iterations"]
+    assert min(r["clearance_m"] for r in sh.values()) > -0.05
+
+
+def test_unknown_study_or_option_is_refused():
+    with pytest.raises(ValueError, match="unknown study 'risks'"):
+        run_study("risks")
+    with pytest.raises(ValueError, match="unknown option.*'pp'.*study 'risk'"):
+        run_study("risk", config={"pp": [0.5]})
+    assert set(STUDIES) == {"risk", "location", "crosswind", "uncertainty", "forms"}
