@@ -130,6 +130,10 @@ def run(cfg: CrosswindConfig, out: Path) -> StudyResult:
         f"{v} {avg('SMPC forecast-blind', 'ey_rms_m', vehicle=v, pressure_centre='CoG'):.3f}"
         f" vs {avg('SMPC forecast-blind', 'ey_rms_m', vehicle=v, pressure_centre='ahead'):.3f} m"
         for v in cfg.vehicles) if len(cfg.cp_ahead) == 2 else "not run"
+    cars = [v for v in cfg.vehicles if v.startswith("car")]
+    spread = (f"{min(avg('SMPC forecast-blind', 'ey_rms_m', vehicle=v) for v in cars):.3f} to "
+              f"{max(avg('SMPC forecast-blind', 'ey_rms_m', vehicle=v) for v in cars):.3f} m"
+              if cars else "no car variant run")
     text = (f"Receding horizon, 25 m/s, no obstacle, a 12 m/s crosswind as a 1-cos gust or as a "
             f"bridge exit (strong wind that stops at s = 150 m), {len(cfg.seeds)} seeds of "
             "turbulence and forecast bias. Lateral deviation RMS averaged over vehicles, "
@@ -141,5 +145,9 @@ def run(cfg: CrosswindConfig, out: Path) -> StudyResult:
             "force at the CoG vs the centre of pressure ahead: " + cp_text + ". The MPC, "
             "given the same forecast, holds the lane as well as the SMPC here: without "
             "obstacles the chance constraints on the road bounds are not active, so the risk "
-            "level does not show.")
+            "level does not show. Under the receding-horizon loop the steering characteristic "
+            f"changes the deviation little (car variants, blind: {spread}); the open-loop "
+            "yaw response, where understeer yaws downwind and oversteer into the wind with "
+            "the force at the CoG, is checked in tests/test_vehicle.py. The large side area "
+            "makes the bus the vehicle the forecast matters for.")
     return StudyResult("crosswind", rows, [path], text, claims)
