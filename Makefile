@@ -1,4 +1,5 @@
 # `make test` and `make demo` each create .venv on first use (idempotent), then run.
+# `make demo` is the default benchmark suite (`smpc-gym bench`): report in out/bench/report.md.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -17,11 +18,13 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not expensive"
 
 demo: $(STAMP)
-	$(BIN)/smpc-gym demo --out out/demo
+	$(BIN)/smpc-gym bench --workers 2 --out out/bench
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_env.py
 	$(BIN)/python benchmarks/bench_planner.py
+	$(BIN)/python benchmarks/bench_highway.py
+	$(BIN)/python benchmarks/bench_rl.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check smpc_gym tests benchmarks

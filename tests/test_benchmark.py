@@ -163,3 +163,14 @@ def test_failing_episode_is_recorded_and_the_run_continues(tmp_path, monkeypatch
     failed = [r for r in rows if r["status"] == "failed"]
     assert len(failed) == 3 and all("boom at step 6" in r["error"] for r in failed)
     assert sum(r["status"] == "ok" for r in rows) == 3
+
+
+def test_shipped_suites_validate():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent / "benchmarks" / "suites"
+    for f in sorted(root.glob("*.yaml")):
+        suite = load_suite(f)
+        assert suite.tasks(), f
+    default = load_suite()
+    assert len(default.tasks()) == 3 * 7 * 5

@@ -1,0 +1,7 @@
+# The full SMPC-vs-RL comparison: every agent on every scenario that has RL checkpoints,
+# 20 evaluation seeds each. `smpc-gym bench benchmarks/suites/full.yaml --workers 2`
+name: full
+scenarios: [StaticObstacle, Crosswind, Crosswind_bus, HighwayReplay]
+agents: [smpc_p0.9, smpc_p0.99, smpc_blind, smpc_quadratic, smpc_thesis_open_loop, mpc,
+         lane_keeping, ppo, sac]
+seeds: {start: 10000, count: 20}
