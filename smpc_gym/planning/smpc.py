@@ -328,7 +328,9 @@ class SMPCPlanner:
         cfg = self.cfg
         plan, z = self._run(inp, Xg, Ug, cfg.p, sides, warm, max_iter, tol, t0)
         if plan.status == "soft" and "lower_p" in cfg.fallback and cfg.p > 0.5:
-            alt, z2 = self._run(inp, Xg, Ug, 0.5, sides, warm, max_iter, tol, t0)
+            # warm-started from the soft solution: only the tightening changes
+            alt, z2 = self._run(inp, Xg, Ug, 0.5, sides, z if z is not None else warm,
+                                max_iter, tol, t0)
             if alt.status != "failed" and alt.max_slack < plan.max_slack:
                 alt.status = "lower_p"
                 plan, z = alt, z2
