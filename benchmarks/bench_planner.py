@@ -1,5 +1,8 @@
 """Receding-horizon step time of the SMPC agent (decode, linearise, Sigma, tighten, update,
-solve), and the ratio against rebuilding the same QP every step (scipy.sparse + OSQP setup).
+solve), and the ratio against rebuilding the same QP every step with scipy.sparse and a fresh
+OSQP setup: from the per-step model blocks (block_diag / kron / vstack, as a step-by-step
+implementation does; checked to give the identical matrix) and, as a lower bound, from
+precomputed triplets.
 
     python benchmarks/bench_planner.py
 """
@@ -41,6 +44,73 @@ def rebuild_cost(qp) -> float:
     return time.perf_counter() - t
 
 
+_CHECK = False
+
+
+def block_rebuild_cost(qp) -> float:
+    """Time to rebuild the same QP the way a step-by-step implementation does: stack the
+    per-step model blocks (A_k, B_k), the input, rate, road, comfort and obstacle rows with
+    scipy.sparse (block_diag / kron / bmat), set OSQP up afresh and solve cold."""
+    from smpc_gym.planning.qp import YAW_SLACK_SCALE
+    from smpc_gym.vehicle.dynamics import EY, NU, NX, R, S
+
+    T, K = qp.T, qp.K
+    Ak = np.zeros((T, NX, NX))
+    Bk = np.zeros((T, NX, NU))
+    m = qp.a_idx >= 0
+    Ak[m] = -qp.Ax[qp.a_idx[m]]
+    mb = qp.b_idx >= 0
+    Bk[mb] = -qp.Ax[qp.b_idx[mb]]
+    ns = qp.Ax[qp.os_idx]
+    ne = qp.Ax[qp.oe_idx]
+    t = time.perf_counter()
+    nx_all, nu_all = NX * (T + 1), NU * T
+    # dynamics: x_{k+1} - A_k x_k - B_k u_k
+    shift = sp.hstack([sp.csc_matrix((NX * T, NX)), sp.eye(NX * T)])
+    ablk = sp.hstack([sp.block_diag(list(-Ak)), sp.csc_matrix((NX * T, NX))])
+    x_rows = sp.vstack([sp.hstack([sp.eye(NX), sp.csc_matrix((NX, NX * T))]), shift + ablk])
+    u_rows = sp.vstack([sp.csc_matrix((NX, nu_all)), sp.block_diag(list(-Bk))])
+    e_cols = (T + K * T)
+    dyn = sp.hstack([x_rows, u_rows, sp.csc_matrix((NX * (T + 1), e_cols))])
+    box = sp.hstack([sp.csc_matrix((nu_all, nx_all)), sp.eye(nu_all),
+                     sp.csc_matrix((nu_all, e_cols))])
+    diff = sp.eye(T) - sp.eye(T, k=-1)
+    rate = sp.hstack([sp.csc_matrix((nu_all, nx_all)), sp.kron(diff, sp.eye(NU)),
+                      sp.csc_matrix((nu_all, e_cols))])
+    pick = sp.eye(T, T + 1, k=1)  # selects x_1 .. x_T
+
+    def twice(i):  # two rows per step on state i of x_{k+1}
+        row = np.zeros((2, NX))
+        row[:, i] = 1.0
+        return sp.kron(pick, sp.csc_matrix(row))
+
+    def slack_pair(a):
+        return sp.kron(sp.eye(T), sp.csc_matrix(np.array([[-a], [a]])))
+
+    road = sp.hstack([twice(EY), sp.csc_matrix((2 * T, nu_all)), slack_pair(1.0),
+                      sp.csc_matrix((2 * T, K * T))])
+    yaw = sp.hstack([twice(R), sp.csc_matrix((2 * T, nu_all)), slack_pair(YAW_SLACK_SCALE),
+                     sp.csc_matrix((2 * T, K * T))])
+    obs_blocks = []
+    for j in range(K):
+        rows = np.arange(T)
+        nsel = sp.csc_matrix((np.r_[ns[j], ne[j]], (np.r_[rows, rows],
+                              np.r_[NX * (rows + 1) + S, NX * (rows + 1) + EY])),
+                             shape=(T, nx_all))
+        eo = sp.csc_matrix((np.ones(T), (rows, j * T + rows)), shape=(T, K * T))
+        obs_blocks.append(sp.hstack([nsel, sp.csc_matrix((T, nu_all)),
+                                     sp.csc_matrix((T, T)), eo]))
+    slack = sp.hstack([sp.csc_matrix((e_cols, nx_all + nu_all)), sp.eye(e_cols)])
+    A = sp.vstack([dyn, box, rate, road, yaw, *obs_blocks, slack]).tocsc()
+    if _CHECK:
+        assert abs(A - qp.rebuild_matrices()[0]).max() < 1e-12, "block rebuild differs"
+    s = osqp.OSQP()
+    s.setup(qp.P, qp.q.copy(), A, qp.l.copy(), qp.u.copy(), verbose=False, polishing=False,
+            eps_abs=1e-3, eps_rel=1e-3, check_termination=10)
+    s.solve(raise_error=False)
+    return time.perf_counter() - t
+
+
 def run(T: int, obstacles, steps: int = 200, rebuild: bool = False):
     env = gym.make("smpc_gym/Crosswind-v0", obstacles=obstacles)
     ag = SMPCAgent(env, p=0.9, horizon=T)
@@ -51,7 +121,8 @@ def run(T: int, obstacles, steps: int = 200, rebuild: bool = False):
         a, _ = ag.predict(obs)
         times.append(time.perf_counter() - t)
         if rebuild and k % 4 == 0:
-            rebuild_times.append(rebuild_cost(ag.planners[0].qp))
+            qp = ag.planners[0].qp
+            rebuild_times.append((rebuild_cost(qp), block_rebuild_cost(qp)))
         obs, r, te, tr, info = env.step(a)
         if te or tr:
             obs, _ = env.reset(seed=k)
@@ -63,19 +134,21 @@ def run(T: int, obstacles, steps: int = 200, rebuild: bool = False):
 def main() -> None:
     print("| T | obstacles | median ms | p95 ms | p99 ms | max ms |")
     print("|---|---|---|---|---|---|")
-    base40 = None
+    base = {}
     for T in (20, 40, 80):
         for name, obst in (("1", OBST1), ("5", OBST5)):
-            ms, rb = run(T, obst, rebuild=(T == 40 and name == "1"))
-            if rb.size:
-                base40 = (np.median(ms), np.median(rb))
+            ms, _ = run(T, obst)
+            if T == 40:  # rebuilds in a separate pass: they must not disturb the timed steps
+                _, rb = run(T, obst, rebuild=True)
+                base[name] = (np.median(ms), np.median(rb[:, 0]), np.median(rb[:, 1]))
             print(f"| {T} | {name} | {np.median(ms):.2f} | {np.percentile(ms, 95):.2f} | "
                   f"{np.percentile(ms, 99):.2f} | {ms.max():.2f} |", flush=True)
-    if base40 is not None:
-        print(f"\nT=40, 1 obstacle: in-place update step {base40[0]:.2f} ms vs rebuild "
-              "(scipy.sparse assembly + fresh OSQP setup + cold solve, QP only) "
-              f"{base40[1]:.2f} ms:"
-              f" ratio {base40[1] / base40[0]:.1f}x")
+    print()
+    for name, (step, trip, block) in base.items():
+        print(f"T=40, {name} obstacle(s): in-place step {step:.2f} ms (everything) vs "
+              f"rebuilding the same QP each step, QP only: from blocks with scipy.sparse "
+              f"{block:.2f} ms ({block / step:.1f}x), from precomputed triplets {trip:.2f} ms "
+              f"({trip / step:.1f}x)")
 
 
 if __name__ == "__main__":
