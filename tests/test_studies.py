@@ -49,12 +49,14 @@ def test_uncertainty_band_exit_falls_with_sigma_scale(out):
     assert hi["z_std_20"] < lo["z_std_20"]  # a wider Sigma normalises the same errors more
 
 
-def test_forms_quadratic_needs_no_fewer_iterations(out):
+def test_forms_both_converge_quadratic_no_less_conservative(out):
     res = run_study("forms", out, quick=True)
     _files_written(out, "forms")
     sh = {r["form"]: r for r in res.rows if r["mode"] == "single_horizon"}
-    assert sh["quadratic"]["iterations"] >= sh["linear"]["iterations"]
-    assert min(r["clearance_m"] for r in sh.values()) > -0.05
+    assert all(r["status"] == "optimal" and r["iterations"] < 30 for r in sh.values())
+    lin, quad = sh["linear"]["clearance_m"], sh["quadratic"]["clearance_m"]
+    # the quadratic form's linearisation lies beyond the tangent: never less conservative
+    assert lin > -0.05 and quad >= lin - 0.02 and abs(quad - lin) < 0.15
 
 
 def test_unknown_study_or_option_is_refused():

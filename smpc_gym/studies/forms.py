@@ -85,8 +85,11 @@ def run(cfg: FormsConfig, out: Path) -> StudyResult:
 
     rh = {f: [r for r in rows if r["form"] == f and r["mode"] == "receding_horizon"]
           for f in ("linear", "quadratic")}
-    claims = {"the quadratic form needs at least as many SH iterations":
-                  mean("quadratic", "iterations") >= mean("linear", "iterations"),
+    lin = {(r["distance_m"], r["offset_m"]): r["clearance_m"] for r in sh
+           if r["form"] == "linear"}
+    claims = {"the quadratic form is never less conservative (planned clearance, 2 cm)": all(
+                  r["clearance_m"] >= lin[(r["distance_m"], r["offset_m"])] - 0.02
+                  for r in sh if r["form"] == "quadratic"),
               "both forms keep a positive planned clearance": all(
                   r["clearance_m"] > -0.05 for r in sh),
               "both forms give the same receding-horizon outcome on every seed": [
