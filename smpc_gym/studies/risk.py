@@ -26,7 +26,7 @@ class RiskConfig:
     distance: float = 45.0
     offset: float = -0.5
     boundary_offset: float = 1.25
-    boundary_distances: tuple[float, ...] = (20.0, 25.0, 30.0, 40.0, 55.0, 70.0)
+    boundary_distances: tuple[float, ...] = (20.0, 25.0, 30.0, 40.0, 50.0, 60.0)
     boundary_scales: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0)
     boundary_ps: tuple[float, ...] = (0.5, 0.7, 0.8, 0.9, 0.95, 0.99, 0.995)
 
@@ -100,6 +100,9 @@ def run(cfg: RiskConfig, out: Path) -> StudyResult:
             "the inflated obstacle. Right: the largest p planned without slack, for an obstacle "
             f"{cfg.boundary_offset:g} m left of the lane centre (less room to pass), with "
             "Sigma_w and the detection std scaled together: too close, no p is feasible (the "
-            "steering-rate limit); far, open-loop Sigma has grown and the feasible p falls "
-            "again; more uncertainty lowers the whole boundary.")
+            "steering-rate limit); farther, open-loop Sigma has grown and the feasible p falls "
+            "again; more uncertainty lowers the whole boundary. Distances stop at 60 m so the "
+            "obstacle lies inside the 80 m horizon: near its end, without a terminal "
+            "constraint, the plan can leave the avoidance beyond the horizon and any p looks "
+            "feasible.")
     return StudyResult("risk", rows, [path], text, claims)
