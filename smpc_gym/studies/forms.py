@@ -110,6 +110,7 @@ def run(cfg: FormsConfig, out: Path) -> StudyResult:
             f"{mean('quadratic', 'clearance_m', 'receding_horizon'):.2f} m; {hits} of "
             f"{len(cfg.rh_seeds)} seeds end in a (marginal) collision with both forms, which a "
             f"chance constraint at p = {cfg.p} against a detection error of ~0.6 m std allows. "
-            "We keep the linearised form as the default, as the thesis recommends: it is "
-            "cheaper per step and gives the same outcomes.")
+            "We keep the linearised form as the default, as the thesis recommends: here the two "
+            "cost about the same per step and give the same outcomes, and the linear form's "
+            "half-plane is exact at its tangent point from the first iteration.")
     return StudyResult("forms", rows, [path], text, claims)
