@@ -208,3 +208,26 @@ def test_smpc_drives_replay_without_collision():
                 break
         assert info["reason"] == "", f"episode {e}: {info['reason']} after {steps} steps"
         assert steps == 800 and min_clear > 0
+
+
+def test_smpc_drives_live_traffic_without_collision():
+    """Reactive highway-env traffic, including MOBIL vehicles that cut in during the ego's own
+    lane change (seeds 1 and 2 went off road before the follow gap was made recoverable and
+    the braking fallback steered by lane keeping)."""
+    pytest.importorskip("highway_env")
+    from smpc_gym.agents import SMPCAgent
+
+    env = gym.make(LIVE)
+    agent = SMPCAgent(env)
+    for seed in (1, 2):
+        obs, _ = env.reset(seed=seed)
+        agent.reset()
+        steps = 0
+        while True:
+            a, _ = agent.predict(obs)
+            obs, _, te, tr, info = env.step(a)
+            steps += 1
+            if te or tr:
+                break
+        assert info["reason"] == "" and steps == 800, (seed, info["reason"], steps)
+    env.close()

@@ -19,6 +19,7 @@ from .obstacle_constraints import obstacle_halfplanes
 from .uncertainty import propagate_covariance
 
 VX, R, EY, S = 0, 2, 4, 5
+GAP_RECOVERY = 1.0  # m/s: how fast a following gap that a cut-in closed is demanded back
 
 
 @njit(cache=True)
@@ -100,11 +101,13 @@ def stage_values(ltv, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean, wind_
     Sig_obs = np.zeros((K, T, 2, 2))
     active = np.zeros(K, dtype=np.bool_)
     axes = np.empty((K, 2))
-    gaps = np.empty(K)
+    gaps = np.empty((K, T))
     for j in range(K):
         active[j] = ob[j, 0] > 0.5
         axes[j, 0], axes[j, 1] = ob[j, 5], ob[j, 6]
-        gaps[j] = time_gap * max(ob[j, 3], 0.0)
+        free0 = max(ob[j, 1] - ob[j, 5], 0.0)  # free distance to a leader now (m)
+        for k in range(T):  # the time gap, opened at most at GAP_RECOVERY m/s
+            gaps[j, k] = min(time_gap * max(ob[j, 3], 0.0), free0 + GAP_RECOVERY * (k + 1) * dt)
         for k in range(T):
             t = (k + 1) * dt
             centers[j, k, 0] = ob[j, 1] + ob[j, 3] * t

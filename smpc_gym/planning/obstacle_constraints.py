@@ -21,8 +21,11 @@ lane.
 
 Traffic (``PlannerSettings.traffic``): a moving vehicle ahead in the ego's target lane is
 FOLLOWED rather than passed (side 0): ``s <= s_o(t) - a - gap - gamma`` with the time gap
-``gap = time_gap * v_s`` (the vertical half-plane n = (-1, 0)); a vehicle behind in the ego's
-lane (side 2) gets no constraint, as it is the follower's task to keep its distance.
+``gap = time_gap * v_s`` (the vertical half-plane n = (-1, 0)), demanded no faster than it
+can be opened: a vehicle that cuts in closer than the gap gets ``gap_k = free_0 + 1 m/s t_k``
+(``free_0`` the present free distance), so the constraint stays feasible; a vehicle behind
+in the ego's lane (side 2) gets no constraint, as it is the follower's task to keep its
+distance.
 
 ``Sigma`` here is the sum of the ego's (s, e_y) covariance at step k and the obstacle's
 position covariance (detection std, growing with lead time for a moving obstacle).
@@ -48,7 +51,7 @@ def obstacle_halfplanes(form, pts, centers, axes, sides, Sig_ego, Sig_obs, zq, t
 
     ``pts`` (T, 2) linearisation points (s, e_y); ``centers`` (K, T, 2) predicted obstacle
     centres; ``axes`` (K, 2) inflated semi-axes (a along s, b along e_y); ``sides`` (K,) +1
-    pass left / -1 pass right / 0 follow (stay ``gaps`` (K,) m behind) / 2 ignore;
+    pass left / -1 pass right / 0 follow (stay ``gaps`` (K, T) m behind) / 2 ignore;
     ``Sig_ego`` (T, 2, 2); ``Sig_obs`` (K, T, 2, 2); ``zq`` =
     Phi^{-1}(p); inactive slots get a void row (n = 0, rhs = -1e9)."""
     K, T = centers.shape[0], centers.shape[1]
@@ -67,7 +70,7 @@ def obstacle_halfplanes(form, pts, centers, axes, sides, Sig_ego, Sig_obs, zq, t
             if sides[j] == 0:  # follow: -s >= -(s_o - a - gap) + gamma
                 gam = zq * sqrt(max(Sig_ego[k, 0, 0] + Sig_obs[j, k, 0, 0], 0.0))
                 out_n[j, k, 0], out_n[j, k, 1] = -1.0, 0.0
-                out_rhs[j, k] = -(so - a - gaps[j]) + gam
+                out_rhs[j, k] = -(so - a - gaps[j, k]) + gam
                 out_gamma[j, k] = gam
                 continue
             u = (pts[k, 0] - so) / a

@@ -342,14 +342,16 @@ class SMPCPlanner:
         return plan
 
     def _braking_plan(self, inp: PlannerInput, failed: Plan, t0: float) -> Plan:
-        """Fallback when no QP solution exists: hold the steering of the previous plan (or the
-        last input) and brake as hard as the jerk limit allows."""
+        """Fallback when no QP solution exists: brake as hard as the jerk limit allows and
+        steer by the LQR lane keeper toward the reference (holding a steering angle while
+        braking would drive a circle off the road)."""
         T, dt, prm = self.T, self.dt, self.params
         U = np.zeros((T, NU))
-        if self._prev is not None and self._prev.status != "brake":
-            U[:, 0] = np.r_[self._prev.inputs[1:, 0], self._prev.inputs[-1:, 0]]
-        else:
-            U[:, 0] = inp.u_prev[0]
+        dx = inp.x0.copy()
+        dx[VX], dx[S] = 0.0, 0.0
+        dx[EY] -= inp.ey_ref
+        U[:, 0] = float(np.clip((self._gain(inp.x0[VX]) @ dx)[0], -prm.delta_max,
+                                prm.delta_max))
         a = inp.u_prev[1] - prm.a_rate_max * dt * (np.arange(T) + 1)
         U[:, 1] = np.maximum(a, prm.a_min)
         X = np.repeat(inp.x0[None], T + 1, axis=0)
