@@ -174,3 +174,18 @@ def test_shipped_suites_validate():
         assert suite.tasks(), f
     default = load_suite()
     assert len(default.tasks()) == 3 * 7 * 5
+
+
+def test_rl_agent_without_the_rl_extra_is_refused_before_running(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['stable_baselines3'] = None\n"
+            "from smpc_gym.cli import main\n"
+            "sys.exit(main(['bench', '--agents', 'ppo', '--envs', 'Crosswind', '--out', "
+            f"{str(tmp_path / 'o')!r}]))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 2
+    assert "agent 'ppo'" in out.stderr and "pip install 'smpc-gym[rl]'" in out.stderr
+    assert not (tmp_path / "o" / "episodes.csv").exists()

@@ -114,7 +114,12 @@ def _resolve_agent(name: str, smpc_presets: dict[str, Any], scenarios: dict[str,
             raise ValueError(f"{where}: agent factory {name!r} is not callable")
         return {"kind": "factory", "factory": name}
     if algo in ("ppo", "sac"):
-        from ..agents.rl import CHECKPOINT_DIR, checkpoint_prefix
+        from ..agents.rl import CHECKPOINT_DIR, checkpoint_prefix, require_sb3
+
+        try:
+            require_sb3()
+        except ImportError as exc:
+            raise ValueError(f"{where}: agent {name!r}: {exc}") from None
 
         if path:
             checkpoint_prefix(path)  # raises naming the file
