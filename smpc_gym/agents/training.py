@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -159,7 +160,7 @@ class TrainingRun:
             old = self.out / "checkpoint.old"
             final.rename(old)
             tmp.rename(final)
-            _rmtree(old)
+            shutil.rmtree(old, ignore_errors=True)
         else:
             tmp.rename(final)
 
@@ -238,12 +239,6 @@ class _CostEnvFactory:
         import smpc_gym  # noqa: F401
 
         return EpisodeCost(gym.make(self.env_id, **kwargs))
-
-
-def _rmtree(p: Path) -> None:
-    import shutil
-
-    shutil.rmtree(p, ignore_errors=True)
 
 
 def train_task(kwargs: dict[str, Any]) -> dict[str, Any]:

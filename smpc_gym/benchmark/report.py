@@ -49,6 +49,13 @@ def results_table(rows: list[dict[str, Any]], metrics=TABLE_METRICS) -> str:
     return "\n".join(lines)
 
 
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def _figures(folder: Path, rows: list[dict[str, Any]]) -> list[Path]:
     import matplotlib
 
@@ -70,11 +77,7 @@ def _figures(folder: Path, rows: list[dict[str, Any]]) -> list[Path]:
             ax.set_title(METRICS[m], fontsize=9)
             ax.grid(axis="y", alpha=0.3)
         fig.suptitle(f"{scen}: mean and 95% interval over episodes")
-        fig.tight_layout()
-        p = folder / f"metrics_{scen}.png"
-        fig.savefig(p, dpi=100)
-        plt.close(fig)
-        written.append(p)
+        written.append(_save(plt, fig, folder / f"metrics_{scen}.png"))
         # a representative episode (the suite's first seed) per agent
         fig, ax = plt.subplots(figsize=(12, 4))
         drawn_obstacles = False
@@ -99,11 +102,7 @@ def _figures(folder: Path, rows: list[dict[str, Any]]) -> list[Path]:
                      "obstacle centres over time)")
         ax.legend(fontsize=8, ncol=4)
         ax.grid(alpha=0.3)
-        fig.tight_layout()
-        p = folder / f"trajectories_{scen}.png"
-        fig.savefig(p, dpi=100)
-        plt.close(fig)
-        written.append(p)
+        written.append(_save(plt, fig, folder / f"trajectories_{scen}.png"))
     # solve-time distribution over all episodes
     fig, ax = plt.subplots(figsize=(9, 4))
     agent_names = sorted({r["agent"] for r in rows if r["status"] == "ok"})
@@ -118,11 +117,7 @@ def _figures(folder: Path, rows: list[dict[str, Any]]) -> list[Path]:
     ax.set_ylabel("steps")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    p = folder / "step_times.png"
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    written.append(p)
+    written.append(_save(plt, fig, folder / "step_times.png"))
     # violation rate vs the nominal 1 - p of the SMPC agents
     pts = []
     for scen, agents in groups.items():
@@ -142,11 +137,7 @@ def _figures(folder: Path, rows: list[dict[str, Any]]) -> list[Path]:
     ax.set_xlim(-0.01, 0.52)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    p = folder / "violation_vs_risk.png"
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    written.append(p)
+    written.append(_save(plt, fig, folder / "violation_vs_risk.png"))
     return written
 
 

@@ -91,5 +91,6 @@ def make_highway_replay_env(recording: str | Path | TrafficRecording | None = No
         raise ValueError(f"the recording's frame has reference lane {meta['reference_lane']} "
                          f"and the ego starting in lane {meta['ego_lane']}; the scenario has "
                          f"{cfg.road.reference_lane} and {start_lane(cfg)}")
-    stream = ReplayStream(rec, cfg.dt, sigma_rate=float(scene.get("sigma_rate", 0.35)))
+    stream = ReplayStream(rec, cfg.dt, sigma_rate=float(scene.get("sigma_rate",
+                                                                 HighwayScene.sigma_rate)))
     return RoadEnv(cfg, render_mode=render_mode, obstacle_stream=stream)

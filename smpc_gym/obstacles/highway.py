@@ -385,7 +385,8 @@ class ReplayStream(ObstacleStream):
     recorded end the vehicles continue at their last velocity.
     """
 
-    def __init__(self, recording: TrafficRecording, dt: float, sigma_rate: float = 0.35):
+    def __init__(self, recording: TrafficRecording, dt: float,
+                 sigma_rate: float = HighwayScene.sigma_rate):
         if abs(float(recording.meta["dt"]) - dt) > 1e-12:
             raise ValueError(f"recording was made at dt = {recording.meta['dt']} s; the env "
                              f"steps at dt = {dt} s")

@@ -41,7 +41,7 @@ def stage_values(ltv, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean, wind_
                  curv_ds, ey_min, ey_max, ey_ref, v_ref, dt, p, mu, sigma_w, Kfb, zq,
                  theta_min, a_lat_max, sides, time_gap, order,
                  Ax, l, u, q, a_idx, b_idx, os_idx, oe_idx, r_dyn, r_rate, r_road, r_yaw,
-                 r_obs, r_slack, iu, du_max, qd, q_terminal, rd, big,
+                 r_obs, iu, du_max, qd, q_terminal, rd, big,
                  Sigma, g_road, n, rhs, gam, centers):
     """Fill the QP values for one iteration and the plan's diagnostics (Sigma, g_road, n, rhs,
     gam, centers) in place. ``Xg`` (T+1, 6), ``Ug`` (T, 2) is the linearisation guess; the

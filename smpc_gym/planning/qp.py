@@ -107,7 +107,6 @@ class HorizonQP:
     def _build_A(self) -> None:
         T, K = self.T, self.K
         rows, cols, tags = [], [], []
-        self._maps: dict[str, list] = {}
 
         def add(r, c, tag=None):
             rows.append(r)

@@ -265,7 +265,7 @@ class SMPCPlanner:
                      self.dt, self._p, self.mu, self.sigma_w, Kfb, zq, self._theta_min,
                      cfg.a_lat_max, sides.astype(np.float64), cfg.time_gap, order,
                      qp.Ax, qp.l, qp.u, qp.q, qp.a_idx, qp.b_idx, qp.os_idx, qp.oe_idx,
-                     qp.r_dyn, qp.r_rate, qp.r_road, qp.r_yaw, qp.r_obs, qp.r_slack, qp.iu,
+                     qp.r_dyn, qp.r_rate, qp.r_road, qp.r_yaw, qp.r_obs, qp.iu,
                      qp.du_max, self._qd, float(w.q_terminal), self._rd, BIG,
                      Sigma, g_road, n, rhs, gam, centers)
         if miss > 1e-12:  # a structural zero of the model was not one: say so, keep driving
