@@ -167,13 +167,15 @@ def _study(args: argparse.Namespace) -> int:
 
     from .studies import run_study
 
+    # an explicit --config always applies (on top of --quick); the shipped full-size config
+    # only without --quick
     path = Path(args.config) if args.config else Path("benchmarks/studies") / f"{args.name}.yaml"
-    config = {}
-    if path.is_file() and not args.quick:
-        config = yaml.safe_load(path.read_text()) or {}
-    elif args.config:
+    if args.config and not path.is_file():
         print(f"study: config {path} not found", file=sys.stderr)
         return 2
+    config = {}
+    if path.is_file() and (args.config or not args.quick):
+        config = yaml.safe_load(path.read_text()) or {}
     try:
         res = run_study(args.name, args.out, quick=args.quick, config=config)
     except ValueError as exc:

@@ -231,3 +231,10 @@ def test_smpc_drives_live_traffic_without_collision():
                 break
         assert info["reason"] == "" and steps == 800, (seed, info["reason"], steps)
     env.close()
+
+
+def test_unknown_lane_choice_option_is_refused_by_name():
+    from smpc_gym.agents import SMPCAgent
+
+    with pytest.raises(ValueError, match="unknown lane_choice option.*'gap'.*allowed"):
+        SMPCAgent(gym.make(REPLAY), lane_choice={"gap": 3.0})

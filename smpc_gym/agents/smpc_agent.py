@@ -108,8 +108,14 @@ class SMPCAgent:
         self._lanes = None
         if self.settings.traffic and scenario is not None and scenario.road.n_lanes > 1:
             road = scenario.road
-            lc = LaneChoiceSettings(**lane_choice) if isinstance(lane_choice, dict) else \
-                lane_choice
+            lc = lane_choice
+            if isinstance(lane_choice, dict):
+                allowed = {f.name for f in dataclasses.fields(LaneChoiceSettings)}
+                bad = sorted(set(lane_choice) - allowed)
+                if bad:
+                    raise ValueError(f"unknown lane_choice option(s) {bad}; allowed: "
+                                     f"{sorted(allowed)}")
+                lc = LaneChoiceSettings(**lane_choice)
             home = road.reference_lane if scenario.target_lane is None else scenario.target_lane
             self._lanes = (np.array([road.lane_center(i) for i in range(road.n_lanes)]), home,
                            road.lane_width, lc)
