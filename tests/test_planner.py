@@ -47,7 +47,7 @@ def test_qp_solution_equals_independent_solver():
     s.verbose = False
     sol = clarabel.DefaultSolver(P.tocsc(), q, Acl, b, cones, s).solve()
     X_ref = np.asarray(sol.x)[: qp.iu].reshape(-1, 6)
-    res = qp.solver.solve()
+    res = qp.solve()
     X = res.x[: qp.iu].reshape(-1, 6)
     np.testing.assert_allclose(X[:, [4, 5]], X_ref[:, [4, 5]], atol=2e-3)
 
@@ -196,3 +196,59 @@ def test_batched_predict_and_bad_settings():
         SMPCAgent(env, p=1.0)
     with pytest.raises(ValueError, match="unknown planner option"):
         SMPCAgent(env, horizn=10)
+
+
+def _drive(ag, env, seed, steps):
+    obs, _ = env.reset(seed=seed)
+    acts = []
+    for _ in range(steps):
+        a, _ = ag.predict(obs)
+        acts.append(a)
+        obs, r, te, tr, info = env.step(a)
+        if te or tr:
+            break
+    return np.array(acts)
+
+
+def test_shifted_primal_dual_warm_start_cuts_admm_iterations():
+    """Receding steps warm-started from the shifted previous primal AND dual solution need far
+    fewer ADMM iterations than cold starts (zero iterates, initial rho) of the same QPs."""
+    env = gym.make("smpc_gym/Crosswind-v0", obstacles=[{"s0": 70.0}])
+    ag = SMPCAgent(env, p=0.9, horizon=40)
+    obs, _ = env.reset(seed=0)
+    warm = cold = 0
+    for k in range(60):
+        a, _ = ag.predict(obs)
+        obs, *_ = env.step(a)
+        if k >= 10 and k % 5 == 0:
+            qp = ag.planners[0].qp
+            warm += ag.last_plan.qp_iterations
+            qp.reset()
+            qp.push()
+            cold += qp.solve().iter
+    assert warm <= 0.6 * cold
+
+
+def test_admm_budget_gives_inexact_plans_never_an_exception():
+    """A tiny receding-horizon iteration budget: unfinished solves are used only when every
+    constraint holds to within slack_tolerance, the others go down the fallback chain."""
+    env = gym.make("smpc_gym/Crosswind-v0", obstacles=[{"s0": 60.0}])
+    ag = SMPCAgent(env, p=0.9, horizon=40, receding_max_iter=10)
+    acts = _drive(ag, env, 0, 120)
+    assert len(acts) == 120 and np.all(np.isfinite(acts))
+    counts = ag.status_counts
+    assert counts.get("inexact", 0) > 0
+    with pytest.raises(ValueError, match="receding_max_iter must be an integer >= 10"):
+        SMPCAgent(env, receding_max_iter=3)
+
+
+def test_reset_makes_an_episode_independent_of_the_previous_one():
+    """One seed fixes an episode: after reset() the solver's warm start is cold again, so an
+    agent that drove another episode first acts exactly as a fresh one."""
+    env = gym.make("smpc_gym/Crosswind-v0")
+    used = SMPCAgent(env, horizon=40)
+    _drive(used, env, 1, 60)
+    used.reset()
+    again = _drive(used, env, 3, 60)
+    fresh = _drive(SMPCAgent(env, horizon=40), env, 3, 60)
+    np.testing.assert_array_equal(again, fresh)

@@ -40,9 +40,9 @@ def decode_observation(obs: np.ndarray) -> PlannerInput:
 
 def physical_to_action(u: np.ndarray, params: VehicleParams) -> np.ndarray:
     """Inverse of the env's action scaling: (delta_f, a_x) -> normalised [-1, 1]^2."""
-    a0 = u[0] / params.delta_max
-    a1 = u[1] / params.a_max if u[1] >= 0 else u[1] / -params.a_min
-    return np.clip(np.array([a0, a1], dtype=np.float32), -1.0, 1.0)
+    a0 = float(u[0]) / params.delta_max
+    a1 = float(u[1]) / params.a_max if u[1] >= 0 else float(u[1]) / -params.a_min
+    return np.array([min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)], dtype=np.float32)
 
 
 def _env_config(env):
@@ -104,7 +104,8 @@ class SMPCAgent:
         config.setdefault("p", self.default_p)
         self.settings = self._settings(config)
         self.params, self.dt, self.algorithm = params, float(dt or env_dt), algorithm
-        self._env = env
+        base = getattr(env, "unwrapped", None)
+        self._show_plan = getattr(base, "show_plan", None)  # the renderer draws the plan
         self._lanes = None
         if self.settings.traffic and scenario is not None and scenario.road.n_lanes > 1:
             road = scenario.road
@@ -174,9 +175,8 @@ class SMPCAgent:
             return physical_to_action(self.plans[i].inputs[k], self.params)
         plan = pl.step(inp)
         self.plans[i] = plan
-        if i == 0 and self._env is not None and hasattr(self._env, "unwrapped") and hasattr(
-                self._env.unwrapped, "show_plan"):
-            self._env.unwrapped.show_plan(plan.states[:, [5, 4]])
+        if i == 0 and self._show_plan is not None:
+            self._show_plan(plan.states[:, [5, 4]])
         return physical_to_action(plan.inputs[0], self.params)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):

@@ -22,8 +22,10 @@ import osqp
 import scipy.sparse as sp
 
 from ..vehicle.dynamics import EY, NU, NX, R, S
+from .scaling import ruiz_equilibration
 
 YAW_SLACK_SCALE = 0.1  # rad/s of yaw-rate bound relaxed per unit of the step's road slack
+RHO0 = 0.1  # OSQP's initial ADMM step size (adaptive rho moves it during a solve)
 BIG = 1e9  # finite "infinity": bounds never switch type, so OSQP never re-classifies a row
 
 
@@ -47,6 +49,22 @@ class QPWeights:
     """Quadratic slack penalty (keeps the QP strictly convex)."""
 
 
+@dataclass
+class QPResult:
+    """What a solve returns: primal / dual solution, OSQP's status and effort."""
+
+    x: np.ndarray
+    y: np.ndarray
+    status_val: int
+    """OSQP status code: 1 solved, 2 solved inaccurate, 7 iteration limit, 3/4 infeasible."""
+    status: str
+    iter: int
+    prim_res: float
+    """Largest constraint violation of x, ||A x - proj_[l, u](A x)||_inf, in the constraints'
+    own units (m, m/s, rad); computed only when the iteration limit stopped the solve (else
+    nan: OSQP's tolerance holds)."""
+
+
 class HorizonQP:
     """Fixed-pattern QP over a horizon of ``T`` steps with ``K`` obstacle slots."""
 
@@ -67,11 +85,26 @@ class HorizonQP:
         self._build_A()
         self.q = np.zeros(self.nz)
         self.q[self.ier:] = weights.slack_linear
+        # OSQP gets the problem pre-scaled by our own Ruiz equilibration (scaling.py), computed
+        # once per episode: its own scaling would be recomputed on every update of A
+        self._row_of = self.A.indices.astype(np.int64)
+        self._col_of = np.repeat(np.arange(self.nz), np.diff(self.A.indptr))
+        self._prow_of = self.P.indices.astype(np.int64)
+        self._pcol_of = np.repeat(np.arange(self.nz), np.diff(self.P.indptr))
+        self._A_now = sp.csc_matrix((self.Ax, self.A.indices, self.A.indptr), shape=self.A.shape,
+                                    copy=False)  # shares Ax: the unscaled A of the last write
+        assert np.shares_memory(self._A_now.data, self.Ax)
         self.solver = osqp.OSQP()
         self.solver.setup(self.P, self.q, self.A, self.l, self.u, verbose=False, polishing=False,
                           eps_abs=eps, eps_rel=eps, warm_starting=True, max_iter=max_iter,
-                          check_termination=10, adaptive_rho=True, rho=0.1,
-                          adaptive_rho_interval=25)
+                          check_termination=5, adaptive_rho=True, rho=RHO0,
+                          adaptive_rho_interval=10, scaling=0)
+        self.max_iter = max_iter
+        # the compiled solver object behind osqp.OSQP: its update / solve skip the wrapper's
+        # per-call copies and clamps (our bounds are finite by construction, see BIG)
+        self._core = getattr(self.solver, "_solver", None)
+        self._scaling: tuple[np.ndarray, np.ndarray, float] | None = None  # (D, E, c)
+        self._pushed_Ax: np.ndarray | None = None
 
     # --- indices ---------------------------------------------------------------------------
     def ix(self, k: int, i: int) -> int:
@@ -204,16 +237,81 @@ class HorizonQP:
         self.l[self.r_slack:] = 0.0
 
     # --- per-step values -------------------------------------------------------------------
+    def _calibrate(self) -> None:
+        """Ruiz scaling (D, E, c) from the present problem; P (constant) is rescaled once."""
+        D, E, c = ruiz_equilibration(self.P, self._A_now, self.q)
+        self._scaling = (D, E, c)
+        self._a_scale = E[self._row_of] * D[self._col_of]
+        Px = c * D[self._prow_of] * D[self._pcol_of] * self.P.data
+        self._update_mat(Px, self.Ax * self._a_scale)
+
+    def _update_mat(self, Px: np.ndarray | None, Ax: np.ndarray) -> None:
+        if self._core is None:
+            self.solver.update(Ax=Ax, **({} if Px is None else {"Px": Px}))
+        else:
+            self._core.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
+
     def push(self) -> None:
         """Hand the values written into ``Ax``, ``l``, ``u``, ``q`` (by
-        :func:`~smpc_gym.planning.assemble.stage_values`) to OSQP."""
-        self.solver.update(q=self.q, l=self.l, u=self.u, Ax=self.Ax)
+        :func:`~smpc_gym.planning.assemble.stage_values`) to OSQP, scaled. ``Ax`` is sent (and
+        the KKT matrix refactorised) only if it changed since the last push: a re-solve on the
+        same linearisation with another tightening only moves the bounds. The first push after
+        :meth:`reset` fixes the scaling."""
+        matrix = self._pushed_Ax is None or not np.array_equal(self.Ax, self._pushed_Ax)
+        if self._scaling is None:
+            self._calibrate()
+        elif matrix:
+            self._update_mat(None, self.Ax * self._a_scale)
+        if matrix:
+            self._pushed_Ax = self.Ax.copy()
+        D, E, c = self._scaling
+        q, lo, up = (c * D) * self.q, E * self.l, E * self.u
+        if self._core is None:
+            self.solver.update(q=q, l=lo, u=up)
+        else:
+            self._core.update_data_vec(q=q, l=lo, u=up)
 
-    def solve(self, warm_x: np.ndarray | None = None):
-        """Solve; returns the OSQP result. ``warm_x`` is a primal warm start."""
-        if warm_x is not None:
-            self.solver.warm_start(x=warm_x)
-        return self.solver.solve(raise_error=False)
+    def reset(self) -> None:
+        """Cold start: zero primal / dual iterates, the initial rho (adaptive rho moves it) and
+        a new scaling at the next push, so that the next solve does not depend on the ones
+        before."""
+        self.solver.warm_start(x=np.zeros(self.nz), y=np.zeros(self.m))
+        self.solver.update_settings(rho=RHO0)
+        self._scaling = None
+
+    def solve(self, warm_x: np.ndarray | None = None, warm_y: np.ndarray | None = None,
+              max_iter: int | None = None) -> QPResult:
+        """Solve the pushed problem with at most ``max_iter`` ADMM iterations (default: the
+        setup's). ``warm_x`` / ``warm_y``: primal / dual warm start (a dual left out keeps
+        OSQP's last); results and warm starts are in the problem's own units."""
+        if self._scaling is None:
+            raise RuntimeError("HorizonQP.solve() before push()")
+        D, E, c = self._scaling
+        max_iter = self.max_iter if max_iter is None else int(max_iter)
+        if max_iter != self.solver.settings.max_iter:
+            self.solver.update_settings(max_iter=max_iter)
+        if warm_x is not None or warm_y is not None:
+            self.solver.warm_start(x=None if warm_x is None else warm_x / D,
+                                   y=None if warm_y is None else warm_y * (c / E))
+        if self._core is None:
+            r = self.solver.solve(raise_error=False)
+            xs, ys, info = r.x, r.y, r.info
+        else:
+            self._core.solve()
+            sol, info = self._core.solution, self._core.info
+            xs, ys = sol.x, sol.y
+        x, y = D * xs, (E / c) * ys
+        status = int(info.status_val)
+        prim = self.violation(x) if status == 7 else float("nan")
+        return QPResult(x=x, y=y, status_val=status, status=str(info.status),
+                        iter=int(info.iter), prim_res=prim)
+
+    def violation(self, x: np.ndarray) -> float:
+        """Largest violation of ``l <= A x <= u`` by ``x`` (inf if not finite)."""
+        Az = self._A_now @ x
+        if not np.isfinite(Az).all():
+            return float("inf")
+        return float(np.abs(Az - np.clip(Az, self.l, self.u)).max())
 
     def split(self, z: np.ndarray):
         """(states (T+1,6), inputs (T,2), road slack (T,), obstacle slack (K,T)) of a solution."""
@@ -222,12 +320,42 @@ class HorizonQP:
                 z[self.ier:self.ieo], z[self.ieo:].reshape(self.K, T))
 
     def shifted(self, z: np.ndarray) -> np.ndarray:
-        """The solution shifted one step ahead (last step repeated): the next warm start."""
-        X, U, er, eo = self.split(z)
-        X2 = np.vstack([X[1:], X[-1:] + (X[-1] - X[-2])])
-        U2 = np.vstack([U[1:], U[-1:]])
-        return np.concatenate([X2.ravel(), U2.ravel(), np.r_[er[1:], 0.0],
-                               np.hstack([eo[:, 1:], np.zeros((self.K, 1))]).ravel()])
+        """The solution shifted one step ahead (the last state extrapolated, the last input and
+        slacks repeated / zeroed): the next primal warm start."""
+        out = np.empty_like(z)
+        n, m = self.iu, self.ier
+        out[:n - NX] = z[NX:n]
+        out[n - NX:n] = 2.0 * z[n - NX:n] - z[n - 2 * NX:n - NX]
+        out[n:m - NU] = z[n + NU:m]
+        out[m - NU:m] = z[m - NU:m]
+        e = out[m:].reshape(-1, self.T)  # road slack, then one row per obstacle slot
+        e[:, :-1] = z[m:].reshape(-1, self.T)[:, 1:]
+        e[:, -1] = 0.0
+        return out
+
+    def shifted_dual(self, y: np.ndarray, K_prev: int, same_obstacles: bool) -> np.ndarray:
+        """The multipliers ``y`` of the previous solve (a QP with ``K_prev`` obstacle slots)
+        shifted one step ahead, per row block (last step repeated): the dual warm start of the
+        next solve. The obstacle rows keep theirs only if the same obstacles fill the same
+        slots (else 0)."""
+        T, K = self.T, self.K
+        out = np.zeros(self.m)
+        out[:NX] = y[NX:2 * NX]  # the new x_0 is (about) the old x_1
+
+        def block(dst, src, w, n):  # n steps of w rows each
+            out[dst:dst + w * (n - 1)] = y[src + w:src + w * n]
+            out[dst + w * (n - 1):dst + w * n] = y[src + w * (n - 1):src + w * n]
+
+        block(self.r_dyn, self.r_dyn, NX, T)
+        for r0, w in ((self.r_box, NU), (self.r_rate, NU), (self.r_road, 2), (self.r_yaw, 2)):
+            block(r0, r0, w, T)
+        r_slack_prev = self.r_obs + K_prev * T  # the previous QP's slack rows start here
+        block(self.r_slack, r_slack_prev, 1, T)  # road slack
+        if same_obstacles and K_prev == K:
+            for j in range(K):
+                block(self.r_obs + j * T, self.r_obs + j * T, 1, T)
+                block(self.r_slack + T + j * T, r_slack_prev + T + j * T, 1, T)
+        return out
 
     def rebuild_matrices(self) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray, np.ndarray]:
         """(A, l, u, q) of the current values as fresh objects (for cross-checks/benchmarks)."""

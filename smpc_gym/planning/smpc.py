@@ -25,7 +25,7 @@ from ..vehicle.noise import default_mismatch
 from ..vehicle.params import VehicleParams
 from .assemble import stage_values
 from .obstacle_constraints import LINEAR, QUADRATIC, choose_side, traffic_side
-from .qp import BIG, HorizonQP, QPWeights
+from .qp import BIG, HorizonQP, QPResult, QPWeights
 from .uncertainty import lqr_gain, risk_quantile
 
 FORMS = {"linear": LINEAR, "quadratic": QUADRATIC}
@@ -71,7 +71,11 @@ class PlannerSettings:
     eps: float = 1e-3
     """OSQP absolute and relative tolerance."""
     max_iter: int = 4000
-    """OSQP iteration limit."""
+    """OSQP iteration limit (single horizon)."""
+    receding_max_iter: int = 100
+    """OSQP iteration budget of a receding-horizon solve (a warm-started solve needs 10-30).
+    A solve stopped there is used if every constraint holds to within ``slack_tolerance``
+    (counted as "inexact"); else it continues from where it stopped, up to ``max_iter``."""
     slack_tolerance: float = 0.05
     """Plans whose constraint slack exceeds this (m) are "soft" and trigger the fallback."""
     fallback: tuple[str, ...] = ("lower_p", "brake")
@@ -93,6 +97,10 @@ class PlannerSettings:
             raise ValueError(f"horizon must be an integer in [2, 400], got {self.horizon!r}")
         if int(self.iterations) != self.iterations or self.iterations < 1:
             raise ValueError(f"iterations must be an integer >= 1, got {self.iterations!r}")
+        for name in ("max_iter", "receding_max_iter"):
+            v = getattr(self, name)
+            if int(v) != v or v < 10:
+                raise ValueError(f"{name} must be an integer >= 10, got {v!r}")
         if not (np.isfinite(self.time_gap) and 0.0 <= self.time_gap <= 5.0):
             raise ValueError(f"time_gap must be in [0, 5] s, got {self.time_gap!r}")
         if not (self.noise_scale >= 0 and np.isfinite(self.noise_scale)):
@@ -198,6 +206,10 @@ class SMPCPlanner:
         """Forget the warm start and the passing sides (new episode)."""
         self._prev: Plan | None = None
         self._prev_z: np.ndarray | None = None
+        self._prev_y: tuple[np.ndarray, int, np.ndarray] | None = None  # (y, K, order)
+        self._last_y: np.ndarray | None = None
+        for qp in self._qps.values():  # cold start: an episode must not depend on the last
+            qp.reset()
         self._sides: list[tuple[float, float, int]] = []
 
     # --- pieces ---------------------------------------------------------------------------
@@ -245,12 +257,11 @@ class SMPCPlanner:
         return sides
 
     def _iterate(self, inp: PlannerInput, Xg: np.ndarray, Ug: np.ndarray, zq: float,
-                 sides: np.ndarray, warm: np.ndarray | None):
+                 sides: np.ndarray, warm: np.ndarray | None, warm_y: np.ndarray | None = None,
+                 admm_iter: int | None = None):
         """One linearise-solve iteration: the compiled stage pass fills the QP in place."""
         T, K, cfg, w = self.T, self.K, self.cfg, self.cfg.weights
-        order = np.flatnonzero(inp.obstacles[:, 0] > 0.5)
-        if order.size == 0:
-            order = np.array([-1])
+        order = self._order(inp)
         qp = self._qp_for(order.size)
         if warm is not None and warm.size != qp.nz:  # obstacle count changed: keep x, u
             warm = np.concatenate([warm[:qp.ieo], np.zeros(qp.nz - qp.ieo)])
@@ -274,7 +285,12 @@ class SMPCPlanner:
                               "the plan uses the truncated model", RuntimeWarning, stacklevel=2)
             self.counts["pattern_miss"] += 1
         qp.push()
-        res = qp.solve(warm)
+        res = qp.solve(warm, warm_y, admm_iter)
+        if res.status_val == 7 and admm_iter is not None and not self._usable(res):
+            # over budget and not yet feasible enough: go on from the last iterate
+            more = qp.solve(max_iter=max(cfg.max_iter - res.iter, 10))
+            more.iter += res.iter
+            res = more
         return res, dict(sigma=Sigma, gamma_road=g_road, gamma_obstacles=gam, normals=n,
                          rhs=rhs, obstacle_centers=centers, active=inp.obstacles[:, 0] > 0.5)
 
@@ -288,9 +304,19 @@ class SMPCPlanner:
         X[0] = inp.x0
         return X, np.zeros((T, NU))
 
+    def _usable(self, res: QPResult) -> bool:
+        """Solved (exactly or to OSQP's inaccurate tolerance), or stopped at the iteration
+        budget with every constraint met to within ``slack_tolerance`` (an inexact plan, as a
+        real-time iteration uses; counted as "inexact")."""
+        if res.status_val not in (1, 2):
+            if res.status_val != 7 or not res.prim_res <= self.cfg.slack_tolerance:
+                return False
+        return bool(np.isfinite(res.x).all())
+
     def _finish(self, res, extra, p, iters, t0, sides) -> Plan:
-        ok = res.info.status_val in (1, 2) and res.x is not None and np.all(np.isfinite(res.x))
-        if ok:
+        if self._usable(res):
+            if res.status_val == 7:
+                self.counts["inexact"] += 1
             X, U, er, eo = self.qp.split(res.x)
             slack = float(max(er.max(initial=0.0), eo.max(initial=0.0)))
             status = "optimal" if slack <= self.cfg.slack_tolerance else "soft"
@@ -299,47 +325,69 @@ class SMPCPlanner:
             U = np.zeros((self.T, NU))
             slack, status = float("inf"), "failed"
         return Plan(states=X.copy(), inputs=U.copy(), status=status,
-                    solver_status=str(res.info.status), p_used=p, iterations=iters,
+                    solver_status=res.status, p_used=p, iterations=iters,
                     solve_time=time.perf_counter() - t0, max_slack=slack, sides=sides,
-                    qp_iterations=int(res.info.iter), **extra)
+                    qp_iterations=res.iter, **extra)
 
     def _run(self, inp: PlannerInput, Xg, Ug, p: float, sides, warm, max_iter: int,
-             tol: float | None, t0: float) -> tuple[Plan, np.ndarray | None]:
+             tol: float | None, t0: float, warm_y: np.ndarray | None = None,
+             admm_iter: int | None = None) -> tuple[Plan, np.ndarray | None]:
         """Up to ``max_iter`` linearise-solve iterations from the guess (stop early when the
-        plan moves less than ``tol``)."""
+        plan moves less than ``tol``). ``warm_y`` seeds the first solve's multipliers; later
+        iterations continue from OSQP's own. ``admm_iter``: OSQP iteration budget per solve."""
         zq = risk_quantile(p)
         res, extra = None, None
         z = warm
         it = 0
         while it < max_iter:
             it += 1
-            res, extra = self._iterate(inp, Xg, Ug, zq, sides, z)
-            if res.info.status_val not in (1, 2) or not np.all(np.isfinite(res.x)):
+            res, extra = self._iterate(inp, Xg, Ug, zq, sides, z, warm_y if it == 1 else None,
+                                       admm_iter)
+            if not self._usable(res):
+                break
+            if it == max_iter:
                 break
             X, U, _, _ = self.qp.split(res.x)
-            moved = float(np.max(np.abs(X[:, [S, EY]] - Xg[:, [S, EY]])))
-            Xg, Ug, z = X.copy(), U.copy(), res.x.copy()
+            moved = max(np.abs(X[:, S] - Xg[:, S]).max(), np.abs(X[:, EY] - Xg[:, EY]).max())
+            Xg, Ug, z = X, U, res.x
             if tol is not None and moved < tol:
                 break
         plan = self._finish(res, extra, p, it, t0, sides)
-        return plan, (res.x.copy() if plan.status != "failed" else None)
+        if plan.status == "failed":
+            return plan, None
+        self._last_y = res.y
+        return plan, res.x
 
-    def _with_fallback(self, inp, Xg, Ug, sides, warm, max_iter, tol, t0) -> Plan:
+    def _with_fallback(self, inp, Xg, Ug, sides, warm, max_iter, tol, t0,
+                       warm_y: np.ndarray | None = None, admm_iter: int | None = None) -> Plan:
         cfg = self.cfg
-        plan, z = self._run(inp, Xg, Ug, cfg.p, sides, warm, max_iter, tol, t0)
+        plan, z = self._run(inp, Xg, Ug, cfg.p, sides, warm, max_iter, tol, t0, warm_y,
+                            admm_iter)
+        y = self._last_y if z is not None else None
         if plan.status == "soft" and "lower_p" in cfg.fallback and cfg.p > 0.5:
             # warm-started from the soft solution: only the tightening changes
             alt, z2 = self._run(inp, Xg, Ug, 0.5, sides, z if z is not None else warm,
-                                max_iter, tol, t0)
+                                max_iter, tol, t0, admm_iter=admm_iter)
             if alt.status != "failed" and alt.max_slack < plan.max_slack:
                 alt.status = "lower_p"
-                plan, z = alt, z2
+                plan, z, y = alt, z2, self._last_y
         if plan.status == "failed" and "brake" in cfg.fallback:
             plan = self._braking_plan(inp, plan, t0)
             z = None
         self.counts[plan.status] += 1
-        self._prev, self._prev_z = plan, z
+        self._remember(plan, z, y, inp)
         return plan
+
+    def _remember(self, plan: Plan, z: np.ndarray | None, y: np.ndarray | None,
+                  inp: PlannerInput) -> None:
+        """Keep the accepted plan and its primal / dual solution for the next warm start."""
+        self._prev, self._prev_z = plan, z
+        self._prev_y = None if (z is None or y is None) else (y, self.qp.K, self._order(inp))
+
+    def _order(self, inp: PlannerInput) -> np.ndarray:
+        """Observation slots holding an obstacle, in QP slot order ([-1]: none, a void row)."""
+        order = np.flatnonzero(inp.obstacles[:, 0] > 0.5)
+        return order if order.size else np.array([-1])
 
     def _braking_plan(self, inp: PlannerInput, failed: Plan, t0: float) -> Plan:
         """Fallback when no QP solution exists: brake as hard as the jerk limit allows and
@@ -380,7 +428,7 @@ class SMPCPlanner:
             z = None
         if cfg.p == 0.5 or nominal.status in ("failed", "brake"):
             self.counts[nominal.status] += 1
-            self._prev, self._prev_z = nominal, z
+            self._remember(nominal, z, self._last_y if z is not None else None, inp)
             return nominal
         plan = self._with_fallback(inp, nominal.states, nominal.inputs, sides, z,
                                    cfg.sh_max_iterations, cfg.sh_tolerance, t0)
@@ -396,12 +444,21 @@ class SMPCPlanner:
         t0 = time.perf_counter()
         prev = self._prev
         ds = float(prev.states[1, S])
-        Xg = np.vstack([prev.states[1:], prev.states[-1:] + (prev.states[-1] - prev.states[-2])])
+        X, U = prev.states, prev.inputs
+        Xg, Ug = np.empty_like(X), np.empty_like(U)
+        Xg[:-1], Xg[-1] = X[1:], 2.0 * X[-1] - X[-2]
         Xg[:, S] -= ds
         Xg[0] = inp.x0
-        Ug = np.vstack([prev.inputs[1:], prev.inputs[-1:]])
+        Ug[:-1], Ug[-1] = U[1:], U[-1]
         warm = self.qp.shifted(self._prev_z) if self._prev_z is not None else None
         if warm is not None:
             warm[S:NX * (self.T + 1):NX] -= ds
+        warm_y = None
+        if self._prev_y is not None:
+            y, k_prev, order_prev = self._prev_y
+            order = self._order(inp)
+            warm_y = self._qp_for(order.size).shifted_dual(
+                y, k_prev, np.array_equal(order, order_prev))
         sides = self._assign_sides(inp, ds)
-        return self._with_fallback(inp, Xg, Ug, sides, warm, self.cfg.iterations, None, t0)
+        return self._with_fallback(inp, Xg, Ug, sides, warm, self.cfg.iterations, None, t0,
+                                   warm_y, self.cfg.receding_max_iter)
