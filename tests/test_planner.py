@@ -233,13 +233,13 @@ def test_admm_budget_gives_inexact_plans_never_an_exception():
     """A tiny receding-horizon iteration budget: unfinished solves are used only when every
     constraint holds to within slack_tolerance, the others go down the fallback chain."""
     env = gym.make("smpc_gym/Crosswind-v0", obstacles=[{"s0": 60.0}])
-    ag = SMPCAgent(env, p=0.9, horizon=40, receding_max_iter=10)
+    ag = SMPCAgent(env, p=0.9, horizon=40, receding_max_iter=3)
     acts = _drive(ag, env, 0, 120)
     assert len(acts) == 120 and np.all(np.isfinite(acts))
     counts = ag.status_counts
     assert counts.get("inexact", 0) > 0
-    with pytest.raises(ValueError, match="receding_max_iter must be an integer >= 10"):
-        SMPCAgent(env, receding_max_iter=3)
+    with pytest.raises(ValueError, match="receding_max_iter must be an integer >= 1"):
+        SMPCAgent(env, receding_max_iter=0)
 
 
 def test_reset_makes_an_episode_independent_of_the_previous_one():

@@ -97,10 +97,10 @@ class PlannerSettings:
             raise ValueError(f"horizon must be an integer in [2, 400], got {self.horizon!r}")
         if int(self.iterations) != self.iterations or self.iterations < 1:
             raise ValueError(f"iterations must be an integer >= 1, got {self.iterations!r}")
-        for name in ("max_iter", "receding_max_iter"):
+        for name, least in (("max_iter", 10), ("receding_max_iter", 1)):
             v = getattr(self, name)
-            if int(v) != v or v < 10:
-                raise ValueError(f"{name} must be an integer >= 10, got {v!r}")
+            if int(v) != v or v < least:
+                raise ValueError(f"{name} must be an integer >= {least}, got {v!r}")
         if not (np.isfinite(self.time_gap) and 0.0 <= self.time_gap <= 5.0):
             raise ValueError(f"time_gap must be in [0, 5] s, got {self.time_gap!r}")
         if not (self.noise_scale >= 0 and np.isfinite(self.noise_scale)):
