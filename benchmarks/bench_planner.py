@@ -4,7 +4,11 @@ OSQP setup: from the per-step model blocks (block_diag / kron / vstack, as a ste
 implementation does; checked to give the identical matrix) and, as a lower bound, from
 precomputed triplets.
 
-    python benchmarks/bench_planner.py
+    python benchmarks/bench_planner.py [--rounds 3] [--steps 200]
+
+Every configuration runs once per round, rounds interleaved (this shared host drifts by up
+to 2x within minutes); tables pool all rounds. A fixed OSQP workload is timed per round as a
+host reference.
 """
 
 from __future__ import annotations
@@ -112,14 +116,17 @@ def block_rebuild_cost(qp) -> float:
 
 
 def run(T: int, obstacles, steps: int = 200, rebuild: bool = False):
+    """Step times (ms) of one episode-stream of ``steps`` control steps, ADMM iterations and
+    plan statuses; with ``rebuild``, also the rebuild costs of every 4th step's QP."""
     env = gym.make("smpc_gym/Crosswind-v0", obstacles=obstacles)
     ag = SMPCAgent(env, p=0.9, horizon=T)
     obs, _ = env.reset(seed=0)
-    times, rebuild_times = [], []
+    times, rebuild_times, iters = [], [], []
     for k in range(steps):
         t = time.perf_counter()
         a, _ = ag.predict(obs)
         times.append(time.perf_counter() - t)
+        iters.append(ag.last_plan.qp_iterations)
         if rebuild and k % 4 == 0:
             qp = ag.planners[0].qp
             rebuild_times.append((rebuild_cost(qp), block_rebuild_cost(qp)))
@@ -128,23 +135,76 @@ def run(T: int, obstacles, steps: int = 200, rebuild: bool = False):
             obs, _ = env.reset(seed=k)
             ag.reset()
     ms = np.asarray(times[5:]) * 1e3
-    return ms, np.asarray(rebuild_times) * 1e3
+    return ms, np.asarray(rebuild_times).reshape(-1, 2) * 1e3, iters[5:], ag.status_counts
+
+
+def host_reference() -> float:
+    """A fixed workload (ms): setup + 50 ADMM iterations of a seeded random sparse QP of the
+    planner's size. Printed per round, so runs on this drifting shared host can be compared."""
+    rng = np.random.default_rng(0)
+    n, m = 400, 700
+    A = sp.random(m, n, density=0.006, random_state=rng, format="csc") + sp.eye(m, n, format="csc")
+    P = sp.diags(rng.uniform(0.1, 10.0, n), format="csc")
+    q, lo = rng.normal(size=n), -rng.uniform(0.5, 1.0, m)
+    ts = []
+    for _ in range(9):
+        t = time.perf_counter()
+        s = osqp.OSQP()
+        s.setup(P, q, A.tocsc(), lo, -lo, verbose=False, max_iter=50, check_termination=0,
+                eps_abs=1e-12, eps_rel=1e-12, polishing=False, adaptive_rho=False)
+        s.solve(raise_error=False)
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts) * 1e3)
 
 
 def main() -> None:
-    print("| T | obstacles | median ms | p95 ms | p99 ms | max ms |")
-    print("|---|---|---|---|---|---|")
-    base = {}
-    for T in (20, 40, 80):
-        for name, obst in (("1", OBST1), ("5", OBST5)):
-            ms, _ = run(T, obst)
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
+    ap.add_argument("--steps", type=int, default=200, help="control steps per run")
+    args = ap.parse_args()
+    configs = [(T, name, obst) for T in (20, 40, 80) for name, obst in (("1", OBST1),
+                                                                       ("5", OBST5))]
+    samples = {(T, name): [] for T, name, _ in configs}
+    its = {(T, name): [] for T, name, _ in configs}
+    counts = {(T, name): {} for T, name, _ in configs}
+    rb = {"1": [], "5": []}
+    per_round = []
+    # rounds interleave every configuration, so the host's drift hits all of them alike
+    for r in range(args.rounds):
+        ref = host_reference()
+        med = {}
+        for T, name, obst in configs:
+            ms, _, it, st = run(T, obst, args.steps)
+            samples[T, name].append(ms)
+            its[T, name] += it
+            for k, v in st.items():
+                counts[T, name][k] = counts[T, name].get(k, 0) + v
+            med[T, name] = float(np.median(ms))
             if T == 40:  # rebuilds in a separate pass: they must not disturb the timed steps
-                _, rb = run(T, obst, rebuild=True)
-                base[name] = (np.median(ms), np.median(rb[:, 0]), np.median(rb[:, 1]))
-            print(f"| {T} | {name} | {np.median(ms):.2f} | {np.percentile(ms, 95):.2f} | "
-                  f"{np.percentile(ms, 99):.2f} | {ms.max():.2f} |", flush=True)
+                _, rbt, _, _ = run(T, obst, args.steps, rebuild=True)
+                rb[name].append(rbt)
+        per_round.append((ref, med))
+        print(f"round {r + 1}: host reference {ref:.2f} ms; T=40 medians "
+              f"{med[40, '1']:.2f} / {med[40, '5']:.2f} ms (1 / 5 obstacles)", flush=True)
     print()
-    for name, (step, trip, block) in base.items():
+    print("| T | obstacles | median ms | p95 ms | p99 ms | max ms | ADMM iterations median / p95 "
+          "| second solve (lower p) | inexact |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for T, name, _ in configs:
+        ms = np.concatenate(samples[T, name])
+        c = counts[T, name]
+        n = sum(v for k, v in c.items() if k != "inexact")
+        print(f"| {T} | {name} | {np.median(ms):.2f} | {np.percentile(ms, 95):.2f} | "
+              f"{np.percentile(ms, 99):.2f} | {ms.max():.2f} | {np.median(its[T, name]):.0f} / "
+              f"{np.percentile(its[T, name], 95):.0f} | {c.get('lower_p', 0) / n:.1%} | "
+              f"{c.get('inexact', 0) / n:.1%} |")
+    print()
+    for name in ("1", "5"):
+        step = float(np.median(np.concatenate(samples[40, name])))
+        r = np.concatenate(rb[name])
+        trip, block = float(np.median(r[:, 0])), float(np.median(r[:, 1]))
         print(f"T=40, {name} obstacle(s): in-place step {step:.2f} ms (everything) vs "
               f"rebuilding the same QP each step, QP only: from blocks with scipy.sparse "
               f"{block:.2f} ms ({block / step:.1f}x), from precomputed triplets {trip:.2f} ms "

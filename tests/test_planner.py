@@ -252,3 +252,28 @@ def test_reset_makes_an_episode_independent_of_the_previous_one():
     again = _drive(used, env, 3, 60)
     fresh = _drive(SMPCAgent(env, horizon=40), env, 3, 60)
     np.testing.assert_array_equal(again, fresh)
+
+
+def test_ruiz_scaling_equilibrates_the_kkt_columns():
+    """Our once-per-episode Ruiz scaling (OSQP's algorithm) brings every KKT column and row
+    of the planner's QP to unit infinity norm, from a spread of about 1e4."""
+    from smpc_gym.planning.scaling import ruiz_equilibration
+
+    env = gym.make("smpc_gym/Crosswind-v0", obstacles=[{"s0": 70.0}])
+    ag = SMPCAgent(env, p=0.9, horizon=40)
+    _drive(ag, env, 0, 20)
+    qp = ag.planners[0].qp
+    A, *_ = qp.rebuild_matrices()
+    P = qp.P + sp.triu(qp.P, 1).T
+
+    def norms(P, A):
+        col = np.maximum(abs(P).max(axis=0).toarray().ravel(), abs(A).max(axis=0).toarray().ravel())
+        return col, abs(A).max(axis=1).toarray().ravel()
+
+    col, row = norms(P, A)
+    assert col.max() / col.min() > 1e3
+    D, E, c = ruiz_equilibration(qp.P, A, qp.q)
+    col, row = norms(c * sp.diags(D) @ P @ sp.diags(D), sp.diags(E) @ A @ sp.diags(D))
+    np.testing.assert_allclose(col, 1.0, atol=0.01)
+    np.testing.assert_allclose(row, 1.0, atol=0.01)
+    assert np.abs(c * D * qp.q).max() == pytest.approx(1.0, rel=0.01)

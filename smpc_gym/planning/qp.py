@@ -65,6 +65,11 @@ class QPResult:
     nan: OSQP's tolerance holds)."""
 
 
+_SHARED = ("P", "A", "a_idx", "b_idx", "os_idx", "oe_idx", "m", "r_init", "r_dyn", "r_box",
+           "r_rate", "r_road", "r_yaw", "r_obs", "r_slack")  # read-only parts of a template
+_TEMPLATES: dict[tuple, dict] = {}  # (T, K, weights, bounds, patterns) -> assembled pattern
+
+
 class HorizonQP:
     """Fixed-pattern QP over a horizon of ``T`` steps with ``K`` obstacle slots."""
 
@@ -81,8 +86,22 @@ class HorizonQP:
         self.nz = self.ieo + K * T
         self.u_min, self.u_max = np.asarray(u_min, float), np.asarray(u_max, float)
         self.du_max = np.asarray(du_max, float)
-        self._build_P()
-        self._build_A()
+        key = (T, K, weights, tuple(self.u_min), tuple(self.u_max), self.a_pattern.tobytes(),
+               self.b_pattern.tobytes())
+        tpl = _TEMPLATES.get(key)
+        if tpl is None:  # assemble once per process and shape; later QPs copy the values
+            self._build_P()
+            self._build_A()
+            for name in _SHARED:
+                v = getattr(self, name)
+                if isinstance(v, np.ndarray):
+                    v.setflags(write=False)
+            _TEMPLATES[key] = {name: getattr(self, name) for name in _SHARED}
+            _TEMPLATES[key].update(Ax=self.Ax.copy(), l=self.l.copy(), u=self.u.copy())
+        else:
+            for name in _SHARED:
+                setattr(self, name, tpl[name])
+            self.Ax, self.l, self.u = tpl["Ax"].copy(), tpl["l"].copy(), tpl["u"].copy()
         self.q = np.zeros(self.nz)
         self.q[self.ier:] = weights.slack_linear
         # OSQP gets the problem pre-scaled by our own Ruiz equilibration (scaling.py), computed

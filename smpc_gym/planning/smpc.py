@@ -72,8 +72,8 @@ class PlannerSettings:
     """OSQP absolute and relative tolerance."""
     max_iter: int = 4000
     """OSQP iteration limit (single horizon)."""
-    receding_max_iter: int = 100
-    """OSQP iteration budget of a receding-horizon solve (a warm-started solve needs 10-30).
+    receding_max_iter: int = 40
+    """OSQP iteration budget of a receding-horizon solve (a warm-started solve needs 5-20).
     A solve stopped there is used if every constraint holds to within ``slack_tolerance``
     (counted as "inexact"); else it continues from where it stopped, up to ``max_iter``."""
     slack_tolerance: float = 0.05
@@ -182,7 +182,8 @@ class SMPCPlanner:
         self._box = (u_min, u_max, du)
         self._pattern = structural_pattern(self._p)
         self._qps: dict[int, HorizonQP] = {}
-        self.qp = self._qp_for(self.K)
+        for k in range(self.K, 0, -1):  # all sizes up front: no setup inside a control loop
+            self.qp = self._qp_for(k)
         self.u_min, self.u_max = u_min, u_max
         if settings.sigma_w is not None:
             sw = np.asarray(settings.sigma_w, float)
@@ -214,8 +215,8 @@ class SMPCPlanner:
 
     # --- pieces ---------------------------------------------------------------------------
     def _qp_for(self, k_obs: int) -> HorizonQP:
-        """The QP with ``k_obs`` obstacle slots (built once per count, on first use): inactive
-        observation slots cost no rows, which keeps the OSQP factorisation small."""
+        """The QP with ``k_obs`` obstacle slots (one per count, built with the planner):
+        inactive observation slots cost no rows, which keeps the OSQP factorisation small."""
         if k_obs not in self._qps:
             s = self.cfg
             self._qps[k_obs] = HorizonQP(self.T, k_obs, s.weights, *self._box, eps=s.eps,

@@ -30,11 +30,30 @@ def propagate_covariance(A, B, K, W, Sigma):
     """Fill ``Sigma`` (T+1, 6, 6) with eq. 3.14: Sigma_0 = 0, Sigma_{k+1} = Acl Sigma_k Acl^T
     + W_k, Acl = A_k + B_k K (pass K = 0 for the open-loop propagation of the thesis).
     ``W`` (T, 6, 6) is the per-step disturbance covariance."""
-    T = A.shape[0]
+    T, n, nu = A.shape[0], A.shape[1], B.shape[2]
     Sigma[0] = 0.0
-    for k in range(T):
-        Acl = A[k] + B[k] @ K
-        Sigma[k + 1] = Acl @ Sigma[k] @ Acl.T + W[k]
+    Acl = np.empty((n, n))
+    M = np.empty((n, n))
+    for k in range(T):  # explicit loops: numba's @ calls BLAS, slow for 6 x 6
+        for i in range(n):
+            for j in range(n):
+                v = A[k, i, j]
+                for r in range(nu):
+                    v += B[k, i, r] * K[r, j]
+                Acl[i, j] = v
+        for i in range(n):
+            for j in range(n):
+                v = 0.0
+                for r in range(n):
+                    v += Acl[i, r] * Sigma[k, r, j]
+                M[i, j] = v
+        for i in range(n):
+            for j in range(i, n):
+                v = W[k, i, j]
+                for r in range(n):
+                    v += M[i, r] * Acl[j, r]
+                Sigma[k + 1, i, j] = v
+                Sigma[k + 1, j, i] = v
     return Sigma
 
 
