@@ -1,0 +1,82 @@
+"""A/B of the SMPC step time: this checkout against another git revision, interleaved.
+
+    python benchmarks/bench_planner_ab.py --ref 792626c [--rounds 3] [--obstacles 1 5]
+
+The revision is checked out into a temporary git worktree; each round runs the same 200-step
+Crosswind-v0 stream (T = 40, p = 0.9) once under each tree, in fresh processes, so both see the
+same drift of this shared host. Prints medians / p95 / p99 over all rounds, and the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CHILD = """
+import os, sys, time
+os.environ["OMP_NUM_THREADS"] = os.environ["OPENBLAS_NUM_THREADS"] = "1"
+import gymnasium as gym, numpy as np
+import smpc_gym
+from smpc_gym.agents import SMPCAgent
+obst = [{"s0": 70.0}]
+if sys.argv[1] == "5":
+    obst += [{"s0": 150.0, "e_y": 3.5, "v_s": 15.0}, {"s0": 40.0, "e_y": 3.5, "v_s": 21.0},
+             {"s0": 200.0}, {"s0": -20.0, "e_y": 3.5, "v_s": 24.0}]
+env = gym.make("smpc_gym/Crosswind-v0", obstacles=obst)
+ag = SMPCAgent(env, p=0.9, horizon=40)
+obs, _ = env.reset(seed=0)
+ts = []
+for k in range(200):
+    t = time.perf_counter()
+    a, _ = ag.predict(obs)
+    ts.append(time.perf_counter() - t)
+    obs, *_ = env.step(a)
+print(" ".join(f"{x * 1e3:.5f}" for x in ts[5:]))
+"""
+
+
+def _times(tree: Path, n_obstacles: str) -> np.ndarray:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, "-c", CHILD, n_obstacles], cwd=tree, env=env,
+                         capture_output=True, text=True, check=True).stdout
+    return np.array(out.split(), dtype=float)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--ref", required=True, help="git revision to compare against")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--obstacles", nargs="+", default=["1", "5"], choices=["1", "5"])
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "ref"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base),
+                        args.ref], check=True, capture_output=True)
+        try:
+            for n in args.obstacles:
+                runs: dict[str, list[np.ndarray]] = {"ref": [], "this": []}
+                for _ in range(args.rounds):
+                    runs["ref"].append(_times(base, n))
+                    runs["this"].append(_times(ROOT, n))
+                ref, this = (np.percentile(np.concatenate(runs[k]), [50, 95, 99])
+                             for k in ("ref", "this"))
+                fmt = " / ".join
+                print(f"{n} obstacle(s), T = 40: {args.ref} median / p95 / p99 "
+                      f"{fmt(f'{x:.2f}' for x in ref)} ms; this checkout "
+                      f"{fmt(f'{x:.2f}' for x in this)} ms; ratio "
+                      f"{fmt(f'{x:.1f}x' for x in ref / this)}", flush=True)
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)],
+                           check=False, capture_output=True)
+
+
+if __name__ == "__main__":
+    main()
