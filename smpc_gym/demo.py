@@ -3,13 +3,13 @@ Crosswind-v0; prints a table and writes plots."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 from .agents import LaneKeepingAgent, MPCAgent, SMPCAgent
+from .envs.rollout import rollout
 
 AGENTS = {
     "SMPC p=0.95": lambda env: SMPCAgent(env, p=0.95),
@@ -20,30 +20,17 @@ AGENTS = {
 
 def run_episode(env, agent, seed: int) -> dict:
     """Roll out one episode; returns per-step arrays and summary metrics."""
-    obs, info = env.reset(seed=seed)
-    if hasattr(agent, "reset"):
-        agent.reset()
-    rows, times, plans = [], [], []
-    done = False
-    while not done:
-        t0 = time.perf_counter()
-        action, _ = agent.predict(obs, deterministic=True)
-        times.append(time.perf_counter() - t0)
-        plan = getattr(agent, "last_plan", None)
-        if plan is not None:
-            plans.append(plan)
-        obs, reward, term, trunc, info = env.step(action)
-        st = info["state"]
-        rows.append([st[5], st[4], info["delta"], info["a_lat"], info["jerk"], info["wind"],
-                     info["clearance"], info["cost"], reward])
-        done = term or trunc
-    a = np.asarray(rows)
+    keys = ("delta", "a_lat", "jerk", "wind", "clearance", "cost")
+    ep = rollout(env, agent, seed, info_keys=keys, record_plans=hasattr(agent, "last_plan"))
+    st = ep.states[1:]
+    a = np.column_stack([st[:, 5], st[:, 4], *(ep.infos[k].astype(float) for k in keys),
+                         ep.rewards])
     return {
-        "traj": a, "plans": plans, "times": np.asarray(times), "reason": info.get("reason", ""),
-        "collision": bool(info["collision"]), "min_clearance": float(a[:, 6].min()),
-        "lat_rms": float(np.sqrt(np.mean(a[:, 1] ** 2))), "max_alat": float(np.abs(a[:, 3]).max()),
-        "max_jerk": float(np.abs(a[:, 4]).max()), "return": float(a[:, 8].sum()),
-        "cost_rate": float(a[:, 7].mean()),
+        "traj": a, "plans": [p for p in ep.plans if p is not None], "times": ep.step_times,
+        "reason": ep.reason, "collision": bool(ep.final_info["collision"]),
+        "min_clearance": float(a[:, 6].min()), "lat_rms": float(np.sqrt(np.mean(a[:, 1] ** 2))),
+        "max_alat": float(np.abs(a[:, 3]).max()), "max_jerk": float(np.abs(a[:, 4]).max()),
+        "return": ep.ret, "cost_rate": float(a[:, 7].mean()),
     }
 
 

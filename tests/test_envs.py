@@ -170,3 +170,26 @@ def test_vector_env_physics_equals_single_env_without_obstacles():
         o_s, *_ = single.step(np.array([0.02, 0.1], np.float32))
         o_v, *_ = venv.step(np.array([[0.02, 0.1], [0.0, 0.0]], np.float32))
     np.testing.assert_allclose(o_v[0], o_s)
+
+
+def test_rollout_records_the_same_episode_as_a_hand_written_loop():
+    from smpc_gym.agents import LaneKeepingAgent
+    from smpc_gym.envs.rollout import rollout
+
+    env = gym.make("smpc_gym/StaticObstacle-v0")
+    agent = LaneKeepingAgent(env)
+    ep = rollout(env, agent, 7, info_keys=("clearance", "cost"))
+    obs, info = env.reset(seed=7)
+    states, rewards = [info["state"]], []
+    while True:
+        a, _ = agent.predict(obs, deterministic=True)
+        obs, r, te, tr, info = env.step(a)
+        states.append(info["state"])
+        rewards.append(r)
+        if te or tr:
+            break
+    np.testing.assert_array_equal(ep.states, np.array(states))
+    np.testing.assert_array_equal(ep.rewards, np.array(rewards))
+    assert ep.length == len(rewards) and ep.ret == pytest.approx(sum(rewards))
+    assert ep.infos["clearance"].shape == (ep.length,) and ep.step_times.shape == (ep.length,)
+    assert ep.reason == info["reason"] and (ep.step_times > 0).all()

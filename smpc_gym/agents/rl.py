@@ -117,31 +117,21 @@ def evaluate_on_seeds(predict: Callable, env_id: str, seeds: Iterable[int],
                       env_kwargs: dict | None = None, reset: Callable | None = None
                       ) -> dict[str, float]:
     """Run one deterministic episode per seed; mean return, cost, collision rate, length."""
+    from types import SimpleNamespace
+
+    from ..envs.rollout import rollout
+
     env = gym.make(env_id, **(env_kwargs or {}))
-    rets, costs, hits, lens = [], [], [], []
-    for seed in seeds:
-        obs, _ = env.reset(seed=int(seed))
-        if reset is not None:
-            reset()
-        ret = cost = 0.0
-        hit, n = False, 0
-        while True:
-            a, _ = predict(obs)
-            obs, r, te, tr, info = env.step(a)
-            ret += r
-            cost += info["cost"]
-            hit = hit or info["collision"]
-            n += 1
-            if te or tr:
-                break
-        rets.append(ret)
-        costs.append(cost)
-        hits.append(hit)
-        lens.append(n)
+    agent = SimpleNamespace(predict=lambda obs, deterministic=True: predict(obs))
+    if reset is not None:
+        agent.reset = reset
+    eps = [rollout(env, agent, seed, info_keys=("cost", "collision")) for seed in seeds]
     env.close()
+    rets = [ep.ret for ep in eps]
     return {"return": float(np.mean(rets)), "return_std": float(np.std(rets)),
-            "cost": float(np.mean(costs)), "collision_rate": float(np.mean(hits)),
-            "length": float(np.mean(lens)), "episodes": len(rets)}
+            "cost": float(np.mean([ep.infos["cost"].sum() for ep in eps])),
+            "collision_rate": float(np.mean([ep.infos["collision"].any() for ep in eps])),
+            "length": float(np.mean([ep.length for ep in eps])), "episodes": len(eps)}
 
 
 # --- agents and checkpoints -------------------------------------------------------------

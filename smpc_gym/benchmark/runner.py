@@ -55,48 +55,39 @@ def make_agent(spec: dict[str, Any], env, scenario: str):
     raise ValueError(f"unknown agent kind {kind!r}")
 
 
+INFO_KEYS = {"cost": "cost", "collision": "collision", "offroad": "offroad",
+             "bound": "bound_violation", "clearance": "clearance", "a_lat": "a_lat",
+             "jerk": "jerk", "steer_rate": "steer_rate"}
+"""Per-step records of the metrics (metrics.episode_metrics) and the ``info`` keys they
+come from."""
+
+
 def run_episode(task: dict[str, Any], out: str | None = None,
                 keep_obstacles: bool = False) -> dict[str, Any]:
     """Run one episode and return its row (never raises: errors become a failed row)."""
     import gymnasium as gym
 
     import smpc_gym  # noqa: F401 - the registry, in any worker
+    from smpc_gym.envs.rollout import rollout
 
     row: dict[str, Any] = {k: task[k] for k in KEY}
     try:
         env = gym.make(task["env"]["id"], **task["env"]["kwargs"])
         agent = make_agent(task["agent_spec"], env, task["scenario"])
         cfg = env.unwrapped.config
-        obs, info = env.reset(seed=task["seed"])
-        if hasattr(agent, "reset"):
-            agent.reset()
-        st0 = info["state"]
-        rec: dict[str, list] = {k: [] for k in ("cost", "collision", "offroad", "bound",
-                                                "clearance", "a_lat", "jerk", "steer_rate",
-                                                "reward", "step_time")}
-        s, ey = [st0[5]], [st0[4]]
-        obstacles = []
-        while True:
-            t0 = time.perf_counter()
-            action, _ = agent.predict(obs, deterministic=True)
-            rec["step_time"].append(time.perf_counter() - t0)
-            obs, r, te, tr, info = env.step(action)
-            for k, src in (("cost", "cost"), ("collision", "collision"),
-                           ("offroad", "offroad"), ("bound", "bound_violation"),
-                           ("clearance", "clearance"), ("a_lat", "a_lat"), ("jerk", "jerk"),
-                           ("steer_rate", "steer_rate")):
-                rec[k].append(float(info[src]))
-            rec["reward"].append(float(r))
-            s.append(info["state"][5])
-            ey.append(info["state"][4])
-            if keep_obstacles:
-                fr = env.unwrapped._frame
-                obstacles.append(np.where(fr.active[:, None], fr.pos, np.nan))
-            if te or tr:
-                break
-        rec["s"], rec["e_y"] = s, ey
+
+        def obstacle_positions(env, info):  # the true obstacle centres, for the figures
+            fr = env.unwrapped._frame
+            return np.where(fr.active[:, None], fr.pos, np.nan)
+
+        ep = rollout(env, agent, task["seed"], info_keys=tuple(INFO_KEYS.values()),
+                     on_step=obstacle_positions if keep_obstacles else None)
+        s, ey = ep.states[:, 5], ep.states[:, 4]
+        rec = {k: ep.infos[src].astype(float) for k, src in INFO_KEYS.items()}
+        rec.update(reward=ep.rewards, step_time=ep.step_times, s=s, e_y=ey)
+        obstacles = ep.extras
         row.update(episode_metrics(rec, cfg.dt, cfg.e_ref))
-        row.update(status="ok", error="", reason=info["reason"])
+        row.update(status="ok", error="", reason=ep.reason)
         settings = getattr(agent, "settings", None)
         row["nominal_risk"] = 1.0 - settings.p if settings is not None else float("nan")
         counts = getattr(agent, "status_counts", None)

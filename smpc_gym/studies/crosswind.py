@@ -13,6 +13,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from ..envs.rollout import rollout
 from ..vehicle.params import vehicle_preset
 from .common import StudyResult, figure
 
@@ -47,25 +48,17 @@ def _episode(vehicle, profile: str, agent_cfg: dict, seed: int, steps: int) -> d
     env = gym.make("smpc_gym/Crosswind-v0", vehicle=vehicle, obstacles=[], wind=wind,
                    max_episode_steps=steps, e_y0_jitter=0.0, v0_jitter=0.0)
     agent = SMPCAgent(env, **agent_cfg)
-    obs, _ = env.reset(seed=seed)
-    ey, delta, drate, bound = [], [], [], []
     e_ref = env.unwrapped.config.e_ref
-    while True:
-        a, _ = agent.predict(obs)
-        obs, _, te, tr, info = env.step(a)
-        ey.append(info["state"][4] - e_ref)
-        delta.append(info["delta"])
-        drate.append(info["steer_rate"])
-        bound.append(info["bound_violation"])
-        if te or tr:
-            break
+    ep = rollout(env, agent, seed, info_keys=("delta", "steer_rate", "bound_violation"))
     env.close()
-    ey = np.array(ey)
+    delta, drate = ep.infos["delta"], ep.infos["steer_rate"]
+    bound = ep.infos["bound_violation"]
+    ey = ep.states[1:, 4] - e_ref
     return {"ey_rms_m": float(np.sqrt(np.mean(ey**2))), "ey_max_m": float(np.abs(ey).max()),
             "downwind_mean_m": float(ey.mean()),
             "steer_rms_mrad": 1e3 * float(np.sqrt(np.mean(np.square(delta)))),
             "steer_rate_rms_mrad_s": 1e3 * float(np.sqrt(np.mean(np.square(drate)))),
-            "bound_violation_rate": float(np.mean(bound)), "reason": info["reason"],
+            "bound_violation_rate": float(np.mean(bound)), "reason": ep.reason,
             "ey_trace": ey}
 
 

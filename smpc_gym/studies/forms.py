@@ -10,6 +10,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from ..envs.rollout import rollout
 from .common import StudyResult, figure, plan_once, planned_clearance, single_horizon_input
 
 
@@ -42,21 +43,14 @@ def run(cfg: FormsConfig, out: Path) -> StudyResult:
         env = gym.make("smpc_gym/StaticObstacle-v0")
         agent = SMPCAgent(env, p=cfg.p, form=form)
         for seed in cfg.rh_seeds:
-            obs, _ = env.reset(seed=seed)
-            agent.reset()
-            t, clear, its = [], np.inf, []
-            while True:
-                a, _ = agent.predict(obs)
-                t.append(agent.last_plan.solve_time)
-                its.append(agent.last_plan.qp_iterations)
-                obs, _, te, tr, info = env.step(a)
-                clear = min(clear, info["clearance"])
-                if te or tr:
-                    break
+            ep = rollout(env, agent, seed, info_keys=("clearance",), record_plans=True)
+            t = [pl.solve_time for pl in ep.plans]
+            its = [pl.qp_iterations for pl in ep.plans]
+            clear = float(ep.infos["clearance"].min())
             rows.append({"mode": "receding_horizon", "form": form, "distance_m": "",
                          "offset_m": "", "iterations": float(np.median(its)),
                          "time_ms": round(1e3 * float(np.median(t)), 3),
-                         "clearance_m": round(float(clear), 4), "status": info["reason"] or
+                         "clearance_m": round(clear, 4), "status": ep.reason or
                          "completed"})
         env.close()
     fig, axes = plt.subplots(1, 3, figsize=(14, 4))

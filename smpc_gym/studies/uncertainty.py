@@ -14,6 +14,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from ..envs.rollout import rollout
 from ..planning.uncertainty import risk_quantile
 from .common import StudyResult, figure, monotone
 
@@ -38,24 +39,12 @@ def run(cfg: UncertaintyConfig, out: Path) -> StudyResult:
         for seed in cfg.seeds:
             env = gym.make("smpc_gym/StaticObstacle-v0")
             agent = SMPCAgent(env, p=cfg.p, noise_scale=scale)
-            obs, info = env.reset(seed=seed)
-            ey_exec = [info["state"][4]]
-            s_exec = [info["state"][5]]
-            plans = []
-            mc = np.inf
-            while True:
-                a, _ = agent.predict(obs)
-                pl = agent.last_plan
-                plans.append((pl.states[:, 4].copy(), np.sqrt(np.maximum(pl.sigma[:, 4, 4],
-                                                                         0.0))))
-                obs, _, te, tr, info = env.step(a)
-                ey_exec.append(info["state"][4])
-                s_exec.append(info["state"][5])
-                mc = min(mc, info["clearance"])
-                if te or tr:
-                    break
+            ep = rollout(env, agent, seed, info_keys=("clearance",), record_plans=True)
             env.close()
-            ey_exec = np.array(ey_exec)
+            plans = [(pl.states[:, 4], np.sqrt(np.maximum(pl.sigma[:, 4, 4], 0.0)))
+                     for pl in ep.plans]
+            s_exec, ey_exec = ep.states[:, 5], ep.states[:, 4]
+            mc = float(ep.infos["clearance"].min())
             for k, (ey_plan, sig) in enumerate(plans):
                 for h in cfg.leads:
                     if k + h < ey_exec.size and sig[h] > 1e-9:
@@ -64,9 +53,9 @@ def run(cfg: UncertaintyConfig, out: Path) -> StudyResult:
             clear.append(mc)
             ratio.append(seg.sum() / (s_exec[-1] - s_exec[0]))
             excursion.append(float(np.abs(ey_exec).max()))
-            hits += info["reason"] == "collision"
+            hits += ep.reason == "collision"
             if seed == cfg.seeds[0]:
-                paths[scale] = (np.array(s_exec), ey_exec)
+                paths[scale] = (s_exec, ey_exec)
         row = {"noise_scale": scale, "p": cfg.p, "episodes": len(cfg.seeds),
                "collisions": hits, "min_clearance_m": round(float(np.min(clear)), 4),
                "mean_min_clearance_m": round(float(np.mean(clear)), 4),
