@@ -105,7 +105,9 @@ class SMPCAgent:
         self.settings = self._settings(config)
         self.params, self.dt, self.algorithm = params, float(dt or env_dt), algorithm
         base = getattr(env, "unwrapped", None)
-        self._show_plan = getattr(base, "show_plan", None)  # the renderer draws the plan
+        # the renderer draws the plan (only when the env renders: it costs a copy per step)
+        self._show_plan = (getattr(base, "show_plan", None)
+                           if getattr(base, "render_mode", None) is not None else None)
         self._lanes = None
         if self.settings.traffic and scenario is not None and scenario.road.n_lanes > 1:
             road = scenario.road

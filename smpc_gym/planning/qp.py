@@ -124,6 +124,10 @@ class HorizonQP:
         self._core = getattr(self.solver, "_solver", None)
         self._scaling: tuple[np.ndarray, np.ndarray, float] | None = None  # (D, E, c)
         self._pushed_Ax: np.ndarray | None = None
+        self._dual_maps: dict[tuple[int, bool], np.ndarray] = {}  # shifted_dual's gathers
+        self._shift_x = self._shift_index(np.arange(self.nz), [  # shifted's gather
+            (0, NX, T + 1, "repeat"), (self.iu, NU, T, "repeat"),
+            *((self.ier + j * T, 1, T, "zero") for j in range(K + 1))])
 
     # --- indices ---------------------------------------------------------------------------
     def ix(self, k: int, i: int) -> int:
@@ -339,41 +343,52 @@ class HorizonQP:
                 z[self.ier:self.ieo], z[self.ieo:].reshape(self.K, T))
 
     def shifted(self, z: np.ndarray) -> np.ndarray:
-        """The solution shifted one step ahead (the last state extrapolated, the last input and
-        slacks repeated / zeroed): the next primal warm start."""
-        out = np.empty_like(z)
-        n, m = self.iu, self.ier
-        out[:n - NX] = z[NX:n]
-        out[n - NX:n] = 2.0 * z[n - NX:n] - z[n - 2 * NX:n - NX]
-        out[n:m - NU] = z[n + NU:m]
-        out[m - NU:m] = z[m - NU:m]
-        e = out[m:].reshape(-1, self.T)  # road slack, then one row per obstacle slot
-        e[:, :-1] = z[m:].reshape(-1, self.T)[:, 1:]
-        e[:, -1] = 0.0
+        """The solution shifted one step ahead (the last state extrapolated, the last input
+        repeated, the last slacks 0): the next primal warm start."""
+        out = np.append(z, 0.0)[self._shift_x]
+        n = self.iu
+        out[n - NX:n] = 2.0 * z[n - NX:n] - z[n - 2 * NX:n - NX]  # extrapolate the last state
         return out
 
     def shifted_dual(self, y: np.ndarray, K_prev: int, same_obstacles: bool) -> np.ndarray:
         """The multipliers ``y`` of the previous solve (a QP with ``K_prev`` obstacle slots)
         shifted one step ahead, per row block (last step repeated): the dual warm start of the
         next solve. The obstacle rows keep theirs only if the same obstacles fill the same
-        slots (else 0)."""
-        T, K = self.T, self.K
-        out = np.zeros(self.m)
-        out[:NX] = y[NX:2 * NX]  # the new x_0 is (about) the old x_1
+        slots (else 0); the initial-state rows take the old first dynamics rows'."""
+        key = (K_prev, same_obstacles and K_prev == self.K)
+        if key not in self._dual_maps:
+            T, keep = self.T, key[1]
+            r_slack_prev = self.r_obs + K_prev * T  # the previous QP's slack rows start here
+            src = np.full(self.m, -1)
+            src[:NX] = np.arange(self.r_dyn, self.r_dyn + NX)
+            blocks = [(self.r_dyn, NX, T), (self.r_box, NU, T), (self.r_rate, NU, T),
+                      (self.r_road, 2, T), (self.r_yaw, 2, T)]
+            for r0, w, n in blocks:
+                src[r0:r0 + w * n] = self._shift_index(np.arange(r0, r0 + w * n), [
+                    (0, w, n, "repeat")])
+            src[self.r_slack:self.r_slack + T] = self._shift_index(
+                np.arange(r_slack_prev, r_slack_prev + T), [(0, 1, T, "repeat")])
+            if keep:
+                for j in range(self.K):
+                    for dst, s0 in ((self.r_obs + j * T, self.r_obs + j * T),
+                                    (self.r_slack + T + j * T, r_slack_prev + T + j * T)):
+                        src[dst:dst + T] = self._shift_index(np.arange(s0, s0 + T),
+                                                             [(0, 1, T, "repeat")])
+            self._dual_maps[key] = src
+        return np.append(y, 0.0)[self._dual_maps[key]]
 
-        def block(dst, src, w, n):  # n steps of w rows each
-            out[dst:dst + w * (n - 1)] = y[src + w:src + w * n]
-            out[dst + w * (n - 1):dst + w * n] = y[src + w * (n - 1):src + w * n]
-
-        block(self.r_dyn, self.r_dyn, NX, T)
-        for r0, w in ((self.r_box, NU), (self.r_rate, NU), (self.r_road, 2), (self.r_yaw, 2)):
-            block(r0, r0, w, T)
-        r_slack_prev = self.r_obs + K_prev * T  # the previous QP's slack rows start here
-        block(self.r_slack, r_slack_prev, 1, T)  # road slack
-        if same_obstacles and K_prev == K:
-            for j in range(K):
-                block(self.r_obs + j * T, self.r_obs + j * T, 1, T)
-                block(self.r_slack + T + j * T, r_slack_prev + T + j * T, 1, T)
+    @staticmethod
+    def _shift_index(idx: np.ndarray, blocks) -> np.ndarray:
+        """Gather index shifting each block of ``n`` steps of width ``w`` (starting at ``start``
+        within ``idx``) one step ahead; the last step is repeated or, for "zero", points at -1
+        (the 0 appended to the gathered vector)."""
+        out = idx.copy()
+        for start, w, n, last in blocks:
+            seg = idx[start:start + w * n]
+            new = np.empty_like(seg)
+            new[:w * (n - 1)] = seg[w:]
+            new[w * (n - 1):] = seg[w * (n - 1):] if last == "repeat" else -1
+            out[start:start + w * n] = new
         return out
 
     def rebuild_matrices(self) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray, np.ndarray]:
