@@ -115,11 +115,15 @@ def block_rebuild_cost(qp) -> float:
     return time.perf_counter() - t
 
 
-def run(T: int, obstacles, steps: int = 200, rebuild: bool = False):
+CONFIGS = {"default": {}, "realtime": {"refine_max_iter": 0}}
+"""SMPCAgent's defaults (refined to 1 cm) and the real-time preset (agents/smpc.yaml)."""
+
+
+def run(T: int, obstacles, steps: int = 200, rebuild: bool = False, **config):
     """Step times (ms) of one episode-stream of ``steps`` control steps, ADMM iterations and
     plan statuses; with ``rebuild``, also the rebuild costs of every 4th step's QP."""
     env = gym.make("smpc_gym/Crosswind-v0", obstacles=obstacles)
-    ag = SMPCAgent(env, p=0.9, horizon=T)
+    ag = SMPCAgent(env, p=0.9, horizon=T, **config)
     obs, _ = env.reset(seed=0)
     times, rebuild_times, iters = [], [], []
     for k in range(steps):
@@ -135,7 +139,8 @@ def run(T: int, obstacles, steps: int = 200, rebuild: bool = False):
             obs, _ = env.reset(seed=k)
             ag.reset()
     ms = np.asarray(times[5:]) * 1e3
-    return ms, np.asarray(rebuild_times).reshape(-1, 2) * 1e3, iters[5:], ag.status_counts
+    return ms, np.asarray(rebuild_times).reshape(-1, 2) * 1e3, iters[5:], {**ag.status_counts,
+                                                                        **ag.solver_counts}
 
 
 def host_reference() -> float:
@@ -157,58 +162,87 @@ def host_reference() -> float:
     return float(np.median(ts) * 1e3)
 
 
+def accuracy(seeds, **config) -> tuple[float, float, float, float]:
+    """Closed loop on Crosswind-v0 (T = 80, the default horizon, p = 0.9) over ``seeds``: mean
+    of the episodes' minimum clearance (m), collisions, step median and p99 (ms)."""
+    from smpc_gym.envs.rollout import rollout
+
+    clear, hits, times = [], 0, []
+    for seed in seeds:
+        env = gym.make("smpc_gym/Crosswind-v0")
+        ep = rollout(env, SMPCAgent(env, p=0.9, **config), seed, info_keys=("clearance",))
+        clear.append(float(ep.infos["clearance"].min()))
+        hits += ep.reason == "collision"
+        times.append(ep.step_times[1:] * 1e3)
+    t = np.concatenate(times)
+    return float(np.mean(clear)), hits, float(np.median(t)), float(np.percentile(t, 99))
+
+
 def main() -> None:
     import argparse
+
+    from smpc_gym.envs.config import EVAL_SEEDS
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
     ap.add_argument("--steps", type=int, default=200, help="control steps per run")
     args = ap.parse_args()
-    configs = [(T, name, obst) for T in (20, 40, 80) for name, obst in (("1", OBST1),
-                                                                       ("5", OBST5))]
-    samples = {(T, name): [] for T, name, _ in configs}
-    its = {(T, name): [] for T, name, _ in configs}
-    counts = {(T, name): {} for T, name, _ in configs}
+    configs = [(c, T, name, obst) for c in CONFIGS for T in (20, 40, 80)
+               for name, obst in (("1", OBST1), ("5", OBST5))]
+    samples = {k[:3]: [] for k in configs}
+    its = {k[:3]: [] for k in configs}
+    counts = {k[:3]: {} for k in configs}
     rb = {"1": [], "5": []}
-    per_round = []
     # rounds interleave every configuration, so the host's drift hits all of them alike
     for r in range(args.rounds):
         ref = host_reference()
         med = {}
-        for T, name, obst in configs:
-            ms, _, it, st = run(T, obst, args.steps)
-            samples[T, name].append(ms)
-            its[T, name] += it
+        for c, T, name, obst in configs:
+            ms, _, it, st = run(T, obst, args.steps, **CONFIGS[c])
+            samples[c, T, name].append(ms)
+            its[c, T, name] += it
             for k, v in st.items():
-                counts[T, name][k] = counts[T, name].get(k, 0) + v
-            med[T, name] = float(np.median(ms))
-            if T == 40:  # rebuilds in a separate pass: they must not disturb the timed steps
+                counts[c, T, name][k] = counts[c, T, name].get(k, 0) + v
+            med[c, T, name] = float(np.median(ms))
+            if T == 40 and c == "default":  # rebuilds in a separate pass, off the clock
                 _, rbt, _, _ = run(T, obst, args.steps, rebuild=True)
                 rb[name].append(rbt)
-        per_round.append((ref, med))
-        print(f"round {r + 1}: host reference {ref:.2f} ms; T=40 medians "
-              f"{med[40, '1']:.2f} / {med[40, '5']:.2f} ms (1 / 5 obstacles)", flush=True)
+        print(f"round {r + 1}: host reference {ref:.2f} ms; T=40 medians default "
+              f"{med['default', 40, '1']:.2f} / {med['default', 40, '5']:.2f} ms, realtime "
+              f"{med['realtime', 40, '1']:.2f} / {med['realtime', 40, '5']:.2f} ms "
+              f"(1 / 5 obstacles)", flush=True)
     print()
-    print("| T | obstacles | median ms | p95 ms | p99 ms | max ms | ADMM iterations median / p95 "
-          "| second solve (lower p) | inexact |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for T, name, _ in configs:
-        ms = np.concatenate(samples[T, name])
-        c = counts[T, name]
-        n = sum(v for k, v in c.items() if k != "inexact")
-        print(f"| {T} | {name} | {np.median(ms):.2f} | {np.percentile(ms, 95):.2f} | "
-              f"{np.percentile(ms, 99):.2f} | {ms.max():.2f} | {np.median(its[T, name]):.0f} / "
-              f"{np.percentile(its[T, name], 95):.0f} | {c.get('lower_p', 0) / n:.1%} | "
-              f"{c.get('inexact', 0) / n:.1%} |")
+    print("| planner | T | obstacles | median ms | p95 ms | p99 ms | max ms | ADMM iterations "
+          "median / p95 | refined / inexact | second solve (lower p) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for key in samples:
+        c, T, name = key
+        ms = np.concatenate(samples[key])
+        n = sum(v for k, v in counts[key].items() if k not in ("inexact", "refined"))
+        print(f"| {c} | {T} | {name} | {np.median(ms):.2f} | {np.percentile(ms, 95):.2f} | "
+              f"{np.percentile(ms, 99):.2f} | {ms.max():.2f} | {np.median(its[key]):.0f} / "
+              f"{np.percentile(its[key], 95):.0f} | {counts[key].get('refined', 0) / n:.0%} / "
+              f"{counts[key].get('inexact', 0) / n:.0%} | "
+              f"{counts[key].get('lower_p', 0) / n:.1%} |")
     print()
     for name in ("1", "5"):
-        step = float(np.median(np.concatenate(samples[40, name])))
+        step = float(np.median(np.concatenate(samples["default", 40, name])))
         r = np.concatenate(rb[name])
         trip, block = float(np.median(r[:, 0])), float(np.median(r[:, 1]))
-        print(f"T=40, {name} obstacle(s): in-place step {step:.2f} ms (everything) vs "
+        print(f"T=40, {name} obstacle(s): in-place step {step:.2f} ms (everything, default) vs "
               f"rebuilding the same QP each step, QP only: from blocks with scipy.sparse "
               f"{block:.2f} ms ({block / step:.1f}x), from precomputed triplets {trip:.2f} ms "
               f"({trip / step:.1f}x)")
+    print("\nsolver accuracy against closed-loop margin, Crosswind-v0, p = 0.9, T = 80, "
+          f"seeds {EVAL_SEEDS[0]}..{EVAL_SEEDS[4]}:\n")
+    print("| planner | mean min clearance m | collisions | step median ms | step p99 ms |")
+    print("|---|---|---|---|---|")
+    for label, cfg in (("realtime (eps 1e-3, no refinement)", CONFIGS["realtime"]),
+                       ("default (refined to 1 cm)", CONFIGS["default"]),
+                       ("reference (eps 1e-5, to convergence)",
+                        {"eps": 1e-5, "receding_max_iter": 4000, "refine_max_iter": 0})):
+        cl, hits, med, p99 = accuracy(EVAL_SEEDS[:5], **cfg)
+        print(f"| {label} | {cl:.3f} | {hits}/5 | {med:.2f} | {p99:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -214,7 +214,7 @@ def test_shifted_primal_dual_warm_start_cuts_admm_iterations():
     """Receding steps warm-started from the shifted previous primal AND dual solution need far
     fewer ADMM iterations than cold starts (zero iterates, initial rho) of the same QPs."""
     env = gym.make("smpc_gym/Crosswind-v0", obstacles=[{"s0": 70.0}])
-    ag = SMPCAgent(env, p=0.9, horizon=40)
+    ag = SMPCAgent(env, p=0.9, horizon=40, refine_max_iter=0)  # OSQP's own stop, both ways
     obs, _ = env.reset(seed=0)
     warm = cold = 0
     for k in range(60):
@@ -233,10 +233,10 @@ def test_admm_budget_gives_inexact_plans_never_an_exception():
     """A tiny receding-horizon iteration budget: unfinished solves are used only when every
     constraint holds to within slack_tolerance, the others go down the fallback chain."""
     env = gym.make("smpc_gym/Crosswind-v0", obstacles=[{"s0": 60.0}])
-    ag = SMPCAgent(env, p=0.9, horizon=40, receding_max_iter=3)
+    ag = SMPCAgent(env, p=0.9, horizon=40, receding_max_iter=3, refine_max_iter=0)
     acts = _drive(ag, env, 0, 120)
     assert len(acts) == 120 and np.all(np.isfinite(acts))
-    counts = ag.status_counts
+    counts = ag.solver_counts
     assert counts.get("inexact", 0) > 0
     with pytest.raises(ValueError, match="receding_max_iter must be an integer >= 1"):
         SMPCAgent(env, receding_max_iter=0)
@@ -277,3 +277,26 @@ def test_ruiz_scaling_equilibrates_the_kkt_columns():
     np.testing.assert_allclose(col, 1.0, atol=0.01)
     np.testing.assert_allclose(row, 1.0, atol=0.01)
     assert np.abs(c * D * qp.q).max() == pytest.approx(1.0, rel=0.01)
+
+
+def test_refinement_keeps_the_margin_of_an_accurately_solved_smpc():
+    """OSQP at eps 1e-3 leaves centimetres of violation on the tightened obstacle rows during
+    an avoidance, and the closed loop loses much of the SMPC's margin; refining the plans to
+    1 cm gives the clearance of a solve to convergence (eps 1e-5)."""
+    from smpc_gym.envs.rollout import rollout
+
+    def run(**kw):
+        env = gym.make("smpc_gym/Crosswind-v0")
+        ag = SMPCAgent(env, p=0.9, **kw)
+        ep = rollout(env, ag, 10003, info_keys=("clearance",), record_plans=True)
+        return float(ep.infos["clearance"].min()), ep.plans, ag.solver_counts
+
+    reference, _, _ = run(eps=1e-5, receding_max_iter=4000, refine_max_iter=0)
+    refined, plans, counts = run()
+    realtime, rt_plans, _ = run(refine_max_iter=0)
+    assert abs(refined - reference) < 0.06
+    assert realtime < refined - 0.1
+    assert counts.get("refined", 0) > 0
+    over = sum(pl.violation > 0.01 for pl in plans)
+    assert over == counts.get("inexact", 0) and over < 0.02 * len(plans)
+    assert max(pl.violation for pl in rt_plans) > 0.02  # what the refinement removes

@@ -2,6 +2,6 @@
 # 20 evaluation seeds each. `smpc-gym bench benchmarks/suites/full.yaml --workers 2`
 name: full
 scenarios: [StaticObstacle, Crosswind, Crosswind_bus, HighwayReplay]
-agents: [smpc_p0.9, smpc_p0.99, smpc_blind, smpc_quadratic, smpc_thesis_open_loop, mpc,
+agents: [smpc_p0.9, smpc_p0.99, smpc_blind, smpc_quadratic, smpc_thesis_open_loop, smpc_realtime, mpc,
          lane_keeping, ppo, sac]
 seeds: {start: 10000, count: 20}

@@ -147,9 +147,17 @@ class SMPCAgent:
     @property
     def status_counts(self) -> dict[str, int]:
         """How often each plan status occurred, over all rows since construction."""
+        return self._total("counts")
+
+    @property
+    def solver_counts(self) -> dict[str, int]:
+        """Solver events ("refined", "inexact", "pattern_miss"), over all rows."""
+        return self._total("solver_counts")
+
+    def _total(self, name: str) -> dict[str, int]:
         total: dict[str, int] = {}
         for pl in self.planners:
-            for k, v in pl.counts.items():
+            for k, v in getattr(pl, name).items():
                 total[k] = total.get(k, 0) + v
         return total
 

@@ -90,7 +90,7 @@ def run_episode(task: dict[str, Any], out: str | None = None,
         row.update(status="ok", error="", reason=ep.reason)
         settings = getattr(agent, "settings", None)
         row["nominal_risk"] = 1.0 - settings.p if settings is not None else float("nan")
-        counts = getattr(agent, "status_counts", None)
+        counts = {**getattr(agent, "status_counts", {}), **getattr(agent, "solver_counts", {})}
         row["plan_status"] = json.dumps(counts) if counts else ""
         if out is not None:
             folder = Path(out) / "trajectories"

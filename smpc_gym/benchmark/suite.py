@@ -35,7 +35,8 @@ BUILTIN_AGENTS = ("lane_keeping", "ppo", "sac")
 DEFAULT_SUITE: dict[str, Any] = {
     "name": "default",
     "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay"],
-    "agents": ["smpc_p0.9", "smpc_p0.99", "smpc_blind", "mpc", "lane_keeping", "ppo", "sac"],
+    "agents": ["smpc_p0.9", "smpc_p0.99", "smpc_blind", "smpc_realtime", "mpc", "lane_keeping",
+               "ppo", "sac"],
     "seeds": list(EVAL_SEEDS[:5]),
 }
 """What ``smpc-gym bench`` (and ``make demo``) runs without a suite file: a few minutes here."""

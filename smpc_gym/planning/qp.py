@@ -61,8 +61,7 @@ class QPResult:
     iter: int
     prim_res: float
     """Largest constraint violation of x, ||A x - proj_[l, u](A x)||_inf, in the constraints'
-    own units (m, m/s, rad); computed only when the iteration limit stopped the solve (else
-    nan: OSQP's tolerance holds)."""
+    own units (m, m/s, rad)."""
 
 
 _SHARED = ("P", "A", "a_idx", "b_idx", "os_idx", "oe_idx", "m", "r_init", "r_dyn", "r_box",
@@ -118,7 +117,7 @@ class HorizonQP:
                           eps_abs=eps, eps_rel=eps, warm_starting=True, max_iter=max_iter,
                           check_termination=5, adaptive_rho=True, rho=RHO0,
                           adaptive_rho_interval=10, scaling=0)
-        self.max_iter = max_iter
+        self.max_iter, self.eps = max_iter, eps
         # the compiled solver object behind osqp.OSQP: its update / solve skip the wrapper's
         # per-call copies and clamps (our bounds are finite by construction, see BIG)
         self._core = getattr(self.solver, "_solver", None)
@@ -303,16 +302,19 @@ class HorizonQP:
         self._scaling = None
 
     def solve(self, warm_x: np.ndarray | None = None, warm_y: np.ndarray | None = None,
-              max_iter: int | None = None) -> QPResult:
+              max_iter: int | None = None, eps: float | None = None) -> QPResult:
         """Solve the pushed problem with at most ``max_iter`` ADMM iterations (default: the
-        setup's). ``warm_x`` / ``warm_y``: primal / dual warm start (a dual left out keeps
-        OSQP's last); results and warm starts are in the problem's own units."""
+        setup's) to tolerance ``eps`` (default: the setup's). ``warm_x`` / ``warm_y``: primal /
+        dual warm start (without them OSQP goes on from its last iterate); results and warm
+        starts are in the problem's own units."""
         if self._scaling is None:
             raise RuntimeError("HorizonQP.solve() before push()")
         D, E, c = self._scaling
         max_iter = self.max_iter if max_iter is None else int(max_iter)
-        if max_iter != self.solver.settings.max_iter:
-            self.solver.update_settings(max_iter=max_iter)
+        eps = self.eps if eps is None else float(eps)
+        st = self.solver.settings
+        if max_iter != st.max_iter or eps != st.eps_abs:
+            self.solver.update_settings(max_iter=max_iter, eps_abs=eps, eps_rel=eps)
         if warm_x is not None or warm_y is not None:
             self.solver.warm_start(x=None if warm_x is None else warm_x / D,
                                    y=None if warm_y is None else warm_y * (c / E))
@@ -324,10 +326,8 @@ class HorizonQP:
             sol, info = self._core.solution, self._core.info
             xs, ys = sol.x, sol.y
         x, y = D * xs, (E / c) * ys
-        status = int(info.status_val)
-        prim = self.violation(x) if status == 7 else float("nan")
-        return QPResult(x=x, y=y, status_val=status, status=str(info.status),
-                        iter=int(info.iter), prim_res=prim)
+        return QPResult(x=x, y=y, status_val=int(info.status_val), status=str(info.status),
+                        iter=int(info.iter), prim_res=self.violation(x))
 
     def violation(self, x: np.ndarray) -> float:
         """Largest violation of ``l <= A x <= u`` by ``x`` (inf if not finite)."""

@@ -29,6 +29,7 @@ from .qp import BIG, HorizonQP, QPResult, QPWeights
 from .uncertainty import lqr_gain, risk_quantile
 
 FORMS = {"linear": LINEAR, "quadratic": QUADRATIC}
+REFINE_CHUNK = 20  # ADMM iterations between two checks of the violation during refinement
 MODELS = ("lpv", "ltv")
 
 
@@ -73,9 +74,16 @@ class PlannerSettings:
     max_iter: int = 4000
     """OSQP iteration limit (single horizon)."""
     receding_max_iter: int = 40
-    """OSQP iteration budget of a receding-horizon solve (a warm-started solve needs 5-20).
-    A solve stopped there is used if every constraint holds to within ``slack_tolerance``
-    (counted as "inexact"); else it continues from where it stopped, up to ``max_iter``."""
+    """OSQP iteration budget of a receding-horizon solve at ``eps`` (a warm-started solve
+    needs 5-20); the refinement below may add iterations."""
+    refine_tolerance: float = 0.01
+    """Largest constraint violation (m; rad, m/s for other rows) a plan may keep: beyond it
+    ADMM goes on (``refine_max_iter``). OSQP's relative tolerance at eps 1e-3 left up to 9 cm
+    on the tightened obstacle rows during an avoidance, and the closed loop then passed 0.14 m
+    from the obstacle instead of the 0.32 m of an accurately solved SMPC (Crosswind-v0)."""
+    refine_max_iter: int = 500
+    """ADMM iterations a solve may add to meet ``refine_tolerance`` (0: no refinement, the
+    real-time preset; then plans keep up to ``slack_tolerance`` of violation, "inexact")."""
     slack_tolerance: float = 0.05
     """Plans whose constraint slack exceeds this (m) are "soft" and trigger the fallback."""
     fallback: tuple[str, ...] = ("lower_p", "brake")
@@ -97,7 +105,10 @@ class PlannerSettings:
             raise ValueError(f"horizon must be an integer in [2, 400], got {self.horizon!r}")
         if int(self.iterations) != self.iterations or self.iterations < 1:
             raise ValueError(f"iterations must be an integer >= 1, got {self.iterations!r}")
-        for name, least in (("max_iter", 10), ("receding_max_iter", 1)):
+        if not (0.0 < self.refine_tolerance <= self.slack_tolerance):
+            raise ValueError(f"refine_tolerance must be in (0, slack_tolerance = "
+                             f"{self.slack_tolerance}], got {self.refine_tolerance!r}")
+        for name, least in (("max_iter", 10), ("receding_max_iter", 1), ("refine_max_iter", 0)):
             v = getattr(self, name)
             if int(v) != v or v < least:
                 raise ValueError(f"{name} must be an integer >= {least}, got {v!r}")
@@ -165,6 +176,8 @@ class Plan:
     max_slack: float
     qp_iterations: int = 0
     """OSQP iterations of the last solve."""
+    violation: float = 0.0
+    """Largest violation of the QP's constraints by the plan (m; rad, m/s on other rows)."""
     sides: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
@@ -201,6 +214,10 @@ class SMPCPlanner:
         self._qd = np.asarray(settings.weights.q, float)
         self._rd = np.asarray(settings.weights.rd, float)
         self.counts: Counter[str] = Counter()
+        """Plan statuses ("optimal", "soft", "lower_p", "brake"), one per planning call."""
+        self.solver_counts: Counter[str] = Counter()
+        """Solver events: "refined" (a solve refined to refine_tolerance), "inexact" (a plan
+        used with a violation above it), "pattern_miss" (a model entry outside the pattern)."""
         self.reset()
 
     def reset(self) -> None:
@@ -281,19 +298,38 @@ class SMPCPlanner:
                      qp.du_max, self._qd, float(w.q_terminal), self._rd, BIG,
                      Sigma, g_road, n, rhs, gam, centers)
         if miss > 1e-12:  # a structural zero of the model was not one: say so, keep driving
-            if not self.counts["pattern_miss"]:
+            if not self.solver_counts["pattern_miss"]:
                 warnings.warn(f"model entry {miss:g} outside the QP's stored sparsity pattern; "
                               "the plan uses the truncated model", RuntimeWarning, stacklevel=2)
-            self.counts["pattern_miss"] += 1
+            self.solver_counts["pattern_miss"] += 1
         qp.push()
-        res = qp.solve(warm, warm_y, admm_iter)
-        if res.status_val == 7 and admm_iter is not None and not self._usable(res):
-            # over budget and not yet feasible enough: go on from the last iterate
-            more = qp.solve(max_iter=max(cfg.max_iter - res.iter, 10))
-            more.iter += res.iter
-            res = more
+        res = self._solve(qp, warm, warm_y, admm_iter)
         return res, dict(sigma=Sigma, gamma_road=g_road, gamma_obstacles=gam, normals=n,
                          rhs=rhs, obstacle_centers=centers, active=inp.obstacles[:, 0] > 0.5)
+
+    def _solve(self, qp: HorizonQP, warm, warm_y, admm_iter: int | None) -> QPResult:
+        """OSQP at ``eps`` (at most ``admm_iter`` iterations), then, while some constraint is
+        violated by more than ``refine_tolerance``, more ADMM iterations in chunks (up to
+        ``refine_max_iter``): OSQP's relative tolerance alone lets plans break the tightened
+        constraints by centimetres, which costs the SMPC a third of its closed-loop margin. A
+        solve still too far from feasible goes on at ``eps`` up to ``max_iter``."""
+        cfg = self.cfg
+        res = qp.solve(warm, warm_y, admm_iter)
+        spent = res.iter
+        if (cfg.refine_max_iter and res.status_val in (1, 2, 7)
+                and res.prim_res > cfg.refine_tolerance):
+            self.solver_counts["refined"] += 1
+            while res.prim_res > cfg.refine_tolerance and spent - res.iter < cfg.refine_max_iter:
+                # a tiny eps: our own test (the violation in metres) decides when to stop
+                res = qp.solve(max_iter=REFINE_CHUNK, eps=1e-9)
+                spent += res.iter
+                if res.status_val not in (1, 2, 7):
+                    break
+        if res.status_val == 7 and not self._usable(res):
+            res = qp.solve(max_iter=max(cfg.max_iter - spent, 10))  # go on from the iterate
+            spent += res.iter
+        res.iter = spent
+        return res
 
     def _initial_guess(self, inp: PlannerInput) -> tuple[np.ndarray, np.ndarray]:
         T = self.T
@@ -306,9 +342,8 @@ class SMPCPlanner:
         return X, np.zeros((T, NU))
 
     def _usable(self, res: QPResult) -> bool:
-        """Solved (exactly or to OSQP's inaccurate tolerance), or stopped at the iteration
-        budget with every constraint met to within ``slack_tolerance`` (an inexact plan, as a
-        real-time iteration uses; counted as "inexact")."""
+        """Solved to OSQP's tolerance, or stopped at an iteration budget with every constraint
+        met to within ``slack_tolerance`` (m)."""
         if res.status_val not in (1, 2):
             if res.status_val != 7 or not res.prim_res <= self.cfg.slack_tolerance:
                 return False
@@ -316,8 +351,8 @@ class SMPCPlanner:
 
     def _finish(self, res, extra, p, iters, t0, sides) -> Plan:
         if self._usable(res):
-            if res.status_val == 7:
-                self.counts["inexact"] += 1
+            if res.prim_res > self.cfg.refine_tolerance:
+                self.solver_counts["inexact"] += 1  # used, a constraint off by > 1 cm
             X, U, er, eo = self.qp.split(res.x)
             slack = float(max(er.max(initial=0.0), eo.max(initial=0.0)))
             status = "optimal" if slack <= self.cfg.slack_tolerance else "soft"
@@ -328,7 +363,7 @@ class SMPCPlanner:
         return Plan(states=X.copy(), inputs=U.copy(), status=status,
                     solver_status=res.status, p_used=p, iterations=iters,
                     solve_time=time.perf_counter() - t0, max_slack=slack, sides=sides,
-                    qp_iterations=res.iter, **extra)
+                    qp_iterations=res.iter, violation=float(res.prim_res), **extra)
 
     def _run(self, inp: PlannerInput, Xg, Ug, p: float, sides, warm, max_iter: int,
              tol: float | None, t0: float, warm_y: np.ndarray | None = None,
