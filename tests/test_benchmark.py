@@ -173,7 +173,7 @@ def test_shipped_suites_validate():
         suite = load_suite(f)
         assert suite.tasks(), f
     default = load_suite()
-    assert len(default.tasks()) == 3 * 7 * 5
+    assert len(default.tasks()) == 3 * 8 * 5
 
 
 def test_rl_agent_without_the_rl_extra_is_refused_before_running(tmp_path):

@@ -70,7 +70,10 @@ class PlannerSettings:
     weights: QPWeights = field(default_factory=QPWeights)
     """QP cost weights."""
     eps: float = 1e-3
-    """OSQP absolute and relative tolerance."""
+    """OSQP absolute and relative tolerance (receding horizon)."""
+    sh_eps: float = 1e-4
+    """OSQP tolerance of the single-horizon algorithm (an offline plan, or an episode's first:
+    at 1e-3 its planned clearance scattered by +-3 cm around the converged one)."""
     max_iter: int = 4000
     """OSQP iteration limit (single horizon)."""
     receding_max_iter: int = 40
@@ -105,6 +108,10 @@ class PlannerSettings:
             raise ValueError(f"horizon must be an integer in [2, 400], got {self.horizon!r}")
         if int(self.iterations) != self.iterations or self.iterations < 1:
             raise ValueError(f"iterations must be an integer >= 1, got {self.iterations!r}")
+        for name in ("eps", "sh_eps"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 1e-9 <= v <= 1e-1):
+                raise ValueError(f"{name} must be a tolerance in [1e-9, 0.1], got {v!r}")
         if not (0.0 < self.refine_tolerance <= self.slack_tolerance):
             raise ValueError(f"refine_tolerance must be in (0, slack_tolerance = "
                              f"{self.slack_tolerance}], got {self.refine_tolerance!r}")
@@ -213,6 +220,7 @@ class SMPCPlanner:
         self._theta_min = float(np.deg2rad(settings.theta_min_deg))
         self._qd = np.asarray(settings.weights.q, float)
         self._rd = np.asarray(settings.weights.rd, float)
+        self._eps = settings.eps  # the tolerance of the algorithm running
         self.counts: Counter[str] = Counter()
         """Plan statuses ("optimal", "soft", "lower_p", "brake"), one per planning call."""
         self.solver_counts: Counter[str] = Counter()
@@ -314,7 +322,7 @@ class SMPCPlanner:
         constraints by centimetres, which costs the SMPC a third of its closed-loop margin. A
         solve still too far from feasible goes on at ``eps`` up to ``max_iter``."""
         cfg = self.cfg
-        res = qp.solve(warm, warm_y, admm_iter)
+        res = qp.solve(warm, warm_y, admm_iter, eps=self._eps)
         spent = res.iter
         if (cfg.refine_max_iter and res.status_val in (1, 2, 7)
                 and res.prim_res > cfg.refine_tolerance):
@@ -326,7 +334,7 @@ class SMPCPlanner:
                 if res.status_val not in (1, 2, 7):
                     break
         if res.status_val == 7 and not self._usable(res):
-            res = qp.solve(max_iter=max(cfg.max_iter - spent, 10))  # go on from the iterate
+            res = qp.solve(max_iter=max(cfg.max_iter - spent, 10), eps=self._eps)  # go on
             spent += res.iter
         res.iter = spent
         return res
@@ -453,6 +461,13 @@ class SMPCPlanner:
         propagate Sigma along it, tighten, and iterate the tightened problem to convergence."""
         t0 = time.perf_counter()
         self.reset()
+        self._eps = self.cfg.sh_eps
+        try:
+            return self._single_horizon(inp, t0)
+        finally:
+            self._eps = self.cfg.eps
+
+    def _single_horizon(self, inp: PlannerInput, t0: float) -> Plan:
         sides = self._assign_sides(inp, 0.0)
         Xg, Ug = self._initial_guess(inp)
         cfg = self.cfg
