@@ -2,7 +2,8 @@
 Numpy, numba, scipy and OSQP only (no gymnasium)."""
 
 from .qp import HorizonQP, QPWeights
-from .smpc import Plan, PlannerInput, PlannerSettings, SMPCPlanner
+from .settings import Plan, PlannerInput, PlannerSettings
+from .smpc import SMPCPlanner
 from .uncertainty import propagate_covariance, risk_quantile
 
 __all__ = ["HorizonQP", "Plan", "PlannerInput", "PlannerSettings", "QPWeights", "SMPCPlanner",

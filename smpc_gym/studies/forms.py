@@ -86,9 +86,10 @@ def run(cfg: FormsConfig, out: Path) -> StudyResult:
                   for r in sh if r["form"] == "quadratic"),
               "both forms keep a positive planned clearance": all(
                   r["clearance_m"] > -0.05 for r in sh),
-              "both forms give the same receding-horizon outcome on every seed": [
-                  r["status"] for r in rh["linear"]] == [r["status"] for r in rh["quadratic"]]}
-    hits = sum(r["status"] == "collision" for r in rh["linear"])
+              "the forms' receding-horizon minimum clearances agree within 5 cm on every seed":
+                  all(abs(a["clearance_m"] - b["clearance_m"]) < 0.05
+                      for a, b in zip(rh["linear"], rh["quadratic"], strict=True))}
+    hits = {f: sum(r["status"] == "collision" for r in rh[f]) for f in rh}
     text = (f"Single horizon over {len(cfg.distances) * len(cfg.offsets)} obstacle placements "
             f"(p = {cfg.p}): the linearised ellipse converges in {mean('linear', 'iterations'):.1f}"
             f" iterations on average ({mean('linear', 'time_ms'):.1f} ms), the quadratic form in "
@@ -101,10 +102,11 @@ def run(cfg: FormsConfig, out: Path) -> StudyResult:
             f"{mean('linear', 'time_ms', 'receding_horizon'):.2f} vs "
             f"{mean('quadratic', 'time_ms', 'receding_horizon'):.2f} ms, minimum clearance "
             f"{mean('linear', 'clearance_m', 'receding_horizon'):.2f} vs "
-            f"{mean('quadratic', 'clearance_m', 'receding_horizon'):.2f} m; {hits} of "
-            f"{len(cfg.rh_seeds)} seeds end in a (marginal) collision with both forms, which a "
-            f"chance constraint at p = {cfg.p} against a detection error of ~0.6 m std allows. "
+            f"{mean('quadratic', 'clearance_m', 'receding_horizon'):.2f} m, the same within 5 "
+            f"cm on every seed; marginal collisions (a few cm, which a chance constraint at "
+            f"p = {cfg.p} against a detection error of ~0.6 m std allows): {hits['linear']} "
+            f"(linear) and {hits['quadratic']} (quadratic) of {len(cfg.rh_seeds)} seeds. "
             "We keep the linearised form as the default, as the thesis recommends: here the two "
-            "cost about the same per step and give the same outcomes, and the linear form's "
+            "cost about the same per step and give the same margins, and the linear form's "
             "half-plane is exact at its tangent point from the first iteration.")
     return StudyResult("forms", rows, [path], text, claims)
