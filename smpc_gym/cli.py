@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--backend", choices=["process", "ray"], default="process")
     b.add_argument("--out", default="out/bench")
     st = sub.add_parser("study", help="reproduce one of the thesis's studies")
-    st.add_argument("name", help="risk, location, crosswind, uncertainty or forms")
+    st.add_argument("name", help="risk, location, crosswind, uncertainty, forms or accuracy")
     st.add_argument("--config", default=None, help="YAML of the study's options "
                     "(default: benchmarks/studies/<name>.yaml if present)")
     st.add_argument("--quick", action="store_true", help="the reduced form the tests run")

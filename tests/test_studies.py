@@ -64,4 +64,16 @@ def test_unknown_study_or_option_is_refused():
         run_study("risks")
     with pytest.raises(ValueError, match="unknown option.*'pp'.*study 'risk'"):
         run_study("risk", config={"pp": [0.5]})
-    assert set(STUDIES) == {"risk", "location", "crosswind", "uncertainty", "forms"}
+    assert set(STUDIES) == {"risk", "location", "crosswind", "uncertainty", "forms", "accuracy"}
+
+
+def test_accuracy_refinement_recovers_the_reference_margin(out):
+    res = run_study("accuracy", out, quick=True)
+    _files_written(out, "accuracy")
+    by = {r["planner"]: r for r in res.rows}
+    rt, ref = by["eps 1e-3, no refinement"], by["reference, eps 1e-5"]
+    refined = by["refined, budget 500"]
+    assert rt["mean_min_clearance_m"] < refined["mean_min_clearance_m"] - 0.1
+    assert abs(refined["mean_min_clearance_m"] - ref["mean_min_clearance_m"]) < 0.06
+    assert rt["max_violation_m"] > 0.02 and refined["max_violation_m"] < rt["max_violation_m"]
+    assert all(res.claims.values())

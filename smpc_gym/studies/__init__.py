@@ -8,13 +8,14 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from . import crosswind, forms, location, risk, uncertainty
+from . import accuracy, crosswind, forms, location, risk, uncertainty
 
 STUDIES = {"risk": (risk.run, risk.RiskConfig), "location": (location.run,
                                                              location.LocationConfig),
            "crosswind": (crosswind.run, crosswind.CrosswindConfig),
            "uncertainty": (uncertainty.run, uncertainty.UncertaintyConfig),
-           "forms": (forms.run, forms.FormsConfig)}
+           "forms": (forms.run, forms.FormsConfig),
+           "accuracy": (accuracy.run, accuracy.AccuracyConfig)}
 QUICK: dict[str, dict[str, Any]] = {
     "risk": {"ps": (0.5, 0.9, 0.99), "boundary_distances": (20.0, 40.0),
              "boundary_scales": (1.0, 8.0), "boundary_ps": (0.5, 0.9, 0.99)},
@@ -23,6 +24,7 @@ QUICK: dict[str, dict[str, Any]] = {
                   "seeds": (0,), "steps": 200},
     "uncertainty": {"scales": (0.5, 4.0), "seeds": (0, 1)},
     "forms": {"distances": (40.0,), "offsets": (0.0,), "rh_seeds": (0,)},
+    "accuracy": {"scenarios": ("Crosswind",), "refine_budgets": (0, 500), "seeds": (10003,)},
 }
 
 
