@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from numba import njit
 
 from ..vehicle.dynamics import EY, NU, NX, R, S
 from .scaling import ruiz_equilibration
@@ -62,6 +63,21 @@ class QPResult:
     prim_res: float
     """Largest constraint violation of x, ||A x - proj_[l, u](A x)||_inf, in the constraints'
     own units (m, m/s, rad)."""
+
+
+@njit(cache=True)
+def _violation(indptr, indices, data, x, lo, up):
+    """max_i dist((A x)_i, [lo_i, up_i]) for A in CSC form (inf if not finite)."""
+    Az = np.zeros(lo.shape[0])
+    for j in range(x.shape[0]):
+        for k in range(indptr[j], indptr[j + 1]):
+            Az[indices[k]] += data[k] * x[j]
+    worst = 0.0
+    for i in range(Az.shape[0]):
+        if not np.isfinite(Az[i]):
+            return np.inf
+        worst = max(worst, lo[i] - Az[i], Az[i] - up[i])
+    return worst
 
 
 _SHARED = ("P", "A", "a_idx", "b_idx", "os_idx", "oe_idx", "m", "r_init", "r_dyn", "r_box",
@@ -331,10 +347,7 @@ class HorizonQP:
 
     def violation(self, x: np.ndarray) -> float:
         """Largest violation of ``l <= A x <= u`` by ``x`` (inf if not finite)."""
-        Az = self._A_now @ x
-        if not np.isfinite(Az).all():
-            return float("inf")
-        return float(np.abs(Az - np.clip(Az, self.l, self.u)).max())
+        return _violation(self.A.indptr, self.A.indices, self.Ax, x, self.l, self.u)
 
     def split(self, z: np.ndarray):
         """(states (T+1,6), inputs (T,2), road slack (T,), obstacle slack (K,T)) of a solution."""
