@@ -75,7 +75,6 @@ class SMPCPlanner:
         self._prev: Plan | None = None
         self._prev_z: np.ndarray | None = None
         self._prev_y: tuple[np.ndarray, int, np.ndarray] | None = None  # (y, K, order)
-        self._last_y: np.ndarray | None = None
         for qp in self._qps.values():  # cold start: an episode must not depend on the last
             qp.reset()
         self._sides: list[tuple[float, float, int]] = []
@@ -220,10 +219,12 @@ class SMPCPlanner:
 
     def _run(self, inp: PlannerInput, Xg, Ug, p: float, sides, warm, max_iter: int,
              tol: float | None, t0: float, warm_y: np.ndarray | None = None,
-             admm_iter: int | None = None) -> tuple[Plan, np.ndarray | None]:
+             admm_iter: int | None = None
+             ) -> tuple[Plan, np.ndarray | None, np.ndarray | None]:
         """Up to ``max_iter`` linearise-solve iterations from the guess (stop early when the
         plan moves less than ``tol``). ``warm_y`` seeds the first solve's multipliers; later
-        iterations continue from OSQP's own. ``admm_iter``: OSQP iteration budget per solve."""
+        iterations continue from OSQP's own. ``admm_iter``: OSQP iteration budget per solve.
+        Returns the plan and the last solve's primal and dual solution (None if it failed)."""
         zq = risk_quantile(p)
         res, extra = None, None
         z = warm
@@ -243,23 +244,21 @@ class SMPCPlanner:
                 break
         plan = self._finish(res, extra, p, it, t0, sides)
         if plan.status == "failed":
-            return plan, None
-        self._last_y = res.y
-        return plan, res.x
+            return plan, None, None
+        return plan, res.x, res.y
 
     def _with_fallback(self, inp, Xg, Ug, sides, warm, max_iter, tol, t0,
                        warm_y: np.ndarray | None = None, admm_iter: int | None = None) -> Plan:
         cfg = self.cfg
-        plan, z = self._run(inp, Xg, Ug, cfg.p, sides, warm, max_iter, tol, t0, warm_y,
-                            admm_iter)
-        y = self._last_y if z is not None else None
+        plan, z, y = self._run(inp, Xg, Ug, cfg.p, sides, warm, max_iter, tol, t0, warm_y,
+                               admm_iter)
         if plan.status == "soft" and "lower_p" in cfg.fallback and cfg.p > 0.5:
             # warm-started from the soft solution: only the tightening changes
-            alt, z2 = self._run(inp, Xg, Ug, 0.5, sides, z if z is not None else warm,
-                                max_iter, tol, t0, admm_iter=admm_iter)
+            alt, z2, y2 = self._run(inp, Xg, Ug, 0.5, sides, z if z is not None else warm,
+                                    max_iter, tol, t0, admm_iter=admm_iter)
             if alt.status != "failed" and alt.max_slack < plan.max_slack:
                 alt.status = "lower_p"
-                plan, z, y = alt, z2, self._last_y
+                plan, z, y = alt, z2, y2
         if plan.status == "failed" and "brake" in cfg.fallback:
             plan = self._braking_plan(inp, plan, t0)
             z = None
@@ -316,15 +315,15 @@ class SMPCPlanner:
         sides = self._assign_sides(inp, 0.0)
         Xg, Ug = self._initial_guess(inp)
         cfg = self.cfg
-        nominal, z = self._run(inp, Xg, Ug, 0.5, sides, None, cfg.sh_max_iterations,
-                               cfg.sh_tolerance, t0)
+        nominal, z, y = self._run(inp, Xg, Ug, 0.5, sides, None, cfg.sh_max_iterations,
+                                  cfg.sh_tolerance, t0)
         self.nominal = nominal
         if nominal.status == "failed" and "brake" in cfg.fallback:
             nominal = self._braking_plan(inp, nominal, t0)
             z = None
         if cfg.p == 0.5 or nominal.status in ("failed", "brake"):
             self.counts[nominal.status] += 1
-            self._remember(nominal, z, self._last_y if z is not None else None, inp)
+            self._remember(nominal, z, y, inp)
             return nominal
         plan = self._with_fallback(inp, nominal.states, nominal.inputs, sides, z,
                                    cfg.sh_max_iterations, cfg.sh_tolerance, t0)
