@@ -334,20 +334,16 @@ class SMPCPlanner:
         """Receding horizon (thesis 3.2): shift the previous plan as the guess, run
         ``iterations`` linearise-solve iterations, return the plan (apply its first input).
         The first call of an episode runs the single-horizon algorithm instead."""
-        if self._prev is None or self._prev.status in ("brake", "failed"):
+        if self._prev_z is None:  # a new episode, or the last plan braked / failed
             return self.plan_single_horizon(inp)
         t0 = time.perf_counter()
-        prev = self._prev
-        ds = float(prev.states[1, S])
-        X, U = prev.states, prev.inputs
-        Xg, Ug = np.empty_like(X), np.empty_like(U)
-        Xg[:-1], Xg[-1] = X[1:], 2.0 * X[-1] - X[-2]
-        Xg[:, S] -= ds
+        qp = self.qp  # the QP the previous solution belongs to
+        ds = float(self._prev.states[1, S])
+        warm = qp.shifted(self._prev_z)
+        warm[S:qp.iu:NX] -= ds  # s is measured from the ego at planning time
+        Xg = warm[:qp.iu].reshape(self.T + 1, NX).copy()  # the guess: the shifted plan
         Xg[0] = inp.x0
-        Ug[:-1], Ug[-1] = U[1:], U[-1]
-        warm = self.qp.shifted(self._prev_z) if self._prev_z is not None else None
-        if warm is not None:
-            warm[S:NX * (self.T + 1):NX] -= ds
+        Ug = warm[qp.iu:qp.ier].reshape(self.T, NU).copy()
         warm_y = None
         if self._prev_y is not None:
             y, k_prev, order_prev = self._prev_y
