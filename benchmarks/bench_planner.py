@@ -162,26 +162,11 @@ def host_reference() -> float:
     return float(np.median(ts) * 1e3)
 
 
-def accuracy(seeds, **config) -> tuple[float, float, float, float]:
-    """Closed loop on Crosswind-v0 (T = 80, the default horizon, p = 0.9) over ``seeds``: mean
-    of the episodes' minimum clearance (m), collisions, step median and p99 (ms)."""
-    from smpc_gym.envs.rollout import rollout
-
-    clear, hits, times = [], 0, []
-    for seed in seeds:
-        env = gym.make("smpc_gym/Crosswind-v0")
-        ep = rollout(env, SMPCAgent(env, p=0.9, **config), seed, info_keys=("clearance",))
-        clear.append(float(ep.infos["clearance"].min()))
-        hits += ep.reason == "collision"
-        times.append(ep.step_times[1:] * 1e3)
-    t = np.concatenate(times)
-    return float(np.mean(clear)), hits, float(np.median(t)), float(np.percentile(t, 99))
-
-
 def main() -> None:
     import argparse
 
     from smpc_gym.envs.config import EVAL_SEEDS
+    from smpc_gym.studies.accuracy import REFERENCE, closed_loop_margin
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
@@ -239,10 +224,10 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for label, cfg in (("realtime (eps 1e-3, no refinement)", CONFIGS["realtime"]),
                        ("default (refined to 1 cm)", CONFIGS["default"]),
-                       ("reference (eps 1e-5, to convergence)",
-                        {"eps": 1e-5, "receding_max_iter": 4000, "refine_max_iter": 0})):
-        cl, hits, med, p99 = accuracy(EVAL_SEEDS[:5], **cfg)
-        print(f"| {label} | {cl:.3f} | {hits}/5 | {med:.2f} | {p99:.2f} |", flush=True)
+                       ("reference (eps 1e-5, to convergence)", REFERENCE)):
+        r = closed_loop_margin("Crosswind", EVAL_SEEDS[:5], p=0.9, **cfg)
+        print(f"| {label} | {r['mean_min_clearance_m']:.3f} | {r['collisions']}/5 | "
+              f"{r['step_median_ms']:.2f} | {r['step_p99_ms']:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,10 @@ class AccuracyConfig:
     p: float = 0.9
 
 
-def _episodes(scenario: str, seeds, **config) -> dict:
+def closed_loop_margin(scenario: str, seeds, **config) -> dict:
+    """SMPCAgent(**config) in closed loop on ``smpc_gym/<scenario>-v0`` over ``seeds``: mean and
+    smallest minimum clearance (m), collisions, receding-horizon step median / p99 (ms, the
+    episode's first, single-horizon plan left out) and the largest plan violation (m)."""
     from ..agents import SMPCAgent
 
     clear, times, viol, hits = [], [], [], 0
@@ -54,11 +57,12 @@ def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
     for scenario in cfg.scenarios:
         for budget in cfg.refine_budgets:
             label = "eps 1e-3, no refinement" if budget == 0 else f"refined, budget {budget}"
+            margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, refine_max_iter=budget)
             rows.append({"scenario": scenario, "planner": label, "refine_max_iter": budget,
-                         **_episodes(scenario, cfg.seeds, p=cfg.p, refine_max_iter=budget)})
+                         **margin})
+        margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, **REFERENCE)
         rows.append({"scenario": scenario, "planner": "reference, eps 1e-5",
-                     "refine_max_iter": "", **_episodes(scenario, cfg.seeds, p=cfg.p,
-                                                        **REFERENCE)})
+                     "refine_max_iter": "", **margin})
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for scenario in cfg.scenarios:
         rs = [r for r in rows if r["scenario"] == scenario]
