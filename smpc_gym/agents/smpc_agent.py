@@ -6,7 +6,6 @@ vehicle (by default the env's preset, which may deliberately be changed with ``v
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
@@ -20,6 +19,7 @@ from ..envs.layout import (
     road_info,
     wind_forecast,
 )
+from ..options import refuse_unknown
 from ..planning import Plan, PlannerInput, PlannerSettings, QPWeights, SMPCPlanner
 from ..vehicle.params import VehicleParams, vehicle_preset
 from .lane_choice import LaneChoiceSettings, LaneChooser
@@ -58,10 +58,7 @@ def _env_config(env):
 
 def settings_from(config: dict[str, Any]) -> PlannerSettings:
     """PlannerSettings from a flat dict (YAML presets); unknown keys are refused by name."""
-    fields = {f.name for f in dataclasses.fields(PlannerSettings)}
-    bad = sorted(set(config) - fields)
-    if bad:
-        raise ValueError(f"unknown planner option(s) {bad}; allowed: {sorted(fields)}")
+    refuse_unknown(PlannerSettings, config, "planner option")
     c = dict(config)
     if isinstance(c.get("weights"), dict):
         c["weights"] = QPWeights(**{k: tuple(v) if isinstance(v, list) else v
@@ -113,11 +110,7 @@ class SMPCAgent:
             road = scenario.road
             lc = lane_choice
             if isinstance(lane_choice, dict):
-                allowed = {f.name for f in dataclasses.fields(LaneChoiceSettings)}
-                bad = sorted(set(lane_choice) - allowed)
-                if bad:
-                    raise ValueError(f"unknown lane_choice option(s) {bad}; allowed: "
-                                     f"{sorted(allowed)}")
+                refuse_unknown(LaneChoiceSettings, lane_choice, "lane_choice option")
                 lc = LaneChoiceSettings(**lane_choice)
             home = road.reference_lane if scenario.target_lane is None else scenario.target_lane
             self._lanes = (np.array([road.lane_center(i) for i in range(road.n_lanes)]), home,

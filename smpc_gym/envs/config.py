@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..obstacles.streams import DetectionNoise, ObstacleSpec
+from ..options import refuse_unknown
 from ..road import RoadSpec
 from ..vehicle.params import VehicleParams, vehicle_preset
 from ..wind import WindComponent, WindSpec
@@ -121,11 +122,7 @@ _NESTED = {"road": RoadSpec, "wind": WindSpec, "detection": DetectionNoise,
 
 def _coerce(name: str, current: Any, value: Any) -> Any:
     if name in _NESTED and isinstance(value, dict):
-        cls = _NESTED[name]
-        fields = {f.name for f in dataclasses.fields(cls)}
-        bad = sorted(set(value) - fields)
-        if bad:
-            raise ValueError(f"unknown {name} option(s) {bad}; allowed: {sorted(fields)}")
+        refuse_unknown(_NESTED[name], value, f"{name} option")
         if name == "wind" and "components" in value:
             value = {**value, "components": tuple(value["components"])}
         return dataclasses.replace(current, **value)
@@ -138,10 +135,7 @@ def _coerce(name: str, current: Any, value: Any) -> Any:
             if not isinstance(o, dict):
                 raise ValueError(f"malformed obstacle {o!r}: expected a dict of ObstacleSpec "
                                  "fields")
-            fields = {f.name for f in dataclasses.fields(ObstacleSpec)}
-            bad = sorted(set(o) - fields)
-            if bad:
-                raise ValueError(f"unknown obstacle option(s) {bad}; allowed: {sorted(fields)}")
+            refuse_unknown(ObstacleSpec, o, "obstacle option")
             if "waypoints" in o:
                 o = {**o, "waypoints": tuple(tuple(w) for w in o["waypoints"])}
             out.append(ObstacleSpec(**o))

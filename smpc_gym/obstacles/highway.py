@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from ..options import refuse_unknown
 from .streams import ObstacleFrame, ObstacleStream
 
 RECORDING_FORMAT = 1
@@ -103,10 +104,7 @@ class HighwayScene:
             return cls()
         if isinstance(options, HighwayScene):
             return options
-        allowed = {f.name for f in dataclasses.fields(cls)}
-        bad = sorted(set(options) - allowed)
-        if bad:
-            raise ValueError(f"unknown traffic option(s) {bad}; allowed: {sorted(allowed)}")
+        refuse_unknown(cls, options, "traffic option")
         return cls(**options)
 
     def highway_config(self, ego_lane_hw: int) -> dict[str, Any]:

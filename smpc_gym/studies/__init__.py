@@ -4,10 +4,10 @@ seeds: a figure, a CSV and a write-up in ``docs/studies/``. Full-size configs li
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Any
 
+from ..options import refuse_unknown
 from . import accuracy, crosswind, forms, location, risk, uncertainty
 
 STUDIES = {"risk": (risk.run, risk.RiskConfig), "location": (location.run,
@@ -34,11 +34,8 @@ def run_study(name: str, out: str | Path = "docs/studies", quick: bool = False,
     if name not in STUDIES:
         raise ValueError(f"unknown study {name!r}; allowed: {sorted(STUDIES)}")
     fn, cls = STUDIES[name]
-    fields = {f.name for f in dataclasses.fields(cls)}
     overrides = dict(QUICK[name] if quick else {}) | dict(config or {})
-    bad = sorted(set(overrides) - fields)
-    if bad:
-        raise ValueError(f"unknown option(s) {bad} for study {name!r}; allowed: {sorted(fields)}")
+    refuse_unknown(cls, overrides, where=f" for study {name!r}")
     cfg = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()})
     res = fn(cfg, Path(out))
     res.write(Path(out))

@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..options import refuse_unknown
+
 G = 9.81  # m/s^2
 RHO_AIR = 1.225  # kg/m^3
 
@@ -169,9 +171,6 @@ def vehicle_preset(name: str | VehicleParams, **overrides) -> VehicleParams:
                 f"unknown vehicle {name!r}; allowed: {sorted(VEHICLE_PRESETS)}")
         base = VEHICLE_PRESETS[name]
     if overrides:
-        allowed = {f.name for f in dataclasses.fields(VehicleParams)}
-        bad = sorted(set(overrides) - allowed)
-        if bad:
-            raise ValueError(f"unknown vehicle field(s) {bad}; allowed: {sorted(allowed)}")
+        refuse_unknown(VehicleParams, overrides, "vehicle field")
         base = base.replace(**overrides)
     return base
