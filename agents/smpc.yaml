@@ -11,7 +11,7 @@ smpc_quadratic:
   form: quadratic
 smpc_thesis_open_loop:
   p: 0.9
-  model: lpv
+  model: lpv_euler
   feedback: false
 mpc:
   p: 0.5

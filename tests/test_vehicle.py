@@ -157,3 +157,78 @@ def test_plant_invariants(vx, vy, r, ep, delta, ax, wy):
     ym = rk4_step(xm, np.array([-delta, ax]), 0.05, 5, KS, KV, 0.0, -wy, p)
     np.testing.assert_allclose(ym[[1, 2, 3, 4]], -y[[1, 2, 3, 4]], atol=1e-9)
     np.testing.assert_allclose(ym[[0, 5]], y[[0, 5]], atol=1e-9)
+
+
+# --- exact discretisation (MODEL.md section 3) ----------------------------------------------
+def test_zero_order_hold_equals_scipy_matrix_exponential():
+    """The compiled ZOH of the LPV model and of the LTV linearisation equals scipy's expm of the
+    augmented matrix [[J, G], [0, 0]] dt (an independent computation), at every speed."""
+    import scipy.linalg
+
+    from smpc_gym.vehicle.dynamics import continuous_jacobian, lpv_continuous, vehicle_rhs
+
+    rng = np.random.default_rng(3)
+    dt = 0.05
+    for name in ("car", "bus", "car_oversteer"):
+        p = VEHICLE_PRESETS[name].as_array()
+        for v in (3.0, 10.0, 25.0, 40.0):  # above the low-speed guard vx_min
+            Ac, Bc, Ec = lpv_continuous(v, 0.003, p)
+            M = np.zeros((9, 9))
+            M[:6, :6], M[:6, 6:8], M[:6, 8] = Ac, Bc, Ec
+            ref = scipy.linalg.expm(M * dt)
+            A, B, E = lpv_matrices(np.array([v]), np.array([0.003]), dt, p, True)
+            np.testing.assert_allclose(A[0], ref[:6, :6], atol=1e-6)
+            np.testing.assert_allclose(B[0], ref[:6, 6:8], atol=1e-6 * np.abs(ref[:6, 6:8]).max())
+            np.testing.assert_allclose(E[0], ref[:6, 8], atol=1e-6 * np.abs(ref[:6, 8]).max())
+        for _ in range(50):
+            x = np.array([rng.uniform(3, 40), rng.uniform(-1, 1), rng.uniform(-0.3, 0.3),
+                          rng.uniform(-0.2, 0.2), rng.uniform(-3, 3), rng.uniform(0, 100)])
+            u = np.array([rng.uniform(-0.05, 0.05), rng.uniform(-3, 2)])
+            kap, dk, wy = rng.uniform(-0.01, 0.01), rng.uniform(-1e-4, 1e-4), rng.uniform(-9, 9)
+            J, Ju, Jw = continuous_jacobian(x, u, kap, dk, 0.0, wy, p)
+            d = vehicle_rhs(x, u, kap, 0.0, wy, p) - J @ x - Ju @ u
+            M = np.zeros((10, 10))
+            M[:6, :6], M[:6, 6:8], M[:6, 8], M[:6, 9] = J, Ju, d, Jw
+            ref = scipy.linalg.expm(M * dt)
+            A, B, c, Ew = ltv_matrices(x[None], u[None], np.array([kap]), np.array([dk]),
+                                       np.zeros(1), np.array([wy]), dt, p, True)
+            for got, want in ((A[0], ref[:6, :6]), (B[0], ref[:6, 6:8]), (c[0], ref[:6, 8]),
+                              (Ew[0], ref[:6, 9])):
+                np.testing.assert_allclose(got, want, atol=1e-6 * max(np.abs(want).max(), 1e-9))
+
+
+def test_exact_discretisation_follows_the_plant_where_euler_does_not():
+    """One control step from a turning state: the exact model's prediction lands within
+    0.1 mm/s of the fine RK4 plant in every state; Euler's is off by millimetres per second."""
+    p = VEHICLE_PRESETS["car"].as_array()
+    x = np.array([25.0, 0.3, 0.05, 0.02, 0.5, 0.0])
+    u = np.array([0.01, 0.5])
+    ks, kv = np.zeros(1), np.zeros(1)
+    truth = rk4_step(x, u, 0.05, 50, ks, kv, 0.0, 3.0, p)
+    err = {}
+    for exact in (False, True):
+        A, B, c, _ = ltv_matrices(x[None], u[None], np.zeros(1), np.zeros(1), np.zeros(1),
+                                  np.full(1, 3.0), 0.05, p, exact)
+        err[exact] = np.abs(A[0] @ x + B[0] @ u + c[0] - truth).max()
+    assert err[True] < 1e-4
+    assert err[False] > 3e-3
+
+
+def test_shipped_mismatch_files_regenerate():
+    """Thesis 3.1.8: re-estimating Sigma_w with the shipped seed and sample count gives the
+    shipped files, for every preset and both discretisations."""
+    from smpc_gym.vehicle.noise import MismatchNoise, estimate_mismatch, noise_file
+
+    for name, params in VEHICLE_PRESETS.items():
+        for exact in (True, False):
+            shipped = MismatchNoise.from_json(noise_file(name, 0.05, exact).read_text())
+            assert shipped.discretisation == ("exact" if exact else "euler")
+            fresh = estimate_mismatch(params, 0.05, shipped.n_samples, 0, exact=exact)
+            scale = np.abs(shipped.sigma_w).max()
+            np.testing.assert_allclose(fresh.sigma_w, shipped.sigma_w, rtol=1e-6, atol=1e-9 * scale)
+            np.testing.assert_allclose(fresh.mu, shipped.mu, rtol=1e-6, atol=1e-12)
+    # the exact model's one-step lateral mismatch is far below Euler's (its discretisation
+    # error was most of the thesis's Sigma_w)
+    ex = MismatchNoise.from_json(noise_file("car", 0.05, True).read_text())
+    eu = MismatchNoise.from_json(noise_file("car", 0.05, False).read_text())
+    assert ex.sigma_w[1, 1] < 0.01 * eu.sigma_w[1, 1]

@@ -37,8 +37,8 @@ def _gradient(y, ds):
 
 
 @njit(cache=True)
-def stage_values(ltv, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean, wind_std, curv,
-                 curv_ds, ey_min, ey_max, ey_ref, v_ref, dt, p, mu, sigma_w, Kfb, zq,
+def stage_values(ltv, exact, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean, wind_std,
+                 curv, curv_ds, ey_min, ey_max, ey_ref, v_ref, dt, p, mu, sigma_w, Kfb, zq,
                  theta_min, a_lat_max, sides, time_gap, order,
                  Ax, l, u, q, a_idx, b_idx, os_idx, oe_idx, r_dyn, r_rate, r_road, r_yaw,
                  r_obs, iu, du_max, qd, q_terminal, rd, big,
@@ -68,10 +68,10 @@ def stage_values(ltv, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean, wind_
         if curv.shape[0] > 1:
             dkap[k] = interp1(xs[k, S], s_grid, dcurv)
     if ltv:
-        A, B, c, Ew = ltv_matrices(xs, Ug, kappa, dkap, np.zeros(T), w_mean, dt, p)
+        A, B, c, Ew = ltv_matrices(xs, Ug, kappa, dkap, np.zeros(T), w_mean, dt, p, exact)
     else:
         vx = xs[:, VX].copy()
-        A, B, E = lpv_matrices(vx, kappa, dt, p)
+        A, B, E = lpv_matrices(vx, kappa, dt, p, exact)
         c = np.empty((T, 6))
         Ew = np.empty((T, 6))
         for k in range(T):

@@ -13,7 +13,7 @@ from .uncertainty import risk_quantile
 
 FORMS = {"linear": LINEAR, "quadratic": QUADRATIC}
 REFINE_CHUNK = 20  # ADMM iterations between two checks of the violation during refinement
-MODELS = ("lpv", "ltv")
+MODELS = ("ltv", "lpv", "ltv_euler", "lpv_euler")
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,11 @@ class PlannerSettings:
     form: str = "linear"
     """Obstacle constraint form: "linear" (eq. 3.21-3.23) or "quadratic" (eq. 3.15-3.20)."""
     model: str = "ltv"
-    """Prediction model: "lpv" (thesis eq. 3.6, Euler) or "ltv" (exact Jacobian, Euler)."""
+    """Prediction model: "ltv" (exact Jacobian along the guess) or "lpv" (thesis eq. 3.6),
+    discretised exactly (zero-order hold, the plant's input hold); "ltv_euler" / "lpv_euler"
+    discretise by forward Euler as the thesis's eq. 3.7 (its mean drifts from the RK4
+    plant's by several planned standard deviations at dt = 0.05 s: kept to reproduce the
+    thesis)."""
     feedback: bool = True
     """Propagate Sigma under a stabilising LQR feedback (closed-loop prediction); False is the
     thesis's open-loop eq. 3.14."""

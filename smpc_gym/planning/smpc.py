@@ -42,6 +42,8 @@ class SMPCPlanner:
         u_max = np.array([params.delta_max, params.a_max])
         du = np.array([params.delta_rate_max, params.a_rate_max]) * dt
         self._box = (u_min, u_max, du)
+        self.exact = not settings.model.endswith("_euler")
+        """Exact (zero-order hold) discretisation of the prediction model, else Euler."""
         self._pattern = structural_pattern(self._p)
         self._qps: dict[int, HorizonQP] = {}
         for k in range(self.K, 0, -1):  # all sizes up front: no setup inside a control loop
@@ -53,7 +55,7 @@ class SMPCPlanner:
                 raise ValueError(f"sigma_w must be 6x6, got shape {sw.shape}")
             mu = np.zeros(6)
         else:
-            noise = default_mismatch(params.name, round(dt, 6))
+            noise = default_mismatch(params.name, round(dt, 6), self.exact)
             sw, mu = noise.sigma_w, noise.mu
         self.sigma_w = settings.noise_scale * sw
         self.mu = mu if settings.bias_correction else np.zeros(6)
@@ -93,7 +95,8 @@ class SMPCPlanner:
     def _gain(self, vx: float) -> np.ndarray:
         key = int(round(max(vx, 2.0)))
         if key not in self._gains:
-            A, B, _ = lpv_matrices(np.array([float(key)]), np.zeros(1), self.dt, self._p)
+            A, B, _ = lpv_matrices(np.array([float(key)]), np.zeros(1), self.dt, self._p,
+                                   self.exact)
             Q = np.diag([1.0, 1.0, 1.0, 10.0, 1.0, 1e-2])
             R = np.diag([100.0, 1.0])
             self._gains[key] = lqr_gain(A[0], B[0], Q, R)
@@ -137,7 +140,8 @@ class SMPCPlanner:
         Sigma = np.empty((T + 1, NX, NX))
         g_road, n = np.empty(T), np.empty((K, T, 2))
         rhs, gam, centers = np.empty((K, T)), np.empty((K, T)), np.empty((K, T, 2))
-        miss = stage_values(cfg.model == "ltv", cfg.wind_aware, FORMS[cfg.form], Xg, Ug, inp.x0,
+        miss = stage_values(cfg.model.startswith("ltv"), self.exact, cfg.wind_aware,
+                     FORMS[cfg.form], Xg, Ug, inp.x0,
                      inp.u_prev, inp.obstacles, inp.wind_mean, inp.wind_std, inp.curvature,
                      float(inp.curvature_ds), inp.ey_min, inp.ey_max, inp.ey_ref, inp.v_ref,
                      self.dt, self._p, self.mu, self.sigma_w, Kfb, zq, self._theta_min,

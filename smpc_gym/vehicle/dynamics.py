@@ -1,5 +1,6 @@
 """Nonlinear road-aligned bicycle model with crosswind (thesis eq. 3.1-3.4, MODEL.md section 2)
-and its linearisations: the LPV model of eq. 3.5-3.7 and the exact Jacobian (LTV).
+and its linearisations: the LPV model of eq. 3.5-3.7 and the exact Jacobian (LTV), each
+discretised by forward Euler (the thesis's eq. 3.7) or exactly (zero-order hold).
 
 All functions are pure and compiled with numba; parameters come as the flat array of
 :meth:`VehicleParams.as_array`. State ``x = [vx, vy, r, e_psi, e_y, s]`` (m/s, m/s, rad/s,
@@ -15,6 +16,7 @@ from math import atan, atan2, cos, sin
 import numpy as np
 from numba import njit, prange
 
+from .discretisation import zoh_discretise_into, zoh_work
 from .params import P_A, P_AREA, P_B, P_BSAT, P_CF, P_CR, P_CYB, P_IZ, P_M, P_RHO, P_VMIN, P_XCP
 
 NX, NU = 6, 2
@@ -154,38 +156,63 @@ def wind_force_gain(vx, p):
 
 
 @njit(cache=True)
-def lpv_matrices(vx, kappa, dt, p):
-    """Euler-discretised LPV model of thesis eq. 3.5-3.7 along a horizon.
+def lpv_continuous(v, kappa, p):
+    """Continuous LPV model of thesis eq. 3.5-3.6 at speed ``v`` (>= vx_min) and curvature
+    ``kappa``: (A_c (6,6), B_c (6,2), E_c (6,) per newton of side force)."""
+    m, iz, a, b, cf, cr = p[P_M], p[P_IZ], p[P_A], p[P_B], p[P_CF], p[P_CR]
+    cs, cm, cq = cf + cr, a * cf - b * cr, a * a * cf + b * b * cr
+    Ac = np.zeros((6, 6))
+    Ac[1, 1] = -2 * cs / (m * v)
+    Ac[1, 2] = -2 * cm / (m * v) - v
+    Ac[2, 1] = -2 * cm / (iz * v)
+    Ac[2, 2] = -2 * cq / (iz * v)
+    Ac[3, 0] = -kappa
+    Ac[3, 2] = 1.0
+    Ac[4, 1] = 1.0
+    Ac[4, 3] = v
+    Ac[5, 0] = 1.0
+    Bc = np.zeros((6, 2))
+    Bc[0, 1] = 1.0
+    Bc[1, 0] = 2 * cf / m
+    Bc[2, 0] = 2 * a * cf / iz
+    Ec = np.zeros(6)
+    Ec[1] = 1.0 / m
+    Ec[2] = p[P_XCP] / iz
+    return Ac, Bc, Ec
+
+
+@njit(cache=True)
+def lpv_matrices(vx, kappa, dt, p, exact=False):
+    """Discrete LPV model of thesis eq. 3.5-3.7 along a horizon.
 
     ``vx``, ``kappa``: (T,) scheduling parameters. Returns ``A`` (T, 6, 6), ``B`` (T, 6, 2) and
     the wind input ``E`` (T, 6) with ``x_{k+1} = A_k x_k + B_k u_k + E_k Y_k`` (Y_k in N).
+    ``exact=False`` is the thesis's forward Euler (eq. 3.7: ``A = I + A_c dt``); ``True`` the
+    exact zero-order hold (:mod:`.discretisation`).
     """
     T = vx.shape[0]
-    m, iz, a, b, cf, cr = p[P_M], p[P_IZ], p[P_A], p[P_B], p[P_CF], p[P_CR]
-    cs, cm, cq = cf + cr, a * cf - b * cr, a * a * cf + b * b * cr
     A = np.zeros((T, 6, 6))
     B = np.zeros((T, 6, 2))
     E = np.zeros((T, 6))
+    G = np.empty((6, 3))
+    Phi = np.empty((6, 6))
+    Gam = np.empty((6, 3))
+    work, gwork = zoh_work(3)
     for k in range(T):
-        v = max(vx[k], p[P_VMIN])
-        Ac = np.zeros((6, 6))
-        Ac[1, 1] = -2 * cs / (m * v)
-        Ac[1, 2] = -2 * cm / (m * v) - v
-        Ac[2, 1] = -2 * cm / (iz * v)
-        Ac[2, 2] = -2 * cq / (iz * v)
-        Ac[3, 0] = -kappa[k]
-        Ac[3, 2] = 1.0
-        Ac[4, 1] = 1.0
-        Ac[4, 3] = v
-        Ac[5, 0] = 1.0
-        for i in range(6):
-            for j in range(6):
-                A[k, i, j] = (1.0 if i == j else 0.0) + dt * Ac[i, j]
-        B[k, 0, 1] = dt
-        B[k, 1, 0] = dt * 2 * cf / m
-        B[k, 2, 0] = dt * 2 * a * cf / iz
-        E[k, 1] = dt / m
-        E[k, 2] = dt * p[P_XCP] / iz
+        Ac, Bc, Ec = lpv_continuous(max(vx[k], p[P_VMIN]), kappa[k], p)
+        if exact:
+            for i in range(6):
+                G[i, 0], G[i, 1], G[i, 2] = Bc[i, 0], Bc[i, 1], Ec[i]
+            zoh_discretise_into(Ac, G, dt, Phi, Gam, work, gwork)
+            for i in range(6):
+                for j in range(6):
+                    A[k, i, j] = Phi[i, j]
+                B[k, i, 0], B[k, i, 1], E[k, i] = Gam[i, 0], Gam[i, 1], Gam[i, 2]
+        else:
+            for i in range(6):
+                for j in range(6):
+                    A[k, i, j] = (1.0 if i == j else 0.0) + dt * Ac[i, j]
+                B[k, i, 0], B[k, i, 1], E[k, i] = dt * Bc[i, 0], dt * Bc[i, 1], dt * Ec[i]
     return A, B, E
 
 
@@ -277,31 +304,47 @@ def continuous_jacobian(x, u, kappa, dkappa_ds, w_x, w_y, p):
 
 
 @njit(cache=True)
-def ltv_matrices(xs, us, kappa, dkappa, w_x, w_y, dt, p):
-    """Euler-discretised exact linearisation along a trajectory (LTV model).
+def ltv_matrices(xs, us, kappa, dkappa, w_x, w_y, dt, p, exact=False):
+    """Discretised exact linearisation along a trajectory (LTV model).
 
     ``xs`` (T, 6), ``us`` (T, 2), per-step ``kappa``, ``dkappa``, ``w_x``, ``w_y`` (T,).
     Returns ``A`` (T,6,6), ``B`` (T,6,2), affine ``c`` (T,6) and ``Ew`` (T,6) such that
-    ``x_{k+1} ~ A_k x_k + B_k u_k + c_k + Ew_k (w_y - w_y,k)``.
+    ``x_{k+1} ~ A_k x_k + B_k u_k + c_k + Ew_k (w_y - w_y,k)``. ``exact=False``: forward
+    Euler of the Jacobian (as eq. 3.7); ``True``: exact zero-order hold of the linearisation
+    ``x' = J x + J_u u + d + J_w (w - w_k)``, ``d = f - J x_k - J_u u_k``.
     """
     T = xs.shape[0]
     A = np.zeros((T, 6, 6))
     B = np.zeros((T, 6, 2))
     c = np.zeros((T, 6))
     Ew = np.zeros((T, 6))
+    G = np.empty((6, 4))
+    Phi = np.empty((6, 6))
+    Gam = np.empty((6, 4))
+    work, gwork = zoh_work(4)
     for k in range(T):
         J, Ju, Jw = continuous_jacobian(xs[k], us[k], kappa[k], dkappa[k], w_x[k], w_y[k], p)
         f = vehicle_rhs(xs[k], us[k], kappa[k], w_x[k], w_y[k], p)
         for i in range(6):
             acc = f[i]
             for j in range(6):
-                A[k, i, j] = (1.0 if i == j else 0.0) + dt * J[i, j]
                 acc -= J[i, j] * xs[k, j]
             for j in range(2):
-                B[k, i, j] = dt * Ju[i, j]
                 acc -= Ju[i, j] * us[k, j]
-            c[k, i] = dt * acc
-            Ew[k, i] = dt * Jw[i]
+            G[i, 0], G[i, 1], G[i, 2], G[i, 3] = Ju[i, 0], Ju[i, 1], acc, Jw[i]
+        if exact:
+            zoh_discretise_into(J, G, dt, Phi, Gam, work, gwork)
+        else:
+            for i in range(6):
+                for j in range(6):
+                    Phi[i, j] = (1.0 if i == j else 0.0) + dt * J[i, j]
+                for j in range(4):
+                    Gam[i, j] = dt * G[i, j]
+        for i in range(6):
+            for j in range(6):
+                A[k, i, j] = Phi[i, j]
+            B[k, i, 0], B[k, i, 1] = Gam[i, 0], Gam[i, 1]
+            c[k, i], Ew[k, i] = Gam[i, 2], Gam[i, 3]
     return A, B, c, Ew
 
 
@@ -318,8 +361,10 @@ def structural_pattern(p: np.ndarray, n_samples: int = 400, seed: int = 0
     us = np.column_stack([rng.uniform(-0.5, 0.5, T), rng.uniform(-6, 3, T)])
     kappa, dk = rng.uniform(-0.05, 0.05, T), rng.uniform(-1e-3, 1e-3, T)
     wx, wy = rng.uniform(-10, 10, T), rng.uniform(-25, 25, T)
-    A, B, _, _ = ltv_matrices(xs, us, kappa, dk, wx, wy, 0.05, p)
-    A2, B2, _ = lpv_matrices(xs[:, 0].copy(), kappa, 0.05, p)
-    a_pat = (np.abs(A).max(0) > 0) | (np.abs(A2).max(0) > 0) | np.eye(6, dtype=bool)
-    b_pat = (np.abs(B).max(0) > 0) | (np.abs(B2).max(0) > 0)
+    a_pat, b_pat = np.eye(6, dtype=bool), np.zeros((6, 2), dtype=bool)
+    for exact in (False, True):
+        A, B, _, _ = ltv_matrices(xs, us, kappa, dk, wx, wy, 0.05, p, exact)
+        A2, B2, _ = lpv_matrices(xs[:, 0].copy(), kappa, 0.05, p, exact)
+        a_pat |= (np.abs(A).max(0) > 0) | (np.abs(A2).max(0) > 0)
+        b_pat |= (np.abs(B).max(0) > 0) | (np.abs(B2).max(0) > 0)
     return a_pat, b_pat

@@ -1,10 +1,12 @@
 """Model-mismatch noise of the planner's model (thesis 3.1.8, eq. 3.24-3.25).
 
 ``w_k = f_e(xi_k, u_k) - f_LPV(xi_k, u_k)`` over many (xi, u) sampled uniformly in the operating
-range, with ``f_e`` the fine RK4 plant and ``f_LPV`` the Euler-discretised LPV model (3.7) on a
-straight road without wind; fit ``w ~ N(mu, Sigma_w)``. The files for each vehicle preset ship
-in ``smpc_gym/data`` and are the planner's default Sigma_w (``smpc-gym estimate-noise``
-regenerates them).
+range, with ``f_e`` the fine RK4 plant and ``f_LPV`` the discretised LPV model on a straight
+road without wind; fit ``w ~ N(mu, Sigma_w)``. Two discretisations, two files per vehicle
+preset and step (``smpc_gym/data``): the exact zero-order hold (``mismatch_<vehicle>_dt<dt>``,
+the default models' Sigma_w) and the thesis's forward Euler of eq. 3.7
+(``..._euler``, for the ``*_euler`` models). ``smpc-gym estimate-noise`` regenerates them; a
+test regenerates them and compares with the shipped ones.
 """
 
 from __future__ import annotations
@@ -36,9 +38,12 @@ class MismatchNoise:
     mu: np.ndarray
     sigma_w: np.ndarray
     n_samples: int
+    discretisation: str = "exact"
+    """"exact" (zero-order hold) or "euler" (thesis eq. 3.7)."""
 
     def to_json(self) -> str:
         return json.dumps({"format": 1, "vehicle": self.vehicle, "dt": self.dt,
+                           "discretisation": self.discretisation,
                            "n_samples": self.n_samples, "mu": self.mu.tolist(),
                            "sigma_w": self.sigma_w.tolist(),
                            "operating_range": OPERATING_RANGE}, indent=1)
@@ -50,14 +55,16 @@ class MismatchNoise:
             mu, sw = np.asarray(d["mu"], float), np.asarray(d["sigma_w"], float)
             if mu.shape != (6,) or sw.shape != (6, 6):
                 raise ValueError("mu must have 6 entries and sigma_w 6x6")
-            return cls(d["vehicle"], float(d["dt"]), mu, sw, int(d["n_samples"]))
+            return cls(d["vehicle"], float(d["dt"]), mu, sw, int(d["n_samples"]),
+                       str(d.get("discretisation", "euler")))
         except (KeyError, ValueError, TypeError) as e:
             raise ValueError(f"{source}: not a mismatch-noise file ({e})") from None
 
 
 def estimate_mismatch(params: VehicleParams, dt: float, n_samples: int = 20000, seed: int = 0,
-                      fine_substeps: int = 50) -> MismatchNoise:
-    """Sample (xi, u) uniformly in :data:`OPERATING_RANGE` and fit mu, Sigma_w (eq. 3.25)."""
+                      fine_substeps: int = 50, exact: bool = True) -> MismatchNoise:
+    """Sample (xi, u) uniformly in :data:`OPERATING_RANGE` and fit mu, Sigma_w (eq. 3.25) of the
+    LPV model discretised exactly (``exact``) or by forward Euler (eq. 3.7)."""
     rng = np.random.default_rng(seed)
     lo = np.array([v[0] for v in OPERATING_RANGE.values()])
     hi = np.array([v[1] for v in OPERATING_RANGE.values()])
@@ -69,21 +76,22 @@ def estimate_mismatch(params: VehicleParams, dt: float, n_samples: int = 20000, 
     ks, kv = np.zeros(1), np.zeros(1)
     zeros = np.zeros(n_samples)
     fine = rk4_step_batch(X, U, dt, fine_substeps, ks, kv, zeros, zeros, p)
-    A, B, _ = lpv_matrices(X[:, 0].copy(), zeros, dt, p)
+    A, B, _ = lpv_matrices(X[:, 0].copy(), zeros, dt, p, exact)
     lpv = np.einsum("nij,nj->ni", A, X) + np.einsum("nij,nj->ni", B, U)
     w = fine - lpv
-    return MismatchNoise(params.name, dt, w.mean(axis=0), np.cov(w, rowvar=False), n_samples)
+    return MismatchNoise(params.name, dt, w.mean(axis=0), np.cov(w, rowvar=False), n_samples,
+                         "exact" if exact else "euler")
 
 
-def noise_file(vehicle: str, dt: float) -> Path:
-    """Path of the shipped file for a preset and step."""
-    return DATA_DIR / f"mismatch_{vehicle}_dt{dt:g}.json"
+def noise_file(vehicle: str, dt: float, exact: bool = True) -> Path:
+    """Path of the shipped file for a preset, step and discretisation."""
+    return DATA_DIR / f"mismatch_{vehicle}_dt{dt:g}{'' if exact else '_euler'}.json"
 
 
 @lru_cache(maxsize=32)
-def default_mismatch(vehicle: str, dt: float) -> MismatchNoise:
+def default_mismatch(vehicle: str, dt: float, exact: bool = True) -> MismatchNoise:
     """The shipped estimate for a preset at dt, or a fresh estimate if none ships."""
-    f = noise_file(vehicle, dt)
+    f = noise_file(vehicle, dt, exact)
     if f.exists():
         return MismatchNoise.from_json(f.read_text(), str(f))
-    return estimate_mismatch(vehicle_preset(vehicle), dt)
+    return estimate_mismatch(vehicle_preset(vehicle), dt, exact=exact)
