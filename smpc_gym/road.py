@@ -8,8 +8,13 @@ lanes, and the e_y bounds of thesis eq. 3.8 (road edges minus the ego's half wid
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import cos, floor, sin
 
 import numpy as np
+from numba import njit
+
+WORLD_DS = 0.5
+"""Spacing of the centre-line pose table (m): chord error kappa ds^2 / 8 < 1e-4 m."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +82,26 @@ class RoadSpec:
         d = half_width + self.margin
         return self.right_edge + d, self.left_edge - d
 
+    def world_table(self, length: float = 6000.0) -> np.ndarray:
+        """Centre-line pose (x, y, theta) (m, m, rad) at s = 0, WORLD_DS, ..., ``length``: the
+        road-aligned frame placed in a Cartesian world (theta = integral of kappa). A straight
+        road gives a (1, 3) table: its road frame is the world (:func:`road_to_world`)."""
+        ks, kv = self.knots()
+        if not np.any(kv != 0.0):
+            return np.zeros((1, 3))
+        s = np.arange(0.0, length + WORLD_DS, WORLD_DS)
+        fine = np.linspace(0.0, s[-1], 4 * (s.size - 1) + 1)  # Simpson on quarter steps
+        kap = np.interp(fine, ks, kv)
+        h = fine[1] - fine[0]
+        theta = np.concatenate([[0.0], np.cumsum(0.5 * h * (kap[1:] + kap[:-1]))])
+        out = np.zeros((s.size, 3))
+        for col, f in ((0, np.cos(theta)), (1, np.sin(theta))):
+            seg = h / 3.0 * (f[0:-2:2] + 4.0 * f[1:-1:2] + f[2::2])  # per half step pair
+            cum = np.concatenate([[0.0], np.cumsum(seg)])
+            out[:, col] = cum[::2]
+        out[:, 2] = theta[::4]
+        return out
+
     def knots(self) -> tuple[np.ndarray, np.ndarray]:
         """Curvature knots as float arrays for the compiled kernels."""
         return np.asarray(self.curvature_s, float), np.asarray(self.curvature, float)
@@ -96,3 +121,26 @@ class RoadSpec:
         inside = (np.asarray(s) > ks[0]) & (np.asarray(s) < ks[-1])
         return np.where(inside, slope[idx], 0.0)
 
+
+
+@njit(cache=True)
+def road_to_world(s, e_y, e_psi, table, ds):
+    """World pose (x, y, heading) (m, m, rad) of a road-frame pose (s, e_y, e_psi), with the
+    centre line of :meth:`RoadSpec.world_table` (linear between samples; straight beyond its
+    ends). A (1, 3) table is a straight road: the pose is returned unchanged."""
+    n = table.shape[0]
+    if n < 2:
+        return s, e_y, e_psi
+    end = (n - 1) * ds
+    if s <= 0.0 or s >= end:
+        i = 0 if s <= 0.0 else n - 1
+        th = table[i, 2]
+        d = s - i * ds
+        x, y = table[i, 0] + cos(th) * d, table[i, 1] + sin(th) * d
+    else:
+        i = min(int(floor(s / ds)), n - 2)
+        t = s / ds - i
+        x = table[i, 0] + t * (table[i + 1, 0] - table[i, 0])
+        y = table[i, 1] + t * (table[i + 1, 1] - table[i, 1])
+        th = table[i, 2] + t * (table[i + 1, 2] - table[i, 2])
+    return x - sin(th) * e_y, y + cos(th) * e_y, th + e_psi

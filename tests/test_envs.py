@@ -193,3 +193,77 @@ def test_rollout_records_the_same_episode_as_a_hand_written_loop():
     assert ep.length == len(rewards) and ep.ret == pytest.approx(sum(rewards))
     assert ep.infos["clearance"].shape == (ep.length,) and ep.step_times.shape == (ep.length,)
     assert ep.reason == info["reason"] and (ep.step_times > 0).all()
+
+
+# --- truth geometry: collisions on the bodies (oriented rectangles), issue 12 ----------------
+def _independent_world(road, s, e_y, psi):
+    """World pose by scipy quadrature of the centre line (independent of road.world_table)."""
+    from scipy.integrate import quad
+
+    ks, kv = road.knots()
+
+    def theta(u):
+        return quad(lambda z: np.interp(z, ks, kv), 0.0, u, limit=200)[0]
+
+    x = quad(lambda u: np.cos(theta(u)), 0.0, s, limit=200)[0]
+    y = quad(lambda u: np.sin(theta(u)), 0.0, s, limit=200)[0]
+    th = theta(s)
+    return x - np.sin(th) * e_y, y + np.cos(th) * e_y, th + psi
+
+
+def _independent_clearance(info, ego_len, ego_wid, road=None):
+    from test_geometry import _brute_signed_distance
+
+    x = info["state"]
+    best = np.inf
+    ego = (x[5], x[4], x[3]) if road is None else _independent_world(road, x[5], x[4], x[3])
+    for s_o, e_o, h_o, length, width in info["obstacles"]:
+        obs = (s_o, e_o, h_o) if road is None else _independent_world(road, s_o, e_o, h_o)
+        d, _ = _brute_signed_distance((*ego, ego_len, ego_wid), (*obs, length, width))
+        best = min(best, d)
+    return best
+
+
+def test_corner_graze_is_a_collision_judged_on_the_bodies():
+    """A vehicle just ahead drifts sideways into the ego's front corner. The bodies touch when
+    the lateral gap of the rectangles closes (a 1.9 m offset at 4.2 m ahead), where the old
+    ellipse inflated by the ego's half sizes (inscribed in the Minkowski sum) still read 0.9 m
+    of room. Every step's clearance equals an independent rectangle computation."""
+    env = gym.make("smpc_gym/StaticObstacle-v0", v0_jitter=0.0, e_y0_jitter=0.0,
+                   obstacles=[{"s0": 4.2, "waypoints": [[0.0, 4.2, 2.5], [100.0, 2004.2, -17.5]]}])
+    p = env.unwrapped.config.params
+    env.reset(seed=0)
+    hit = None
+    for k in range(200):
+        _, _, term, _, info = env.step(np.zeros(2))
+        ref = _independent_clearance(info, p.length, p.width)
+        assert info["clearance"] == pytest.approx(ref, abs=1e-9)
+        if term:
+            hit = k
+            break
+    assert hit is not None and info["collision"] and info["reason"] == "collision"
+    s_o, e_o = info["obstacles"][0, :2]
+    ds, de = s_o - info["state"][5], e_o - info["state"][4]
+    assert ds == pytest.approx(4.2, abs=0.05) and 1.8 < de < 1.9  # touched at its corner
+    old = (ds / (2.4 + 2.4)) ** 2 + (de / (0.95 + 0.95)) ** 2 < 1.0  # the old inscribed test
+    assert not old
+
+
+def test_rotated_bodies_and_curved_road_clearance_match_independent_geometry():
+    """On the curved road, with the ego steering (rotated body), the clearance in info equals
+    the rectangles' signed distance in the world placed by independent quadrature."""
+    env = gym.make("smpc_gym/CurvedRoad-v0", wind={"mean": 0.0, "turbulence_std": 0.0},
+                   obstacles=[{"s0": 120.0, "e_y": 1.2}])
+    cfg = env.unwrapped.config
+    env.reset(seed=3)
+    checked = 0
+    for k in range(300):
+        steer = 0.02 * np.sin(0.08 * k)
+        _, _, term, _, info = env.step(np.array([steer, 0.0]))
+        if k % 10 == 0 or term or abs(info["clearance"]) < 1.0:
+            ref = _independent_clearance(info, cfg.params.length, cfg.params.width, cfg.road)
+            assert info["clearance"] == pytest.approx(ref, abs=2e-3)
+            checked += 1
+        if term:
+            break
+    assert checked > 10 and info["collision"]  # reached the obstacle in the bend

@@ -15,8 +15,9 @@ from math import cos, isfinite, log, pi, sqrt
 import numpy as np
 from numba import njit, prange
 
-from ..obstacles.ellipse import signed_distance
-from ..obstacles.streams import waypoint_positions
+from ..obstacles.geometry import rectangles_signed_distance
+from ..obstacles.streams import headings_from_velocity, waypoint_positions
+from ..road import WORLD_DS, road_to_world
 from ..vehicle.dynamics import interp1, rk4_step
 from ..wind import forecast_along, mean_profile
 from .layout import (
@@ -78,26 +79,40 @@ def true_lateral_wind(st, cfg, wtab):
 
 
 @njit(cache=True)
-def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_half, o_active, o_rate, det_off, key, obs,
-            lo, hi):
+def body_clearance(st, cfg, o_pos, o_head, o_half, o_active, rtab):
+    """The truth: signed distance (m) between the ego's body and the nearest obstacle body,
+    oriented rectangles in the world (the road frame placed by ``rtab``, road.world_table);
+    negative = penetration depth, inf without obstacles. The ego's rectangle is centred at its
+    CoG with heading e_psi relative to the road."""
+    xe, ye, he = road_to_world(st[S_S], st[S_EY], st[S_EPSI], rtab, WORLD_DS)
+    le, we = 2.0 * cfg[C_HL], 2.0 * cfg[C_HW]
+    clearance = np.inf
+    for i in range(o_pos.shape[0]):
+        if o_active[i]:
+            xo, yo, ho = road_to_world(o_pos[i, 0], o_pos[i, 1], o_head[i], rtab, WORLD_DS)
+            clearance = min(clearance, rectangles_signed_distance(
+                xe, ye, he, le, we, xo, yo, ho, 2.0 * o_half[i, 0], 2.0 * o_half[i, 1]))
+    return clearance
+
+
+@njit(cache=True)
+def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rate, det_off, key,
+            obs, lo, hi, rtab):
     """Fill ``obs`` (layout.py) from the state and the TRUE obstacle frame; returns the true
-    clearance (m) to the nearest inflated obstacle (inf without obstacles)."""
+    clearance (m) between the bodies (:func:`body_clearance`)."""
     for i in range(obs.shape[0]):
         obs[i] = 0.0
     s, ey = st[S_S], st[S_EY]
     obs[0], obs[1], obs[2], obs[3], obs[4] = st[S_VX], st[S_VY], st[S_R], st[S_EPSI], ey
     obs[5], obs[6] = st[S_DELTA], st[S_AX]
     m = o_pos.shape[0]
-    clearance = np.inf
+    clearance = body_clearance(st, cfg, o_pos, o_head, o_half, o_active, rtab)
     dist = np.full(m, np.inf)
     det = np.empty((m, 2))
     step = np.int64(st[S_STEP])
     for i in range(m):
         if not o_active[i]:
             continue
-        a = o_half[i, 0] + cfg[C_HL]
-        b = o_half[i, 1] + cfg[C_HW]
-        clearance = min(clearance, signed_distance(s, ey, o_pos[i, 0], o_pos[i, 1], a, b))
         det[i, 0] = o_pos[i, 0] + det_off[i, 0] + cfg[C_JIT_S] * hash_normal(key, step, 2 + 2 * i)
         det[i, 1] = o_pos[i, 1] + det_off[i, 1] + cfg[C_JIT_EY] * hash_normal(key, step,
                                                                               3 + 2 * i)
@@ -131,8 +146,8 @@ def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_half, o_active, o_rate, det_o
 
 
 @njit(cache=True)
-def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_half, o_active, o_rate, det_off,
-             key, obs, lo, hi, out):
+def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rate,
+             det_off, key, obs, lo, hi, out, rtab):
     """One control step in place: ``st`` advances, ``obs`` and ``out`` (R_* fields) are filled.
     ``o_*`` is the true obstacle frame at the END of the step."""
     dt = cfg[C_DT]
@@ -159,9 +174,9 @@ def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_half, o_active, o
         key, np.int64(st[S_STEP]), 1)
     st[S_T] += dt
     st[S_STEP] += 1.0
-    clearance = observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_half, o_active, o_rate, det_off,
-                        key, obs, lo, hi)
-    # Scoring on the truth.
+    clearance = observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rate,
+                        det_off, key, obs, lo, hi, rtab)
+    # Scoring on the truth: bodies overlap (collision), body over the road edge (offroad).
     ey = st[S_EY]
     collision = clearance < 0.0
     offroad = (ey - cfg[C_HW] < cfg[C_EDGE_LO]) or (ey + cfg[C_HW] > cfg[C_EDGE_HI])
@@ -205,26 +220,30 @@ def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_half, o_active, o
 
 @njit(cache=True, parallel=True)
 def vector_step(st, action, cfg, p, ks, kv, wtab, tables, n_wp, o_half, o_active, det_off,
-                keys, obs, lo, hi, out):
+                keys, obs, lo, hi, out, rtab):
     """:func:`env_step` over N envs with waypoint-scripted obstacles (``tables`` (N, M, W, 3))."""
     n, m = st.shape[0], o_half.shape[1]
     for e in prange(n):
         pos = np.empty((m, 2))
         vel = np.empty((m, 2))
+        head = np.empty(m)
         waypoint_positions(st[e, S_T] + cfg[e, C_DT], tables[e], n_wp[e], pos, vel)
-        env_step(st[e], action[e], cfg[e], p, ks, kv, wtab, pos, vel, o_half[e], o_active[e],
-                 np.zeros(m), det_off[e], keys[e], obs[e], lo, hi, out[e])
+        headings_from_velocity(vel, head)
+        env_step(st[e], action[e], cfg[e], p, ks, kv, wtab, pos, vel, head, o_half[e],
+                 o_active[e], np.zeros(m), det_off[e], keys[e], obs[e], lo, hi, out[e], rtab)
 
 
 @njit(cache=True)
 def vector_observe_one(st, cfg, ks, kv, wtab, table, n_wp, o_half, o_active, det_off, key, obs,
-                       lo, hi):
+                       lo, hi, rtab):
     """Observation of one sub-env of the vector env after a reset."""
     m = o_half.shape[0]
     pos = np.empty((m, 2))
     vel = np.empty((m, 2))
+    head = np.empty(m)
     waypoint_positions(st[S_T], table, n_wp, pos, vel)
-    return observe(st, cfg, ks, kv, wtab, pos, vel, o_half, o_active, np.zeros(m), det_off,
-                   key, obs, lo, hi)
+    headings_from_velocity(vel, head)
+    return observe(st, cfg, ks, kv, wtab, pos, vel, head, o_half, o_active, np.zeros(m),
+                   det_off, key, obs, lo, hi, rtab)
 
 

@@ -121,6 +121,7 @@ class RoadEnv(gym.Env):
         self._p = cfg.params.as_array()
         self._ks, self._kv = cfg.road.knots()
         self._wtab = cfg.wind.table()
+        self._rtab = cfg.road.world_table()
         self._obs = np.zeros(OBS_DIM)
         self._out = np.zeros(core.N_OUT)
         self._act = np.zeros(2)
@@ -159,10 +160,12 @@ class RoadEnv(gym.Env):
         fr = self.stream.frame(0.0)
         self._frame = fr
         clearance = core.observe(self._st, self._cfg, self._ks, self._kv, self._wtab, fr.pos,
-                                 fr.vel, fr.half, fr.active, fr.sigma_rate, self._det_off,
-                                 self._key, self._obs, self._lo, self._hi)
+                                 fr.vel, fr.heading, fr.half, fr.active, fr.sigma_rate,
+                                 self._det_off, self._key, self._obs, self._lo, self._hi,
+                                 self._rtab)
         info = {"clearance": float(clearance), "wind": float(core.true_lateral_wind(
-            self._st, self._cfg, self._wtab)), "state": self._st[:6].copy()}
+            self._st, self._cfg, self._wtab)), "state": self._st[:6].copy(),
+            "obstacles": fr.truth()}
         if self.render_mode == "human":
             self.render()
         return self._obs.astype(np.float32), info
@@ -181,8 +184,9 @@ class RoadEnv(gym.Env):
         fr = self.stream.frame(t_next)
         self._frame = fr
         reason = core.env_step(self._st, a, self._cfg, self._p, self._ks, self._kv, self._wtab,
-                               fr.pos, fr.vel, fr.half, fr.active, fr.sigma_rate, self._det_off,
-                               self._key, self._obs, self._lo, self._hi, self._out)
+                               fr.pos, fr.vel, fr.heading, fr.half, fr.active, fr.sigma_rate,
+                               self._det_off, self._key, self._obs, self._lo, self._hi,
+                               self._out, self._rtab)
         self.stream.advance(t_next, self._st[:6])
         o = self._out
         info = {
@@ -199,6 +203,7 @@ class RoadEnv(gym.Env):
             "bound_violation": bool(o[core.R_BOUND]),
             "reason": core.REASONS[reason],
             "state": self._st[:6].copy(),
+            "obstacles": fr.truth(),
         }
         if self.render_mode == "human":
             self.render()

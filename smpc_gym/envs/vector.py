@@ -54,6 +54,7 @@ class RoadVectorEnv(VectorEnv):
         self._p = cfg.params.as_array()
         self._ks, self._kv = cfg.road.knots()
         self._wtab = cfg.wind.table()
+        self._rtab = cfg.road.world_table()
         self._st = np.zeros((n, core.N_STATE))
         self._cfg = np.zeros((n, core.N_CFG))
         self._tables = np.zeros((n, m, w, 3))
@@ -88,7 +89,8 @@ class RoadVectorEnv(VectorEnv):
         self._steps[i] = 0
         core.vector_observe_one(self._st[i], self._cfg[i], self._ks, self._kv, self._wtab,
                                 self._tables[i], self._nwp[i], self._half[i], self._active[i],
-                                self._det[i], self._keys[i], self._obs[i], self._lo, self._hi)
+                                self._det[i], self._keys[i], self._obs[i], self._lo, self._hi,
+                                self._rtab)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         seeds = seed if isinstance(seed, (list, tuple)) else (
@@ -107,7 +109,7 @@ class RoadVectorEnv(VectorEnv):
         resetting = np.flatnonzero(self._needs_reset)
         core.vector_step(self._st, a, self._cfg, self._p, self._ks, self._kv, self._wtab,
                          self._tables, self._nwp, self._half, self._active, self._det,
-                         self._keys, self._obs, self._lo, self._hi, self._out)
+                         self._keys, self._obs, self._lo, self._hi, self._out, self._rtab)
         self._steps += 1
         o = self._out
         rewards = o[:, core.R_REWARD].copy()

@@ -168,6 +168,7 @@ class HighwayLiveStream(ObstacleStream):
         m = self.max_obstacles
         self._pos, self._vel = np.zeros((m, 2)), np.zeros((m, 2))
         self._half, self._active = np.zeros((m, 2)), np.zeros(m, dtype=bool)
+        self._head = np.zeros(m)
         self._rate = np.full(m, scene.sigma_rate)
         self._slots: dict[int, int] = {}
         self._t = 0.0
@@ -212,7 +213,8 @@ class HighwayLiveStream(ObstacleStream):
             self._sim.step(self.dt)
             self._t += self.dt
         self._read()
-        return ObstacleFrame(self._pos, self._vel, self._half, self._active, self._rate)
+        return ObstacleFrame(self._pos, self._vel, self._half, self._active, self._rate,
+                             self._head)
 
     def _read(self) -> None:
         sim = self._sim
@@ -232,8 +234,10 @@ class HighwayLiveStream(ObstacleStream):
             slot = self._slots.get(id(v))
             if slot is None:
                 continue
-            s, e_y, _ = from_highway(v.position[0], v.position[1], 0.0, sim.x0, sim.y_ref)
+            s, e_y, psi = from_highway(v.position[0], v.position[1], v.heading, sim.x0,
+                                       sim.y_ref)
             self._pos[slot] = s, e_y
+            self._head[slot] = float(psi)
             vel = v.velocity
             self._vel[slot] = vel[0], -vel[1]
             self._half[slot] = 0.5 * v.LENGTH, 0.5 * v.WIDTH

@@ -13,7 +13,8 @@ Detection (thesis 3.1.5 names it as a source of uncertainty): the observation re
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from math import atan2
 
 import numpy as np
 from numba import njit
@@ -104,6 +105,32 @@ class ObstacleFrame:
     sigma_rate: np.ndarray
     """(M,) growth of the prediction std per second of lead time (m/s); 0 if the motion is
     known to be constant."""
+    heading: np.ndarray = field(default=None)  # type: ignore[assignment]
+    """(M,) true body heading relative to the road (rad, CCW); default: the direction of
+    the velocity (0 when at rest), as for a vehicle without side slip."""
+
+    def __post_init__(self) -> None:
+        if self.heading is None:
+            self.heading = np.empty(self.pos.shape[0])
+            headings_from_velocity(self.vel, self.heading)
+
+    def truth(self) -> np.ndarray:
+        """(M_present, 5) true s, e_y, heading, length, width of the present obstacles
+        (m, m, rad, m, m): what collisions and clearances are judged on."""
+        a = self.active.astype(bool)
+        return np.column_stack([self.pos[a], self.heading[a], 2.0 * self.half[a]])
+
+
+#: Below this speed (m/s) an obstacle's heading is taken along the road (a parked vehicle).
+AT_REST = 0.1
+
+
+@njit(cache=True)
+def headings_from_velocity(vel, out):
+    """Fill ``out`` (M,) with the direction of each velocity (v_s, v_ey) (rad; 0 at rest)."""
+    for i in range(vel.shape[0]):
+        vs, ve = vel[i, 0], vel[i, 1]
+        out[i] = atan2(ve, vs) if vs * vs + ve * ve > AT_REST * AT_REST else 0.0
 
 
 class ObstacleStream(ABC):

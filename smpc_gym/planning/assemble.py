@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from ..vehicle.dynamics import interp1, lpv_matrices, ltv_matrices, wind_force_gain
-from .obstacle_constraints import obstacle_halfplanes
+from .obstacle_constraints import minkowski_boxes, obstacle_halfplanes
 from .uncertainty import propagate_covariance
 
 VX, R, EY, S = 0, 2, 4, 5
@@ -41,11 +41,13 @@ def stage_values(ltv, exact, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean
                  curv, curv_ds, ey_min, ey_max, ey_ref, v_ref, dt, p, mu, sigma_w, Kfb, zq,
                  theta_min, a_lat_max, sides, time_gap, order,
                  Ax, l, u, q, a_idx, b_idx, os_idx, oe_idx, r_dyn, r_rate, r_road, r_yaw,
-                 r_obs, iu, du_max, qd, q_terminal, rd, big,
-                 Sigma, g_road, n, rhs, gam, centers):
+                 r_obs, iu, du_max, qd, q_terminal, rd, big, ego_half, stretch, heading_margin,
+                 Sigma, g_road, n, rhs, gam, centers, axes):
     """Fill the QP values for one iteration and the plan's diagnostics (Sigma, g_road, n, rhs,
-    gam, centers) in place. ``Xg`` (T+1, 6), ``Ug`` (T, 2) is the linearisation guess; the
-    QP's obstacle slot ``qj`` gets observation slot ``order[qj]`` (-1: a void row)."""
+    gam, centers, axes: the enclosing ellipses' semi-axes) in place. ``Xg`` (T+1, 6), ``Ug``
+    (T, 2) is the linearisation guess; the QP's obstacle slot ``qj`` gets observation slot
+    ``order[qj]`` (-1: a void row). ``ego_half`` (2,) the planner vehicle's half length and
+    width (m), ``stretch`` and ``heading_margin`` size the enclosing ellipses."""
     T = Ug.shape[0]
     K = ob.shape[0]
     H = wind_mean.shape[0]
@@ -100,11 +102,11 @@ def stage_values(ltv, exact, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean
     # --- obstacles: predicted centres and covariances at steps 1..T, half-planes ---
     Sig_obs = np.zeros((K, T, 2, 2))
     active = np.zeros(K, dtype=np.bool_)
-    axes = np.empty((K, 2))
     gaps = np.empty((K, T))
+    boxes = np.empty((K, T, 2))
+    minkowski_boxes(ob, ego_half, Xg[1:, 3], heading_margin, boxes)
     for j in range(K):
         active[j] = ob[j, 0] > 0.5
-        axes[j, 0], axes[j, 1] = ob[j, 5], ob[j, 6]
         free0 = max(ob[j, 1] - ob[j, 5], 0.0)  # free distance to a leader now (m)
         for k in range(T):  # the time gap, opened at most at GAP_RECOVERY m/s
             gaps[j, k] = min(time_gap * max(ob[j, 3], 0.0), free0 + GAP_RECOVERY * (k + 1) * dt)
@@ -123,8 +125,8 @@ def stage_values(ltv, exact, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean
         Sig_ego[k, 1, 0] = Sigma[k + 1, EY, S]
         Sig_ego[k, 1, 1] = Sigma[k + 1, EY, EY]
         pts[k, 0], pts[k, 1] = Xg[k + 1, S], Xg[k + 1, EY]
-    obstacle_halfplanes(form, pts, centers, axes, sides, Sig_ego, Sig_obs, zq, theta_min,
-                        active, n, rhs, gam, gaps)
+    obstacle_halfplanes(form, pts, centers, boxes, stretch, sides, Sig_ego, Sig_obs, zq,
+                        theta_min, active, n, rhs, gam, gaps, axes)
     # --- write into the QP (qp.HorizonQP's layout) ---
     miss = 0.0  # largest model entry outside the stored structural pattern (must stay 0)
     for k in range(T):

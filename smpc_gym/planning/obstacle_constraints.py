@@ -29,6 +29,14 @@ distance.
 
 ``Sigma`` here is the sum of the ego's (s, e_y) covariance at step k and the obstacle's
 position covariance (detection std, growing with lead time for a moving obstacle).
+
+The ellipse COVERS the bodies (MODEL.md section 1): per step, the axis-aligned box that holds
+the Minkowski sum of the ego's rectangle (at its predicted heading) and the obstacle's (at the
+heading of its velocity) is enclosed by the ellipse through the box's corners with
+``a = stretch * half length`` (:func:`~smpc_gym.obstacles.geometry.enclosing_ellipse_axes`),
+so a plan that keeps the ego's CoG outside it cannot touch the obstacle. (The thesis's
+point-ego ellipse inflated by the ego's half sizes is inscribed in that sum and misses corner
+contacts.) The follow half-plane is vertical, so it needs only the box's half length.
 """
 
 from __future__ import annotations
@@ -38,19 +46,43 @@ from math import atan2, cos, pi, sin, sqrt
 import numpy as np
 from numba import njit
 
+from ..obstacles.geometry import box_half_extents, enclosing_ellipse_axes
+from ..obstacles.streams import AT_REST
 from .uncertainty import quadratic_form_std
 
 LINEAR, QUADRATIC = 0, 1
 
 
 @njit(cache=True)
-def obstacle_halfplanes(form, pts, centers, axes, sides, Sig_ego, Sig_obs, zq, theta_min,
-                        active, out_n, out_rhs, out_gamma, gaps):
+def minkowski_boxes(ob, ego_half, ego_heading, heading_margin, out):
+    """Fill ``out`` (K, T, 2) with the half extents (along s, along e_y; m) of the axis-aligned
+    box holding the Minkowski sum of the ego's body at heading ``|ego_heading[k]| +
+    heading_margin`` (rad) and each observed obstacle's body at the heading of its velocity.
+    ``ob`` (K, 10) observation slots (a, b = body half sizes summed, layout.py); ``ego_half``
+    (half length, half width) of the planner's vehicle (m)."""
+    K, T = out.shape[0], out.shape[1]
+    for j in range(K):
+        ho_l = max(ob[j, 5] - ego_half[0], 0.05)
+        ho_w = max(ob[j, 6] - ego_half[1], 0.05)
+        vs, ve = ob[j, 3], ob[j, 4]
+        psi_o = atan2(ve, vs) if vs * vs + ve * ve > AT_REST * AT_REST else 0.0
+        lo, wo = box_half_extents(ho_l, ho_w, psi_o)
+        for k in range(T):
+            le, we = box_half_extents(ego_half[0], ego_half[1],
+                                      abs(ego_heading[k]) + heading_margin)
+            out[j, k, 0], out[j, k, 1] = le + lo, we + wo
+
+
+@njit(cache=True)
+def obstacle_halfplanes(form, pts, centers, boxes, stretch, sides, Sig_ego, Sig_obs, zq,
+                        theta_min, active, out_n, out_rhs, out_gamma, gaps, out_axes):
     """Fill normals ``out_n`` (K, T, 2), right-hand sides ``out_rhs`` (K, T) and tightenings
     ``out_gamma`` (K, T, in m) for each obstacle slot j and step k.
 
     ``pts`` (T, 2) linearisation points (s, e_y); ``centers`` (K, T, 2) predicted obstacle
-    centres; ``axes`` (K, 2) inflated semi-axes (a along s, b along e_y); ``sides`` (K,) +1
+    centres; ``boxes`` (K, T, 2) Minkowski-sum box half extents (:func:`minkowski_boxes`),
+    enclosed by ellipses of ``stretch`` (their semi-axes go to ``out_axes`` (K, T, 2));
+    ``sides`` (K,) +1
     pass left / -1 pass right / 0 follow (stay ``gaps`` (K, T) m behind) / 2 ignore;
     ``Sig_ego`` (T, 2, 2); ``Sig_obs`` (K, T, 2, 2); ``zq`` =
     Phi^{-1}(p); inactive slots get a void row (n = 0, rhs = -1e9)."""
@@ -64,13 +96,15 @@ def obstacle_halfplanes(form, pts, centers, axes, sides, Sig_ego, Sig_obs, zq, t
                 out_n[j, k, 1] = 0.0
                 out_rhs[j, k] = -1e9
                 out_gamma[j, k] = 0.0
+                out_axes[j, k, 0], out_axes[j, k, 1] = 0.0, 0.0
                 continue
-            a, b = axes[j, 0], axes[j, 1]
+            a, b = enclosing_ellipse_axes(boxes[j, k, 0], boxes[j, k, 1], stretch)
+            out_axes[j, k, 0], out_axes[j, k, 1] = a, b
             so, eo = centers[j, k, 0], centers[j, k, 1]
-            if sides[j] == 0:  # follow: -s >= -(s_o - a - gap) + gamma
+            if sides[j] == 0:  # follow: -s >= -(s_o - half length - gap) + gamma
                 gam = zq * sqrt(max(Sig_ego[k, 0, 0] + Sig_obs[j, k, 0, 0], 0.0))
                 out_n[j, k, 0], out_n[j, k, 1] = -1.0, 0.0
-                out_rhs[j, k] = -(so - a - gaps[j, k]) + gam
+                out_rhs[j, k] = -(so - boxes[j, k, 0] - gaps[j, k]) + gam
                 out_gamma[j, k] = gam
                 continue
             u = (pts[k, 0] - so) / a

@@ -52,6 +52,12 @@ class PlannerSettings:
     """Single horizon: stop when no planned (s, e_y) point moves more than this (m)."""
     a_lat_max: float = 4.0
     """Comfort bound on the planned lateral acceleration |vx r| (m/s^2), soft."""
+    ellipse_stretch: float = 2.0
+    """Obstacle ellipse through the corners of the box holding the Minkowski sum of the two
+    bodies: a = stretch * box half length, b = box half width / sqrt(1 - 1/stretch^2) (> 1;
+    sqrt(2) is the minimum-area ellipse, 2 trades length for a lateral excess of 15%)."""
+    heading_margin: float = 0.01
+    """Added to the ego's predicted |heading| when sizing its body in the box (rad)."""
     theta_min_deg: float = 20.0
     """Passing-side clamp of the linearisation angle (deg), see obstacle_constraints."""
     weights: QPWeights = field(default_factory=QPWeights)
@@ -106,6 +112,11 @@ class PlannerSettings:
             v = getattr(self, name)
             if int(v) != v or v < least:
                 raise ValueError(f"{name} must be an integer >= {least}, got {v!r}")
+        if not (np.isfinite(self.ellipse_stretch) and 1.05 <= self.ellipse_stretch <= 10.0):
+            raise ValueError(f"ellipse_stretch must be in [1.05, 10], got {self.ellipse_stretch!r}")
+        if not (np.isfinite(self.heading_margin) and 0.0 <= self.heading_margin <= 0.5):
+            raise ValueError(f"heading_margin must be in [0, 0.5] rad, got "
+                             f"{self.heading_margin!r}")
         if not (np.isfinite(self.time_gap) and 0.0 <= self.time_gap <= 5.0):
             raise ValueError(f"time_gap must be in [0, 5] s, got {self.time_gap!r}")
         if not (self.noise_scale >= 0 and np.isfinite(self.noise_scale)):
@@ -158,6 +169,8 @@ class Plan:
     """(K, T) half-plane right-hand sides (n.(s, e_y) >= rhs)."""
     obstacle_centers: np.ndarray
     """(K, T, 2) predicted obstacle centres used."""
+    obstacle_axes: np.ndarray
+    """(K, T, 2) semi-axes (a along s, b along e_y) of the ellipses enclosing the bodies (m)."""
     active: np.ndarray
     """(K,) slots holding an obstacle."""
     status: str

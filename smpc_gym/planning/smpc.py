@@ -19,6 +19,7 @@ from collections import Counter
 
 import numpy as np
 
+from ..obstacles.geometry import enclosing_ellipse_axes
 from ..vehicle.dynamics import EY, NU, NX, VX, S, lpv_matrices, structural_pattern
 from ..vehicle.noise import default_mismatch
 from ..vehicle.params import VehicleParams
@@ -62,6 +63,7 @@ class SMPCPlanner:
         self._gains: dict[int, np.ndarray] = {}
         self._no_gain = np.zeros((NU, NX))
         self._theta_min = float(np.deg2rad(settings.theta_min_deg))
+        self._ego_half = np.array([0.5 * params.length, 0.5 * params.width])
         self._qd = np.asarray(settings.weights.q, float)
         self._rd = np.asarray(settings.weights.rd, float)
         self._eps = settings.eps  # the tolerance of the algorithm running
@@ -120,7 +122,8 @@ class SMPCPlanner:
                 if abs(ps - s_shift - s_o) < 6.0 and abs(pe - e_o) < 1.5:
                     prev = side
                     break
-            side = choose_side(e_o, o[6], inp.x0[EY], inp.ey_min, inp.ey_max, prev)
+            b = enclosing_ellipse_axes(o[5], o[6], self.cfg.ellipse_stretch)[1]
+            side = choose_side(e_o, b, inp.x0[EY], inp.ey_min, inp.ey_max, prev)
             sides[j] = side
             new.append((s_o + o[3] * self.dt, e_o + o[4] * self.dt, side))
         self._sides = new
@@ -140,6 +143,7 @@ class SMPCPlanner:
         Sigma = np.empty((T + 1, NX, NX))
         g_road, n = np.empty(T), np.empty((K, T, 2))
         rhs, gam, centers = np.empty((K, T)), np.empty((K, T)), np.empty((K, T, 2))
+        axes = np.empty((K, T, 2))
         miss = stage_values(cfg.model.startswith("ltv"), self.exact, cfg.wind_aware,
                      FORMS[cfg.form], Xg, Ug, inp.x0,
                      inp.u_prev, inp.obstacles, inp.wind_mean, inp.wind_std, inp.curvature,
@@ -149,7 +153,8 @@ class SMPCPlanner:
                      qp.Ax, qp.l, qp.u, qp.q, qp.a_idx, qp.b_idx, qp.os_idx, qp.oe_idx,
                      qp.r_dyn, qp.r_rate, qp.r_road, qp.r_yaw, qp.r_obs, qp.iu,
                      qp.du_max, self._qd, float(w.q_terminal), self._rd, BIG,
-                     Sigma, g_road, n, rhs, gam, centers)
+                     self._ego_half, cfg.ellipse_stretch, cfg.heading_margin,
+                     Sigma, g_road, n, rhs, gam, centers, axes)
         if miss > 1e-12:  # a structural zero of the model was not one: say so, keep driving
             if not self.solver_counts["pattern_miss"]:
                 warnings.warn(f"model entry {miss:g} outside the QP's stored sparsity pattern; "
@@ -158,7 +163,8 @@ class SMPCPlanner:
         qp.push()
         res = self._solve(qp, warm, warm_y, admm_iter)
         return res, dict(sigma=Sigma, gamma_road=g_road, gamma_obstacles=gam, normals=n,
-                         rhs=rhs, obstacle_centers=centers, active=inp.obstacles[:, 0] > 0.5)
+                         rhs=rhs, obstacle_centers=centers, obstacle_axes=axes,
+                         active=inp.obstacles[:, 0] > 0.5)
 
     def _solve(self, qp: HorizonQP, warm, warm_y, admm_iter: int | None) -> QPResult:
         """OSQP at ``eps`` (at most ``admm_iter`` iterations), then, while some constraint is
