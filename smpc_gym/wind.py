@@ -6,8 +6,19 @@ or tunnel exit) and zones. Turbulence is an Ornstein-Uhlenbeck / AR(1) process s
 control step: ``w'_{k+1} = phi w'_k + sigma_u sqrt(1 - phi^2) eps_k``, ``phi = exp(-dt/T_c)``.
 
 A :class:`WindForecast` is what an agent receives: mean and standard deviation of the lateral
-wind along its horizon. It is honest about its error (bias, gust location error, turbulence
-decay) but differs from the truth realised later.
+wind along its horizon, ``mean[j]`` for the wind the plant applies during control step j from
+now (the wind at the start of that step: index 0 is the wind of the coming step). Its errors
+are drawn per episode and are persistent, not independent per step (MODEL.md section 7):
+
+* a bias ``b ~ N(0, bias_std^2)``;
+* a trend ``g t_j``, ``g ~ N(0, growth^2)`` (m/s per s of lead time);
+* the turbulence's unpredictable part: the forecast decays the present turbulence by phi^j,
+  the truth is the OU process (AR(1), ``phi = exp(-dt/T_c)``);
+* a location error: the features are forecast ``shift ~ N(0, location_std^2)`` m off.
+
+The forecast's std is the RMS of all of them: ``std_j^2 = bias_std^2 + (growth t_j)^2 +
+sigma_u^2 (1 - phi^(2j)) + E_z[(profile(s_j + location_std z) - profile(s_j))^2]`` (the last by
+5-point Gauss-Hermite quadrature on the forecast profile).
 """
 
 from __future__ import annotations
@@ -136,22 +147,37 @@ def mean_profile(s, base, table, shift):
     return w
 
 
+# Probabilists' Gauss-Hermite nodes and weights (5 points): E[f(z)], z ~ N(0, 1).
+_GH_Z = (-2.856970013872806, -1.355626179974266, 0.0, 1.355626179974266, 2.856970013872806)
+_GH_W = (0.011257411327720691, 0.2220759220056126, 0.5333333333333333, 0.2220759220056126,
+         0.011257411327720691)
+
+
 @njit(cache=True)
 def forecast_along(out_mean, out_std, s, vx, dt, base, table, sign, bias, shift, turb, phi,
-                   sigma_u, bias_std, growth):
-    """Fill the forecast of the lateral wind at the next H control steps (H = len(out_mean)):
-    the ego is assumed to keep its speed, s_j = s + vx t_j, t_j = (j+1) dt.
+                   sigma_u, bias_std, growth, trend, location_std):
+    """Fill the forecast of the lateral wind the plant applies during each of the next H
+    control steps (H = len(out_mean)): step j starts at t_j = j dt, where the ego is assumed at
+    s_j = s + vx t_j (it keeps its speed).
 
-    mean_j = sign * profile(s_j; features shifted) + bias + phi^(j+1) * turbulence now,
-    std_j = sqrt(bias_std^2 + sigma_u^2 (1 - phi^(2(j+1))) + (growth t_j)^2).
+    mean_j = sign * profile(s_j; features shifted) + bias + trend t_j + phi^j turbulence now;
+    std_j^2 = bias_std^2 + (growth t_j)^2 + sigma_u^2 (1 - phi^(2j)) + location term (module
+    docstring). ``trend`` is the episode's drawn trend error (m/s per s), ``growth`` its std.
     """
     q = 1.0
     for j in range(out_mean.shape[0]):
-        t = (j + 1) * dt
+        t = j * dt
+        sj = s + vx * t
+        pf = sign * mean_profile(sj, base, table, shift)
+        out_mean[j] = pf + bias + trend * t + q * turb
+        loc = 0.0
+        if location_std > 0.0 and table.shape[0] > 0:
+            for i in range(5):
+                d = sign * mean_profile(sj + location_std * _GH_Z[i], base, table, shift) - pf
+                loc += _GH_W[i] * d * d
+        out_std[j] = sqrt(bias_std * bias_std + (growth * t) ** 2
+                          + sigma_u * sigma_u * (1.0 - q * q) + loc)
         q *= phi
-        out_mean[j] = sign * mean_profile(s + vx * t, base, table, shift) + bias + q * turb
-        out_std[j] = sqrt(bias_std * bias_std + sigma_u * sigma_u * (1.0 - q * q)
-                          + (growth * t) ** 2)
 
 
 @dataclass
@@ -165,15 +191,18 @@ class WindState:
     shift: float = 0.0
     turbulence: float = 0.0
     table: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
+    trend: float = 0.0
+    """Forecast trend error (m/s per s of lead time), drawn with std forecast_error_growth."""
 
     @classmethod
     def reset(cls, spec: WindSpec, dt: float, rng: np.random.Generator) -> WindState:
         """Draw the episode's sign, forecast errors and initial turbulence (stationary)."""
         u = rng.standard_normal(3)
         sign = -1.0 if (spec.random_sign and rng.random() < 0.5) else 1.0
+        trend = spec.forecast_error_growth * rng.standard_normal()
         return cls(spec=spec, dt=dt, sign=sign, bias=spec.forecast_bias_std * u[0],
                    shift=spec.forecast_location_std * u[1],
-                   turbulence=spec.turbulence_std * u[2], table=spec.table())
+                   turbulence=spec.turbulence_std * u[2], table=spec.table(), trend=trend)
 
     @property
     def phi(self) -> float:
@@ -196,13 +225,15 @@ class WindState:
         sp = self.spec
         forecast_along(m, sd, s, vx, self.dt, sp.mean, self.table, self.sign, self.bias,
                        self.shift, self.turbulence, self.phi, sp.turbulence_std,
-                       sp.forecast_bias_std, sp.forecast_error_growth)
+                       sp.forecast_bias_std, sp.forecast_error_growth, self.trend,
+                       sp.forecast_location_std)
         return WindForecast(mean=m, std=sd, dt=self.dt)
 
 
 @dataclass(frozen=True)
 class WindForecast:
-    """Lateral-wind forecast along a horizon: ``mean[j]``, ``std[j]`` at t = (j+1) dt (m/s)."""
+    """Lateral-wind forecast along a horizon: ``mean[j]``, ``std[j]`` of the wind applied during
+    control step j, which starts at t = j dt (m/s)."""
 
     mean: np.ndarray
     std: np.ndarray
@@ -210,6 +241,6 @@ class WindForecast:
 
     def resample(self, horizon: int, dt: float) -> WindForecast:
         """The same forecast at another step (linear interpolation, held at the ends)."""
-        t_src = (np.arange(self.mean.size) + 1) * self.dt
-        t = (np.arange(horizon) + 1) * dt
+        t_src = np.arange(self.mean.size) * self.dt
+        t = np.arange(horizon) * dt
         return WindForecast(np.interp(t, t_src, self.mean), np.interp(t, t_src, self.std), dt)

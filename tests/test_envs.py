@@ -267,3 +267,46 @@ def test_rotated_bodies_and_curved_road_clearance_match_independent_geometry():
         if term:
             break
     assert checked > 10 and info["collision"]  # reached the obstacle in the bend
+
+
+# --- the wind forecast: aligned with the plant, honest about every error it draws ------------
+def _forecast_vs_applied(seeds, leads, **kw):
+    from smpc_gym.agents import LaneKeepingAgent
+    from smpc_gym.envs.layout import wind_forecast
+
+    env = gym.make("smpc_gym/Crosswind-v0", v0_jitter=0.0, **kw)
+    agent = LaneKeepingAgent(env)
+    z, err = [], []
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        obs_list, winds = [obs], []
+        for _ in range(300):
+            obs, _, term, trunc, info = env.step(agent.predict(obs)[0])
+            winds.append(info["wind"])  # the wind applied during this step
+            obs_list.append(obs)
+            if term or trunc:
+                break
+        for t0 in range(0, len(winds) - max(leads) - 1, 25):
+            mean, std = wind_forecast(obs_list[t0].astype(float))
+            for j in leads:
+                err.append(winds[t0 + j] - mean[j])
+                z.append(err[-1] / std[j])
+    return np.array(z), np.array(err)
+
+
+def test_forecast_index_j_is_the_wind_applied_during_step_j():
+    """With every forecast error off (and no turbulence), forecast mean j equals the wind the
+    plant applies during step j (to the float32 observation and the constant-speed guess)."""
+    _, err = _forecast_vs_applied(range(3), (0, 1, 10, 39), wind={
+        "turbulence_std": 0.0, "forecast_bias_std": 0.0, "forecast_location_std": 0.0,
+        "forecast_error_growth": 0.0})
+    assert np.abs(err).max() < 0.05
+
+
+def test_forecast_std_covers_every_error_the_env_draws():
+    """Standardised forecast errors (truth applied later minus mean, over the reported std)
+    have sd within [0.9, 1.1] with Crosswind's default errors (bias, trend, turbulence,
+    gust location), at short and long leads."""
+    z, _ = _forecast_vs_applied(range(120), (0, 5, 20, 39))
+    assert 0.9 <= np.std(z) <= 1.1, np.std(z)
+    assert np.mean(np.abs(z) > 3) < 0.02

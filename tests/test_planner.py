@@ -302,3 +302,53 @@ def test_refinement_keeps_the_margin_of_an_accurately_solved_smpc():
     # "inexact" counts solves, lower-p re-solves included
     assert over <= counts.get("inexact", 0) and over < 0.02 * len(plans)
     assert max(pl.violation for pl in rt_plans) > 0.02  # what the refinement removes
+
+
+def test_correlated_forecast_error_propagation_matches_monte_carlo():
+    """Sigma of the augmented recursion (bias, trend, AR(1) turbulence, location) equals the
+    sample covariance of the linear model driven by sampled error paths; the independent-per-
+    step model of the thesis underestimates it for a persistent bias."""
+    from smpc_gym.planning.uncertainty import propagate_covariance_forecast
+
+    rng = np.random.default_rng(1)
+    p_bus = VEHICLE_PRESETS["bus"].as_array()
+    T, dt = 60, 0.05
+    A, B, E = lpv_matrices(np.full(T, 25.0), np.zeros(T), dt, p_bus, True)
+    Ew = E * 0.5 * 1.225 * VEHICLE_PRESETS["bus"].side_area * VEHICLE_PRESETS["bus"].c_y_beta * 25
+    K = np.zeros((2, 6))
+    err = np.array([0.8, 0.3, 1.5, np.exp(-dt / 2.0)])
+    c_loc = np.linspace(0.0, 2.0, T)
+    sw = np.diag([1e-6, 1e-6, 1e-8, 1e-10, 1e-8, 1e-6])
+    Sigma = propagate_covariance_forecast(A, B, K, sw, Ew, dt, err, c_loc,
+                                          np.zeros((T + 1, 6, 6)))
+    n = 20000
+    b, g, z = (rng.standard_normal(n) * s for s in (err[0], err[1], 1.0))
+    tau = np.zeros(n)
+    x = np.zeros((n, 6))
+    L = np.linalg.cholesky(sw)
+    for k in range(T):
+        omega = b + g * k * dt + tau + c_loc[k] * z
+        x = x @ A[k].T + omega[:, None] * Ew[k] + rng.standard_normal((n, 6)) @ L.T
+        tau = err[3] * tau + err[2] * np.sqrt(1 - err[3] ** 2) * rng.standard_normal(n)
+    for i in (1, 4):  # vy, e_y
+        assert np.std(x[:, i]) == pytest.approx(np.sqrt(Sigma[T, i, i]), rel=0.03)
+    std_k = np.sqrt(err[0] ** 2 + (err[1] * dt * np.arange(T)) ** 2
+                    + err[2] ** 2 * (1 - err[3] ** (2 * np.arange(T))) + c_loc ** 2)
+    W = np.array([sw + s * s * np.outer(e, e) for s, e in zip(std_k, Ew, strict=True)])
+    indep = propagate_covariance(A, B, K, W, np.zeros((T + 1, 6, 6)))
+    assert indep[T, 4, 4] < 0.5 * Sigma[T, 4, 4]
+
+
+def test_wind_forecast_std_enters_sigma():
+    """Dropping the forecast's uncertainty shrinks the planned e_y spread on Crosswind: the
+    wind term of Sigma is not negligible (it guards against deleting it)."""
+    env, obs = _obs("smpc_gym/Crosswind-v0", seed=2, vehicle="bus")
+    ag = SMPCAgent(env, p=0.9)
+    inp = decode_observation(obs)
+    inp.forecast_error = ag.forecast_error
+    pl = SMPCPlanner(VEHICLE_PRESETS["bus"], 0.05, PlannerSettings(p=0.9))
+    with_wind = pl.plan_single_horizon(inp).sigma[40, 4, 4]
+    inp.wind_std = np.zeros_like(inp.wind_std)
+    inp.forecast_error = None
+    without = pl.plan_single_horizon(inp).sigma[40, 4, 4]
+    assert with_wind > 2.0 * without

@@ -38,6 +38,13 @@ def decode_observation(obs: np.ndarray) -> PlannerInput:
                         v_ref=v_ref, curvature=kappa.copy(), curvature_ds=DS_ROAD)
 
 
+def forecast_error_model(wind, dt: float) -> np.ndarray:
+    """(bias std, trend std, turbulence std, phi) of a :class:`~smpc_gym.wind.WindSpec`'s
+    forecast at control step ``dt`` (s): what :class:`~smpc_gym.planning.PlannerInput` takes."""
+    return np.array([wind.forecast_bias_std, wind.forecast_error_growth, wind.turbulence_std,
+                     float(np.exp(-dt / wind.turbulence_time))])
+
+
 def physical_to_action(u: np.ndarray, params: VehicleParams) -> np.ndarray:
     """Inverse of the env's action scaling: (delta_f, a_x) -> normalised [-1, 1]^2."""
     a0 = float(u[0]) / params.delta_max
@@ -101,6 +108,10 @@ class SMPCAgent:
         config.setdefault("p", self.default_p)
         self.settings = self._settings(config)
         self.params, self.dt, self.algorithm = params, float(dt or env_dt), algorithm
+        self.forecast_error = (forecast_error_model(scenario.wind, self.dt)
+                               if scenario is not None else None)
+        """The wind forecast's published error model (bias, trend, turbulence std, phi): the
+        scenario's seed-independent WindSpec, never the episode's draws."""
         base = getattr(env, "unwrapped", None)
         # the renderer draws the plan (only when the env renders: it costs a copy per step)
         self._show_plan = (getattr(base, "show_plan", None)
@@ -166,6 +177,7 @@ class SMPCAgent:
     def _act_one(self, i: int, obs: np.ndarray) -> np.ndarray:
         pl = self._planner(i)
         inp = decode_observation(obs)
+        inp.forecast_error = self.forecast_error
         if self.choosers:
             lane = self.choosers[i](inp.obstacles, inp.x0[4], inp.x0[0], inp.v_ref)
             inp.ey_ref = float(self.choosers[i].centres[lane])

@@ -41,8 +41,8 @@ N_STATE = 12
 (C_DT, C_NSUB, C_DMAX, C_DRATE, C_AMIN, C_AMAX, C_ARATE, C_VREF, C_EREF, C_HL, C_HW,
  C_BLO, C_BHI, C_EDGE_LO, C_EDGE_HI, C_WBASE, C_WX, C_WSIGN, C_WBIAS, C_WSHIFT, C_PHI, C_SIGU,
  C_BIAS_STD, C_GROWTH, C_W_EY, C_W_LAT, C_W_JERK, C_W_STEER, C_CRASH, C_LANE_W, C_JIT_S,
- C_JIT_EY, C_SIG_S, C_SIG_EY) = range(34)
-N_CFG = 34
+ C_JIT_EY, C_SIG_S, C_SIG_EY, C_WTREND, C_WLOC) = range(36)
+N_CFG = 36
 
 # --- per-step outputs -------------------------------------------------------------------
 (R_REWARD, R_COST, R_COLLISION, R_OFFROAD, R_CLEARANCE, R_WIND, R_DELTA, R_AX, R_REASON,
@@ -135,7 +135,7 @@ def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rat
     forecast_along(obs[WIND0:WIND0 + H_FORECAST], obs[WIND0 + H_FORECAST:ROAD0], s,
                    st[S_VX], cfg[C_DT], cfg[C_WBASE], wtab, cfg[C_WSIGN], cfg[C_WBIAS],
                    cfg[C_WSHIFT], st[S_TURB], cfg[C_PHI], cfg[C_SIGU], cfg[C_BIAS_STD],
-                   cfg[C_GROWTH])
+                   cfg[C_GROWTH], cfg[C_WTREND], cfg[C_WLOC])
     obs[ROAD0], obs[ROAD0 + 1] = cfg[C_BLO], cfg[C_BHI]
     obs[ROAD0 + 2], obs[ROAD0 + 3] = cfg[C_EREF], cfg[C_VREF]
     for j in range(R_ROAD):

@@ -38,6 +38,7 @@ def constants(cfg: ScenarioConfig, wind: WindState) -> np.ndarray:
     c[core.C_LANE_W] = road.lane_width
     c[core.C_JIT_S], c[core.C_JIT_EY] = det.jitter_std_s, det.jitter_std_ey
     c[core.C_SIG_S], c[core.C_SIG_EY] = det.std
+    c[core.C_WTREND], c[core.C_WLOC] = wind.trend, cfg.wind.forecast_location_std
     return c
 
 

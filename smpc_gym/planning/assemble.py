@@ -16,7 +16,11 @@ from numba import njit
 
 from ..vehicle.dynamics import interp1, lpv_matrices, ltv_matrices, wind_force_gain
 from .obstacle_constraints import minkowski_boxes, obstacle_halfplanes
-from .uncertainty import propagate_covariance
+from .uncertainty import (
+    location_coefficients,
+    propagate_covariance,
+    propagate_covariance_forecast,
+)
 
 VX, R, EY, S = 0, 2, 4, 5
 GAP_RECOVERY = 1.0  # m/s: how fast a following gap that a cut-in closed is demanded back
@@ -42,12 +46,14 @@ def stage_values(ltv, exact, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean
                  theta_min, a_lat_max, sides, time_gap, order,
                  Ax, l, u, q, a_idx, b_idx, os_idx, oe_idx, r_dyn, r_rate, r_road, r_yaw,
                  r_obs, iu, du_max, qd, q_terminal, rd, big, ego_half, stretch, heading_margin,
-                 Sigma, g_road, n, rhs, gam, centers, axes):
+                 forecast_error, Sigma, g_road, n, rhs, gam, centers, axes):
     """Fill the QP values for one iteration and the plan's diagnostics (Sigma, g_road, n, rhs,
     gam, centers, axes: the enclosing ellipses' semi-axes) in place. ``Xg`` (T+1, 6), ``Ug``
     (T, 2) is the linearisation guess; the QP's obstacle slot ``qj`` gets observation slot
     ``order[qj]`` (-1: a void row). ``ego_half`` (2,) the planner vehicle's half length and
-    width (m), ``stretch`` and ``heading_margin`` size the enclosing ellipses."""
+    width (m), ``stretch`` and ``heading_margin`` size the enclosing ellipses.
+    ``forecast_error`` (bias std, trend std, turbulence std, phi) of the wind forecast: its
+    errors are propagated as correlated augmented states; empty: independent per step."""
     T = Ug.shape[0]
     K = ob.shape[0]
     H = wind_mean.shape[0]
@@ -81,17 +87,22 @@ def stage_values(ltv, exact, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean
             for i in range(6):
                 Ew[k, i] = E[k, i] * gk
                 c[k, i] = Ew[k, i] * w_mean[k]
-    W = np.empty((T, 6, 6))
     for k in range(T):
         for i in range(6):
             c[k, i] += mu[i]
-            for j in range(6):
-                W[k, i, j] = sigma_w[i, j] + w_std[k] * w_std[k] * Ew[k, i] * Ew[k, j]
     # --- Sigma (eq. 3.14) and the tightened road bounds (eq. 3.19 on eq. 3.8) ---
-    if zq > 0:
-        propagate_covariance(A, B, Kfb, W, Sigma)
-    else:
+    if zq <= 0:
         Sigma[:] = 0.0
+    elif wind_aware and forecast_error.shape[0] == 4:
+        c_loc = location_coefficients(wind_mean, wind_std, dt, forecast_error, T, np.empty(T))
+        propagate_covariance_forecast(A, B, Kfb, sigma_w, Ew, dt, forecast_error, c_loc, Sigma)
+    else:
+        W = np.empty((T, 6, 6))
+        for k in range(T):
+            for i in range(6):
+                for j in range(6):
+                    W[k, i, j] = sigma_w[i, j] + w_std[k] * w_std[k] * Ew[k, i] * Ew[k, j]
+        propagate_covariance(A, B, Kfb, W, Sigma)
     lb = np.empty(T)
     ub = np.empty(T)
     for k in range(T):

@@ -37,6 +37,10 @@ class PlannerSettings:
     thesis's open-loop eq. 3.14."""
     wind_aware: bool = True
     """Use the wind forecast (mean as known disturbance, std in Sigma); False: forecast-blind."""
+    forecast_correlation: bool = True
+    """Propagate the wind-forecast errors as correlated states (bias, trend, AR(1)
+    turbulence, location; MODEL.md 7) when the forecast's error model is known
+    (``PlannerInput.forecast_error``); False: an independent term per step (the thesis)."""
     noise_scale: float = 1.0
     """Multiplier on the model-mismatch covariance Sigma_w (0 disables it)."""
     sigma_w: tuple[tuple[float, ...], ...] | None = None
@@ -147,6 +151,10 @@ class PlannerInput:
     curvature: np.ndarray
     """Curvature samples ahead (1/m) at ds = 0, curvature_ds, ..."""
     curvature_ds: float = 5.0
+    forecast_error: np.ndarray | None = None
+    """Error model of the wind forecast, (bias std m/s, trend std m/s per s, turbulence std
+    m/s, AR(1) coefficient phi per control step), as the forecast service publishes it (the
+    agent reads it from the scenario's WindSpec); None: unknown."""
 
 
 @dataclass

@@ -154,7 +154,7 @@ class SMPCPlanner:
                      qp.r_dyn, qp.r_rate, qp.r_road, qp.r_yaw, qp.r_obs, qp.iu,
                      qp.du_max, self._qd, float(w.q_terminal), self._rd, BIG,
                      self._ego_half, cfg.ellipse_stretch, cfg.heading_margin,
-                     Sigma, g_road, n, rhs, gam, centers, axes)
+                     self._forecast_error(inp), Sigma, g_road, n, rhs, gam, centers, axes)
         if miss > 1e-12:  # a structural zero of the model was not one: say so, keep driving
             if not self.solver_counts["pattern_miss"]:
                 warnings.warn(f"model entry {miss:g} outside the QP's stored sparsity pattern; "
@@ -165,6 +165,11 @@ class SMPCPlanner:
         return res, dict(sigma=Sigma, gamma_road=g_road, gamma_obstacles=gam, normals=n,
                          rhs=rhs, obstacle_centers=centers, obstacle_axes=axes,
                          active=inp.obstacles[:, 0] > 0.5)
+
+    def _forecast_error(self, inp: PlannerInput) -> np.ndarray:
+        if not self.cfg.forecast_correlation or inp.forecast_error is None:
+            return np.zeros(0)
+        return np.asarray(inp.forecast_error, dtype=float)
 
     def _solve(self, qp: HorizonQP, warm, warm_y, admm_iter: int | None) -> QPResult:
         """OSQP at ``eps`` (at most ``admm_iter`` iterations), then, while some constraint is
