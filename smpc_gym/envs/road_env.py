@@ -233,6 +233,12 @@ class RoadEnv(gym.Env):
         self._plan = None if plan is None else np.asarray(plan, dtype=float).copy()
 
     @property
+    def wind_state(self) -> WindState | None:
+        """This episode's wind draw (sign, forecast errors, turbulence now): for analysis and
+        the calibration study's generative model, not for agents."""
+        return self._wind
+
+    @property
     def state(self) -> np.ndarray:
         """Current true plant state [vx, vy, r, e_psi, e_y, s] (for analysis, not for agents)."""
         return self._st[:6].copy()

@@ -94,6 +94,11 @@ class SMPCPlanner:
                                          b_pattern=self._pattern[1])
         return self._qps[k_obs]
 
+    def feedback_gain(self, vx: float) -> np.ndarray:
+        """The LQR gain K (2, 6) the closed-loop prediction assumes at speed vx (u = h + K e;
+        zeros when ``feedback`` is off)."""
+        return self._gain(vx) if self.cfg.feedback else self._no_gain.copy()
+
     def _gain(self, vx: float) -> np.ndarray:
         key = int(round(max(vx, 2.0)))
         if key not in self._gains:

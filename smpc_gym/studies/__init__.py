@@ -8,14 +8,15 @@ from pathlib import Path
 from typing import Any
 
 from ..options import refuse_unknown
-from . import accuracy, crosswind, forms, location, risk, uncertainty
+from . import accuracy, calibration, crosswind, forms, location, risk, uncertainty
 
 STUDIES = {"risk": (risk.run, risk.RiskConfig), "location": (location.run,
                                                              location.LocationConfig),
            "crosswind": (crosswind.run, crosswind.CrosswindConfig),
            "uncertainty": (uncertainty.run, uncertainty.UncertaintyConfig),
            "forms": (forms.run, forms.FormsConfig),
-           "accuracy": (accuracy.run, accuracy.AccuracyConfig)}
+           "accuracy": (accuracy.run, accuracy.AccuracyConfig),
+           "calibration": (calibration.run, calibration.CalibrationConfig)}
 QUICK: dict[str, dict[str, Any]] = {
     "risk": {"ps": (0.5, 0.9, 0.99), "boundary_distances": (20.0, 40.0),
              "boundary_scales": (1.0, 8.0), "boundary_ps": (0.5, 0.9, 0.99)},
@@ -25,6 +26,10 @@ QUICK: dict[str, dict[str, Any]] = {
     "uncertainty": {"scales": (0.5, 4.0), "seeds": (0, 1)},
     "forms": {"distances": (40.0,), "offsets": (0.0,), "rh_seeds": (0,)},
     "accuracy": {"scenarios": ("Crosswind",), "refine_budgets": (0, 500), "seeds": (10003,)},
+    "calibration": {"ps": (0.9,), "scenarios": ("StaticObstacle",), "vehicles": ("car",),
+                    "samples": 2000, "open_loop_seeds": (10000, 10001),
+                    "closed_loop_ps": (0.9,), "closed_loop_scenarios": ("StaticObstacle",),
+                    "closed_loop_seeds": 4, "workers": 1},
 }
 
 
