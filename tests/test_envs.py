@@ -8,7 +8,7 @@ from gymnasium.utils.env_checker import check_env
 import smpc_gym  # noqa: F401
 from smpc_gym.envs import RoadVectorEnv
 from smpc_gym.envs.config import SCENARIOS
-from smpc_gym.envs.layout import OBS_DIM, WIND0, obstacle_slots
+from smpc_gym.envs.layout import OBS_DIM, OBST0, WIND0, obstacle_slots
 
 IDS = ["smpc_gym/StaticObstacle-v0", "smpc_gym/Crosswind-v0", "smpc_gym/CurvedRoad-v0"]
 
@@ -147,11 +147,20 @@ def test_vector_env_matches_batch_semantics_and_autoresets():
     assert isinstance(venv.unwrapped, RoadVectorEnv)
     obs, _ = venv.reset(seed=3)
     assert obs.shape == (8, OBS_DIM)
-    done_seen = False
+    done_seen, resets = False, 0
+    pending = np.zeros(8, dtype=bool)
     for _ in range(200):
+        prev = obs
         obs, r, te, tr, info = venv.step(np.zeros((8, 2), np.float32))
+        # NEXT_STEP autoreset: the step after a termination starts a new episode: reward 0,
+        # not done, the obstacle far ahead again (it was close when the ego hit it)
+        for i in np.flatnonzero(pending):
+            assert r[i] == 0.0 and not te[i] and not tr[i]
+            assert prev[i, OBST0 + 1] < 10.0 < obs[i, OBST0 + 1]
+            resets += 1
+        pending = te | tr
         done_seen |= bool(np.any(te))
-    assert done_seen  # driving straight into the obstacle collides
+    assert done_seen and resets >= 8  # driving straight into the obstacle collides
     assert np.all(np.isfinite(obs))
     # deterministic
     v2 = gym.make_vec(IDS[0], num_envs=8, vectorization_mode="vector_entry_point")

@@ -64,7 +64,8 @@ def test_unknown_study_or_option_is_refused():
         run_study("risks")
     with pytest.raises(ValueError, match="unknown option.*'pp'.*study 'risk'"):
         run_study("risk", config={"pp": [0.5]})
-    assert set(STUDIES) == {"risk", "location", "crosswind", "uncertainty", "forms", "accuracy"}
+    assert set(STUDIES) == {"risk", "location", "crosswind", "uncertainty", "forms", "accuracy",
+                            "calibration"}
 
 
 def test_accuracy_refinement_recovers_the_reference_margin(out):
@@ -77,3 +78,19 @@ def test_accuracy_refinement_recovers_the_reference_margin(out):
     assert abs(refined["mean_min_clearance_m"] - ref["mean_min_clearance_m"]) < 0.06
     assert rt["max_violation_m"] > 0.02 and refined["max_violation_m"] < rt["max_violation_m"]
     assert all(res.claims.values())
+
+
+def test_calibration_open_loop_violation_keeps_the_promise_at_p09(out):
+    """Reduced calibration study: at the active obstacle constraint of real plans, worlds drawn
+    from the env's generative model and rolled on the RK4 plant violate the untightened
+    constraint at a rate near 1 - p = 0.1 (car, StaticObstacle-v0, 2 x 2000 samples)."""
+    res = run_study("calibration", out, quick=True)
+    _files_written(out, "calibration")
+    ol = [r for r in res.rows if r["part"] == "open_loop"]
+    assert len(ol) == 2
+    n = sum(r["samples"] for r in ol)
+    rate = sum(r["violation"] * r["samples"] for r in ol) / n
+    assert 0.05 <= rate <= 0.13, rate
+    assert all(abs(r["mean_offset_std"]) < 1.0 for r in ol)
+    cl = [r for r in res.rows if r["part"] == "closed_loop"]
+    assert cl and cl[0]["episodes"] == 4

@@ -276,7 +276,9 @@ class SMPCPlanner:
             # warm-started from the soft solution: only the tightening changes
             alt, z2, y2 = self._run(inp, Xg, Ug, 0.5, sides, z if z is not None else warm,
                                     max_iter, tol, t0, admm_iter=admm_iter)
-            if alt.status != "failed" and alt.max_slack < plan.max_slack:
+            # only a plan that meets its (untightened) constraints replaces the soft one:
+            # slacks of differently tightened problems are not comparable
+            if alt.status == "optimal":
                 alt.status = "lower_p"
                 plan, z, y = alt, z2, y2
         if plan.status == "failed" and "brake" in cfg.fallback:

@@ -40,11 +40,14 @@ def plan_once(inp: PlannerInput, cfg, **settings: Any):
 
 
 def planned_clearance(plan, inp: PlannerInput) -> float:
-    """Smallest signed distance of the planned (s, e_y) to the detected, inflated ellipse
-    (m): the margin the plan keeps beyond contact."""
+    """Smallest signed distance of the planned (s, e_y) to the detected obstacle's ellipse
+    enclosing both bodies (m, the one the plan was made with, per step): the margin the plan
+    keeps beyond its contact boundary."""
     o = inp.obstacles[0]
     so, eo = o[1], inp.x0[4] + o[2]
-    return float(min(signed_distance(x[5], x[4], so, eo, o[5], o[6]) for x in plan.states))
+    ax = plan.obstacle_axes[0]
+    return float(min(signed_distance(x[5], x[4], so, eo, ax[k, 0], ax[k, 1])
+                     for k, x in enumerate(plan.states[1:])))
 
 
 @dataclass

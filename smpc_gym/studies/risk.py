@@ -47,10 +47,10 @@ def run(cfg: RiskConfig, out: Path) -> StudyResult:
                      "gamma_at_obstacle_m": round(float(plan.gamma_obstacles[0, k]), 4),
                      "max_ey_m": round(float(plan.states[:, 4].max()), 4)})
         ax.plot(plan.states[:, 5], plan.states[:, 4], label=f"p = {p} ({c:.2f} m)")
-    o = inp.obstacles[0]
+    ea, eb = plan.obstacle_axes[0, k]
     t = np.linspace(0, 2 * np.pi, 100)
-    ax.fill(cfg.distance + o[5] * np.cos(t), cfg.offset + o[6] * np.sin(t), color="0.7",
-            label="inflated obstacle")
+    ax.fill(cfg.distance + ea * np.cos(t), cfg.offset + eb * np.sin(t), color="0.7",
+            label="ellipse enclosing both bodies")
     ax.set_xlabel("s (m)")
     ax.set_ylabel("e_y (m)")
     ax.set_title("planned trajectories (single horizon, open-loop Sigma)")
@@ -86,18 +86,18 @@ def run(cfg: RiskConfig, out: Path) -> StudyResult:
                                          nan=0.0)) for sc in cfg.boundary_scales]
     nearest = [r["p"] for r in b if r["distance_m"] == min(cfg.boundary_distances)]
     claims = {"planned clearance increases with p": monotone(clear),
-              "p = 0.5 plans to touch the inflated obstacle (clearance ~ 0)": abs(clear[0]) < 0.1,
+              "p = 0.5 plans to touch the enclosing ellipse (clearance ~ 0)": abs(clear[0]) < 0.1,
               "the largest feasible p falls as the uncertainty grows":
                   monotone(by_scale, increasing=False),
               "an obstacle too close is infeasible at every p (steering limits)":
                   bool(np.all(np.isnan(nearest)))}
     text = (f"One static obstacle {cfg.distance:g} m ahead, {abs(cfg.offset):g} m right of the "
             f"ego's lane centre, ego at 20 m/s, thesis Algorithm 1 (nominal then tightened), "
-            f"open-loop Sigma (eq. 3.14). Planned clearance beyond the inflated ellipse: "
+            f"open-loop Sigma (eq. 3.14). Planned clearance beyond the ellipse enclosing both bodies: "
             + ", ".join(f"p = {p}: {c:.2f} m" for p, c in zip(cfg.ps, clear, strict=True))
             + ". Larger p widens the margin through gamma = Phi^-1(p) sqrt(n^T Sigma n) "
             "(eq. 3.19), as the thesis reports; p = 0.5 is the deterministic MPC that touches "
-            "the inflated obstacle. Right: the largest p planned without slack, for an obstacle "
+            "the enclosing ellipse. Right: the largest p planned without slack, for an obstacle "
             f"{cfg.boundary_offset:g} m left of the lane centre (less room to pass), with "
             "Sigma_w and the detection std scaled together: too close, no p is feasible (the "
             "steering-rate limit); farther, open-loop Sigma has grown and the feasible p falls "

@@ -156,7 +156,7 @@ def _variants(base: VehicleParams, frac: float) -> dict[str, VehicleParams]:
 
 #: Every named preset. Variants put the neutral-steer point 6 % of the wheelbase behind
 #: (understeer) or ahead of (oversteer) the CoG; the oversteer variants stay below their
-#: critical speed up to about 40 m/s (car) and 36 m/s (bus).
+#: critical speed of 43.0 m/s (car) and 35.3 m/s (bus).
 VEHICLE_PRESETS: dict[str, VehicleParams] = {
     "car": CAR, "bus": BUS, **_variants(CAR, 0.06), **_variants(BUS, 0.06)}
 
