@@ -47,7 +47,7 @@ def test_metrics_on_hand_made_trajectories():
     s = np.arange(n + 1) * 1.0
     m = episode_metrics(_rec(n, s=s, e_y=np.full(n + 1, 0.5)), dt=0.05, e_ref=0.0)
     assert m["ey_rms"] == pytest.approx(0.5)
-    assert m["path_length"] == pytest.approx(10.0) and m["length_ratio"] == pytest.approx(1.0)
+    assert m["path_length"] == pytest.approx(10.0) and m["extra_length"] == pytest.approx(0.0)
     assert m["collision"] == 0 and m["violation_rate"] == 0
     assert m["real_time_factor"] == pytest.approx(50.0)  # 0.05 s simulated per 1 ms
     # a 3-4-5 zig-zag: path 5 per 4 of progress
@@ -59,7 +59,7 @@ def test_metrics_on_hand_made_trajectories():
     m = episode_metrics(_rec(n, s=s, e_y=ey, cost=cost, a_lat=a_lat,
                              collision=np.eye(n)[5], clearance=np.linspace(5, -1, n)),
                         dt=0.05, e_ref=0.0)
-    assert m["length_ratio"] == pytest.approx(1.25)
+    assert m["extra_length"] == pytest.approx(50.0 - 40.0)
     assert m["violation_rate"] == pytest.approx(0.2) and m["any_violation"] == 1
     assert m["collision"] == 1 and m["min_clearance"] == pytest.approx(-1.0)
     assert m["a_lat_max"] == 1.0 and m["a_lat_rms"] == pytest.approx(1.0)
@@ -115,7 +115,7 @@ def test_report_has_every_metric_and_figure(reference):
         assert m in text
     names = {p.name for p in written}
     for fig in ("metrics_Short.png", "trajectories_Short.png", "step_times.png",
-                "violation_vs_risk.png"):
+                "violation_vs_p.png"):
         assert fig in names and (run / fig).stat().st_size > 5000
         assert f"({fig})" in text
 

@@ -16,9 +16,10 @@ METRICS: dict[str, str] = {
     "min_clearance": "smallest clearance to an inflated obstacle (m)",
     "mean_clearance": "mean clearance over steps with an obstacle within 50 m (m)",
     "ey_rms": "RMS of e_y - e_ref, lateral deviation from the reference (m)",
-    "path_length": "length driven in the road frame (m)",
+    "path_length": "length driven (m), with the road's curvature",
     "progress": "distance covered along the road (m)",
-    "length_ratio": "path_length / progress (1 = shortest)",
+    "extra_length": "path_length minus the length of the reference path (e_y = e_ref) over "
+                    "the same s (m)",
     "a_lat_max": "max |lateral acceleration| (m/s^2)",
     "a_lat_rms": "RMS lateral acceleration (m/s^2)",
     "jerk_max": "max |lateral jerk| (m/s^3)",
@@ -32,20 +33,30 @@ METRICS: dict[str, str] = {
     "real_time_factor": "simulated time / agent compute time",
 }
 RATES = ("collision", "offroad", "any_violation")
+"""Per-episode 0/1 metrics: aggregated as a rate with a Wilson interval."""
+BOOTSTRAP_RESAMPLES = 2000
+INTERVAL_KIND = {m: "Wilson" if m in RATES else "bootstrap" for m in METRICS}
+"""How each metric's 95% interval is computed: Wilson score for rates, else a percentile
+bootstrap of the mean over episodes (its bounds never leave the range of the data)."""
 
 
 def episode_metrics(rec: dict[str, np.ndarray], dt: float, e_ref: float) -> dict[str, float]:
     """Metrics of one episode from per-step records: arrays ``s``, ``e_y`` (with the initial
-    state first, n+1 values), and per step (n values) ``cost``, ``collision``, ``offroad``,
-    ``bound``, ``clearance``, ``a_lat``, ``jerk``, ``steer_rate``, ``reward``,
-    ``step_time`` (s)."""
+    state first, n+1 values), optionally ``kappa`` (road curvature at ``s``, n+1 values;
+    0 if absent), and per step (n values) ``cost``, ``collision``, ``offroad``, ``bound``,
+    ``clearance``, ``a_lat``, ``jerk``, ``steer_rate``, ``reward``, ``step_time`` (s)."""
     s, ey = np.asarray(rec["s"], float), np.asarray(rec["e_y"], float)
     n = len(rec["cost"])
     if n == 0:
         raise ValueError("an episode needs at least one step")
     clear = np.asarray(rec["clearance"], float)
     near = clear[np.isfinite(clear) & (clear < 50.0)]
-    seg = np.hypot(np.diff(s), np.diff(ey))
+    kappa = np.asarray(rec.get("kappa", np.zeros_like(s)), float)
+    ds, k_mid = np.diff(s), 0.5 * (kappa[1:] + kappa[:-1])
+    # a road-frame step ds at offset e_y is (1 - kappa e_y) ds long; the reference path
+    # (e_y = e_ref) over the same ds is (1 - kappa e_ref) ds
+    seg = np.hypot((1.0 - k_mid * 0.5 * (ey[1:] + ey[:-1])) * ds, np.diff(ey))
+    ref_length = float(np.sum((1.0 - k_mid * e_ref) * ds))
     progress = float(s[-1] - s[0])
     st = np.asarray(rec["step_time"], float)
     a_lat, jerk = np.asarray(rec["a_lat"], float), np.asarray(rec["jerk"], float)
@@ -66,7 +77,7 @@ def episode_metrics(rec: dict[str, np.ndarray], dt: float, e_ref: float) -> dict
         "ey_rms": rms(ey[1:] - e_ref),
         "path_length": float(seg.sum()),
         "progress": progress,
-        "length_ratio": float(seg.sum() / progress) if progress > 0 else float("nan"),
+        "extra_length": float(seg.sum() - ref_length),
         "a_lat_max": float(np.max(np.abs(a_lat))),
         "a_lat_rms": rms(a_lat),
         "jerk_max": float(np.max(np.abs(jerk))),
@@ -82,7 +93,8 @@ def episode_metrics(rec: dict[str, np.ndarray], dt: float, e_ref: float) -> dict
 
 
 def mean_ci(x: np.ndarray, z: float = 1.96) -> tuple[float, float, float]:
-    """Mean and a normal-approximation 95% interval (lo, hi); NaNs are dropped."""
+    """Mean and a normal-approximation 95% interval (lo, hi); NaNs are dropped. Its bounds can
+    leave a metric's domain: the report uses :func:`bootstrap_ci`."""
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
     if x.size == 0:
@@ -92,21 +104,41 @@ def mean_ci(x: np.ndarray, z: float = 1.96) -> tuple[float, float, float]:
     return m, m - h, m + h
 
 
+def bootstrap_ci(x: np.ndarray, level: float = 0.95, n_resamples: int = BOOTSTRAP_RESAMPLES,
+                 seed: int = 0) -> tuple[float, float, float]:
+    """Mean and its percentile-bootstrap interval over episodes (non-finite values dropped;
+    seeded, so a report is reproducible). The bounds lie within [min(x), max(x)]."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return float("nan"), float("nan"), float("nan")
+    m = float(x.mean())
+    if x.size == 1 or np.ptp(x) == 0:
+        return m, m, m
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, x.size, (n_resamples, x.size))].mean(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return m, float(min(lo, m)), float(max(hi, m))
+
+
 def wilson_ci(k: float, n: int, z: float = 1.96) -> tuple[float, float, float]:
-    """Rate k/n with the Wilson score 95% interval (sensible at 0 and 1)."""
+    """Rate k/n with the Wilson score 95% interval; the bounds are clipped to [0, 1] and
+    always contain the rate (exactly 0 / 1 at k = 0 / k = n, where rounding fell short)."""
     if n == 0:
         return float("nan"), float("nan"), float("nan")
     p = k / n
     d = 1 + z * z / n
     c = (p + z * z / (2 * n)) / d
     h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return p, max(0.0, c - h), min(1.0, c + h)
+    lo = 0.0 if k <= 0 else min(max(0.0, float(c - h)), p)
+    hi = 1.0 if k >= n else max(min(1.0, float(c + h)), p)
+    return p, lo, hi
 
 
 def aggregate(rows: list[dict[str, Any]], metric: str) -> tuple[float, float, float]:
-    """Mean and 95% interval of a metric over episode rows (Wilson for 0/1 rates)."""
+    """Mean and 95% interval of a metric over episode rows (:data:`INTERVAL_KIND`)."""
     vals = np.array([float(r[metric]) for r in rows], float)
     if metric in RATES:
         vals = vals[np.isfinite(vals)]
         return wilson_ci(float(vals.sum()), int(vals.size))
-    return mean_ci(vals)
+    return bootstrap_ci(vals)

@@ -1,24 +1,24 @@
 """The benchmark report: Markdown tables with 95% intervals and figures, from a results
 folder (``episodes.csv``, ``manifest.json``, ``trajectories/``). ``smpc-gym plot DIR``
-regenerates it without re-running anything."""
+regenerates it without re-running anything. Figures: :mod:`smpc_gym.benchmark.figures`."""
 
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .metrics import METRICS, aggregate
+from .figures import benchmark_figures, executed_violations
+from .metrics import INTERVAL_KIND, METRICS, aggregate
 from .runner import read_rows
 
 TABLE_METRICS = ("collision", "offroad", "any_violation", "violation_rate", "min_clearance",
-                 "ey_rms", "length_ratio", "a_lat_max", "jerk_rms", "steer_rate_max",
+                 "ey_rms", "extra_length", "a_lat_max", "jerk_rms", "steer_rate_max",
                  "return", "step_time_median", "step_time_p95", "step_time_max",
                  "real_time_factor")
-BAR_METRICS = ("collision", "any_violation", "min_clearance", "ey_rms", "a_lat_max",
-               "jerk_rms", "return", "step_time_median")
 
 
 def _fmt(m: float, lo: float, hi: float) -> str:
@@ -29,18 +29,23 @@ def _fmt(m: float, lo: float, hi: float) -> str:
 
 
 def _groups(rows: list[dict[str, Any]]) -> dict[str, dict[str, list[dict[str, Any]]]]:
+    """ok rows by scenario, then agent; a metric missing from an older file reads as NaN."""
     out: dict[str, dict[str, list[dict[str, Any]]]] = {}
     for r in rows:
         if r["status"] == "ok":
+            r = {**{m: "nan" for m in METRICS}, **{k: v for k, v in r.items() if v != ""},
+                 "nominal_risk": r.get("nominal_risk", "")}
             out.setdefault(r["scenario"], {}).setdefault(r["agent"], []).append(r)
     return out
 
 
 def results_table(rows: list[dict[str, Any]], metrics=TABLE_METRICS) -> str:
-    """Markdown: one table per scenario, agents as rows, mean [95% interval] per metric."""
+    """Markdown: one table per scenario, agents as rows, mean [95% interval] per metric; each
+    header names its interval (Wilson or bootstrap)."""
     lines = []
+    head = " | ".join(f"{m} ({INTERVAL_KIND.get(m, 'bootstrap')})" for m in metrics)
     for scen, agents in _groups(rows).items():
-        lines += [f"### {scen}", "", "| agent | n | " + " | ".join(metrics) + " |",
+        lines += [f"### {scen}", "", "| agent | n | " + head + " |",
                   "|---|---|" + "---|" * len(metrics)]
         for agent, rs in agents.items():
             cells = [_fmt(*aggregate(rs, m)) for m in metrics]
@@ -49,96 +54,24 @@ def results_table(rows: list[dict[str, Any]], metrics=TABLE_METRICS) -> str:
     return "\n".join(lines)
 
 
-def _save(plt, fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+def status_counts(rows: list[dict[str, Any]]) -> dict[tuple[str, str], tuple[int, Counter]]:
+    """Planner status and solver counts summed over every ok episode of each (scenario,
+    agent): {(scenario, agent): (episodes, counts)}."""
+    out: dict[tuple[str, str], tuple[int, Counter]] = {}
+    for r in rows:
+        if r["status"] != "ok" or not r.get("plan_status"):
+            continue
+        n, c = out.get((r["scenario"], r["agent"]), (0, Counter()))
+        c.update(json.loads(r["plan_status"]))
+        out[(r["scenario"], r["agent"])] = (n + 1, c)
+    return out
 
 
-def _figures(folder: Path, rows: list[dict[str, Any]]) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    written = []
-    groups = _groups(rows)
-    for scen, agents in groups.items():
-        names = list(agents)
-        fig, axes = plt.subplots(2, 4, figsize=(16, 7))
-        for ax, m in zip(axes.ravel(), BAR_METRICS, strict=True):
-            stats = [aggregate(agents[a], m) for a in names]
-            mu = np.array([s[0] for s in stats])
-            err = np.array([[s[0] - s[1], s[2] - s[0]] for s in stats]).T
-            ax.bar(range(len(names)), mu, yerr=err, capsize=3, color=[f"C{i}" for i in
-                                                                     range(len(names))])
-            ax.set_xticks(range(len(names)), names, rotation=40, ha="right", fontsize=8)
-            ax.set_title(METRICS[m], fontsize=9)
-            ax.grid(axis="y", alpha=0.3)
-        fig.suptitle(f"{scen}: mean and 95% interval over episodes")
-        written.append(_save(plt, fig, folder / f"metrics_{scen}.png"))
-        # a representative episode (the suite's first seed) per agent
-        fig, ax = plt.subplots(figsize=(12, 4))
-        drawn_obstacles = False
-        for i, a in enumerate(names):
-            seed = min(r["seed"] for r in agents[a])
-            f = folder / "trajectories" / f"{scen}__{a}__{seed}.npz"
-            if not f.is_file():
-                continue
-            with np.load(f) as z:
-                ax.plot(z["s"], z["e_y"], color=f"C{i}", label=a, lw=1.2)
-                if not drawn_obstacles:
-                    lo, hi = z["bounds"]
-                    ax.axhline(lo, color="k", lw=0.8, ls="--")
-                    ax.axhline(hi, color="k", lw=0.8, ls="--", label="CoG bounds (eq. 3.8)")
-                    if "obstacles" in z.files and z["obstacles"].size:
-                        ob = z["obstacles"]
-                        ax.plot(ob[..., 0].ravel(), ob[..., 1].ravel(), ",", color="0.5")
-                    drawn_obstacles = True
-        ax.set_xlabel("s (m)")
-        ax.set_ylabel("e_y (m)")
-        ax.set_title(f"{scen}: trajectories, seed {min(r['seed'] for r in rows)} (grey: "
-                     "obstacle centres over time)")
-        ax.legend(fontsize=8, ncol=4)
-        ax.grid(alpha=0.3)
-        written.append(_save(plt, fig, folder / f"trajectories_{scen}.png"))
-    # solve-time distribution over all episodes
-    fig, ax = plt.subplots(figsize=(9, 4))
-    agent_names = sorted({r["agent"] for r in rows if r["status"] == "ok"})
-    for i, a in enumerate(agent_names):
-        times = [np.load(f)["step_time"] for f in (folder / "trajectories").glob(
-            f"*__{a}__*.npz")]
-        if times:
-            t = 1e3 * np.concatenate(times)
-            ax.hist(t, bins=np.logspace(-2, 2.5, 60), histtype="step", color=f"C{i}", label=a)
-    ax.set_xscale("log")
-    ax.set_xlabel("control-step time (ms)")
-    ax.set_ylabel("steps")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    written.append(_save(plt, fig, folder / "step_times.png"))
-    # violation rate vs the nominal 1 - p of the SMPC agents
-    pts = []
-    for scen, agents in groups.items():
-        for a, rs in agents.items():
-            risk = float(rs[0]["nominal_risk"]) if rs[0]["nominal_risk"] != "" else np.nan
-            if np.isfinite(risk):
-                pts.append((scen, a, risk, aggregate(rs, "bound_violation_rate"),
-                            aggregate(rs, "violation_rate")))
-    fig, ax = plt.subplots(figsize=(6, 5))
-    for j, (scen, a, risk, bv, v) in enumerate(pts):
-        ax.errorbar(risk, v[0], yerr=[[v[0] - v[1]], [v[2] - v[0]]], fmt="o", color=f"C{j}",
-                    label=f"{scen} {a}")
-        ax.plot(risk, bv[0], "x", color=f"C{j}")
-    ax.plot([0, 0.5], [0, 0.5], "k--", lw=0.8, label="1 - p")
-    ax.set_xlabel("nominal risk 1 - p")
-    ax.set_ylabel("per-step violation rate (o: any, x: road bounds)")
-    ax.set_xlim(-0.01, 0.52)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    written.append(_save(plt, fig, folder / "violation_vs_risk.png"))
-    return written
+def _failures(failed: list[dict[str, Any]], total: int) -> list[str]:
+    lines = ["## Failed episodes", "", f"{len(failed)} of {total} episodes failed; the tables "
+             "below leave them out.", ""]
+    return lines + [f"- {r['scenario']} / {r['agent']} / seed {r['seed']}: {r['error']}"
+                    for r in failed] + [""]
 
 
 def write_report(folder: str | Path) -> list[Path]:
@@ -149,7 +82,8 @@ def write_report(folder: str | Path) -> list[Path]:
         raise ValueError(f"{folder / 'episodes.csv'} holds no episodes")
     manifest = json.loads((folder / "manifest.json").read_text()) \
         if (folder / "manifest.json").is_file() else {}
-    figs = _figures(folder, rows)
+    groups = _groups(rows)
+    figs = benchmark_figures(folder, groups)
     failed = [r for r in rows if r["status"] != "ok"]
     suite = manifest.get("suite", {})
     lines = [f"# Benchmark report: suite {suite.get('name', '?')}", "",
@@ -157,25 +91,35 @@ def write_report(folder: str | Path) -> list[Path]:
              f"{manifest.get('versions', {}).get('smpc-gym', '?')}; "
              f"{manifest.get('machine', {}).get('platform', '?')}, "
              f"{manifest.get('machine', {}).get('cpus', '?')} CPUs; seeds "
-             f"{suite.get('seeds', '?')}.", "",
-             "Every agent faced the same episodes (same seeds: the same wind, obstacles and "
-             "traffic) and is scored on the same metrics from the env's `info`. Cells: mean "
-             "[95% interval] over episodes (Wilson for rates).", "",
-             "## Results", "", results_table(rows), "## Figures", ""]
-    lines += [f"![{p.stem}]({p.name})" for p in figs]
-    lines += ["", "## Metrics", ""] + [f"- `{k}`: {v}" for k, v in METRICS.items()]
-    statuses = sorted({(r["scenario"], r["agent"], r["plan_status"]) for r in rows
-                       if r.get("plan_status")})
-    if statuses:
-        lines += ["", "## Planner status counts (first episode row per agent)", ""]
-        seen = set()
-        for scen, agent, st in statuses:
-            if (scen, agent) not in seen:
-                seen.add((scen, agent))
-                lines.append(f"- {scen} / {agent}: {st}")
+             f"{suite.get('seeds', '?')}.", ""]
     if failed:
-        lines += ["", "## Failed episodes", ""] + [
-            f"- {r['scenario']} / {r['agent']} / seed {r['seed']}: {r['error']}" for r in failed]
+        lines += _failures(failed, len(rows))
+    lines += ["Every agent faced the same episodes (same seeds: the same wind, obstacles and "
+              "traffic) and is scored on the same metrics from the env's `info`. Cells: mean "
+              "[95% interval] over episodes; rates (0/1 per episode) with the Wilson score "
+              "interval, every other metric with a percentile bootstrap of the mean over "
+              "episodes (2000 resamples, seeded), so no bound leaves the metric's range.", "",
+              "## Results", ""]
+    lines += [results_table(rows)] if groups else ["No episode finished.", ""]
+    pts = executed_violations(groups)
+    if pts:
+        lines += ["## Executed violations vs p", "",
+                  "Per-step rate of `info['cost']` = 1 pooled over each planner's episodes, "
+                  "Wilson 95% (steps treated as independent, so the interval is optimistic).",
+                  "", "| scenario | agent | p | violating steps | rate [95%] |",
+                  "|---|---|---|---|---|"]
+        lines += [f"| {q['scenario']} | {q['agent']} | {q['p']:g} | {q['violations']} / "
+                  f"{q['steps']} | {q['rate']:.4f} [{q['lo']:.4f}, {q['hi']:.4f}] |"
+                  for q in pts]
+        lines.append("")
+    lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})\n" for p in figs]
+    counts = status_counts(rows)
+    if counts:
+        lines += ["", "## Planner status counts (summed over all episodes)", ""]
+        lines += [f"- {scen} / {agent} ({n} episodes): " + ", ".join(
+            f"{k} {v}" for k, v in sorted(c.items())) for (scen, agent), (n, c) in counts.items()]
+    lines += ["", "## Metrics", ""] + [f"- `{k}` ({INTERVAL_KIND[k]}): {v}"
+                                       for k, v in METRICS.items()]
     report = folder / "report.md"
     report.write_text("\n".join(lines) + "\n")
     return [report, *figs]

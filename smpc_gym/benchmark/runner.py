@@ -84,7 +84,8 @@ def run_episode(task: dict[str, Any], out: str | None = None,
                      on_step=obstacle_positions if keep_obstacles else None)
         s, ey = ep.states[:, 5], ep.states[:, 4]
         rec = {k: ep.infos[src].astype(float) for k, src in INFO_KEYS.items()}
-        rec.update(reward=ep.rewards, step_time=ep.step_times, s=s, e_y=ey)
+        rec.update(reward=ep.rewards, step_time=ep.step_times, s=s, e_y=ey,
+                   kappa=cfg.road.curvature_at(s))
         obstacles = ep.extras
         row.update(episode_metrics(rec, cfg.dt, cfg.e_ref))
         row.update(status="ok", error="", reason=ep.reason)
