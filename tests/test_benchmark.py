@@ -64,6 +64,12 @@ def test_metrics_on_hand_made_trajectories():
     assert m["collision"] == 1 and m["min_clearance"] == pytest.approx(-1.0)
     assert m["a_lat_max"] == 1.0 and m["a_lat_rms"] == pytest.approx(1.0)
     assert set(METRICS) <= set(m)
+    # in a left bend (kappa > 0) a path 1 m left of the reference is shorter by kappa * 1 m
+    # per metre of s: the reference path is the comparison, not s
+    n = 10
+    m = episode_metrics(_rec(n, s=np.arange(n + 1.0), e_y=np.ones(n + 1),
+                             kappa=np.full(n + 1, 0.01)), dt=0.05, e_ref=0.0)
+    assert m["path_length"] == pytest.approx(9.9) and m["extra_length"] == pytest.approx(-0.1)
 
 
 def test_confidence_intervals_known_values():

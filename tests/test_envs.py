@@ -172,6 +172,31 @@ def test_vector_env_physics_equals_single_env_without_obstacles():
     np.testing.assert_allclose(o_v[0], o_s)
 
 
+def test_vector_and_single_env_infos_have_the_same_keys_and_types():
+    single = gym.make(IDS[0])
+    venv = gym.make_vec(IDS[0], num_envs=3, vectorization_mode="vector_entry_point")
+    _, i_s = single.reset(seed=0)
+    _, i_v = venv.reset(seed=0)
+    pairs = [(i_s, i_v)]
+    reasons = set()
+    for _ in range(300):  # straight into the obstacle: a collision, a reason string
+        *_, te, _, i_s = single.step(np.zeros(2, np.float32))
+        *_, i_v = venv.step(np.zeros((3, 2), np.float32))
+        pairs.append((i_s, i_v))
+        reasons |= set(i_v["reason"].tolist())
+        if te:
+            break
+    assert i_s["reason"] == "collision" and "collision" in reasons
+    for i_s, i_v in pairs:
+        assert set(i_s) == set(i_v)
+        for k, v in i_s.items():
+            v = np.asarray(v)
+            assert i_v[k].shape == (3, *v.shape), k
+            assert i_v[k].dtype.kind == v.dtype.kind, (k, i_v[k].dtype, v.dtype)
+        if i_s.get("reason"):
+            assert i_v["reason"][0] == i_s["reason"]
+
+
 def test_rollout_records_the_same_episode_as_a_hand_written_loop():
     from smpc_gym.agents import LaneKeepingAgent
     from smpc_gym.envs.rollout import rollout

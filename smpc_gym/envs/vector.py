@@ -22,9 +22,11 @@ class RoadVectorEnv(VectorEnv):
     """``num_envs`` copies of a scenario; autoreset NEXT_STEP (Gymnasium's default): the step
     after an episode ends returns the reset observation with reward 0.
 
-    ``infos`` holds arrays (one entry per sub-env) for ``cost``, ``collision``, ``offroad``,
-    ``clearance``, ``wind``, ``delta``, ``a_x`` and ``reason`` (codes into
-    ``smpc_gym.envs.core.REASONS``). ``reset(seed=s)`` seeds sub-env i with s + i.
+    ``infos`` has the keys of :class:`RoadEnv`'s ``info`` (step: ``cost``, ``collision``,
+    ``offroad``, ``clearance``, ``wind``, ``delta``, ``a_x``, ``a_lat``, ``jerk``,
+    ``steer_rate``, ``bound_violation``, ``reason``, ``state``; reset: ``clearance``, ``wind``,
+    ``state``), each an array over the sub-envs of the single env's type (float64, bool,
+    ``reason`` as strings; ``state`` (N, 6)). ``reset(seed=s)`` seeds sub-env i with s + i.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -67,6 +69,7 @@ class RoadVectorEnv(VectorEnv):
         self._rngs = [np.random.default_rng(i) for i in range(n)]
         self._needs_reset = np.zeros(n, dtype=bool)
         self._steps = np.zeros(n, dtype=np.int64)
+        self._clearance0 = np.zeros(n)
 
     def _reset_one(self, i: int, seed: int | None) -> None:
         if seed is not None:
@@ -86,9 +89,10 @@ class RoadVectorEnv(VectorEnv):
         self._st[i] = initial_state(cfg, rng)
         self._st[i, core.S_TURB] = wind.turbulence
         self._steps[i] = 0
-        core.vector_observe_one(self._st[i], self._cfg[i], self._ks, self._kv, self._wtab,
-                                self._tables[i], self._nwp[i], self._half[i], self._active[i],
-                                self._det[i], self._keys[i], self._obs[i], self._lo, self._hi)
+        self._clearance0[i] = core.vector_observe_one(
+            self._st[i], self._cfg[i], self._ks, self._kv, self._wtab, self._tables[i],
+            self._nwp[i], self._half[i], self._active[i], self._det[i], self._keys[i],
+            self._obs[i], self._lo, self._hi)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         seeds = seed if isinstance(seed, (list, tuple)) else (
@@ -96,7 +100,10 @@ class RoadVectorEnv(VectorEnv):
         for i in range(self.num_envs):
             self._reset_one(i, seeds[i])
         self._needs_reset[:] = False
-        return self._obs.astype(np.float32), {}
+        wind = np.array([core.true_lateral_wind(self._st[i], self._cfg[i], self._wtab)
+                         for i in range(self.num_envs)])
+        infos = {"clearance": self._clearance0.copy(), "wind": wind, "state": self.states}
+        return self._obs.astype(np.float32), infos
 
     def step(self, actions):
         a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
@@ -124,7 +131,11 @@ class RoadVectorEnv(VectorEnv):
             "cost": o[:, core.R_COST].copy(), "collision": o[:, core.R_COLLISION] > 0,
             "offroad": o[:, core.R_OFFROAD] > 0, "clearance": o[:, core.R_CLEARANCE].copy(),
             "wind": o[:, core.R_WIND].copy(), "delta": o[:, core.R_DELTA].copy(),
-            "a_x": o[:, core.R_AX].copy(), "reason": o[:, core.R_REASON].astype(np.int64),
+            "a_x": o[:, core.R_AX].copy(), "a_lat": o[:, core.R_ALAT].copy(),
+            "jerk": o[:, core.R_JERK].copy(), "steer_rate": o[:, core.R_DRATE].copy(),
+            "bound_violation": o[:, core.R_BOUND] > 0,
+            "reason": np.asarray(core.REASONS)[o[:, core.R_REASON].astype(np.int64)],
+            "state": self.states,
         }
         return self._obs.astype(np.float32), rewards, terminated, truncated, infos
 
