@@ -1,8 +1,12 @@
-"""Agents: SMPCAgent, MPCAgent and the lane-keeping baseline (SB3 ``predict`` protocol)."""
+"""Agents: SMPCAgent, MPCAgent, the lane-keeping baseline and the PPO / SAC checkpoints, all
+with SB3's ``predict`` protocol; :func:`rollout` runs any of them for one seeded episode."""
 
+from ..envs.rollout import Episode, rollout
 from .baseline import LaneKeepingAgent
+from .rl import RLAgent, load_rl_agent
 from .smpc_agent import MPCAgent, SMPCAgent, decode_observation, load_agent_presets
 from .smpc_agent import physical_to_action as physical_to_action
 
-__all__ = ["LaneKeepingAgent", "MPCAgent", "SMPCAgent", "decode_observation",
-           "load_agent_presets", "physical_to_action"]
+__all__ = ["Episode", "LaneKeepingAgent", "MPCAgent", "RLAgent", "SMPCAgent",
+           "decode_observation", "load_agent_presets", "load_rl_agent", "physical_to_action",
+           "rollout"]

@@ -178,17 +178,18 @@ class RLAgent:
 
 
 def checkpoint_prefix(name_or_path: str | Path) -> Path:
-    """A shipped checkpoint name (``ppo_Crosswind``) or a path (with or without .zip)."""
+    """A shipped checkpoint name (``ppo_Crosswind``, any case) or a path (with or without
+    .zip)."""
     p = Path(name_or_path)
     if p.suffix == ".zip":
         p = p.with_suffix("")
     if p.with_suffix(".zip").is_file():
         return p
-    shipped = CHECKPOINT_DIR / p.name
-    if shipped.with_suffix(".zip").is_file():
-        return shipped
     names = sorted(f.stem for f in CHECKPOINT_DIR.glob("*.zip")) if CHECKPOINT_DIR.is_dir() \
         else []
+    for stem in names:  # a shipped name in any case: ppo_crosswind
+        if stem.lower() == p.name.lower():
+            return CHECKPOINT_DIR / stem
     raise FileNotFoundError(f"no checkpoint {name_or_path!r}: not a file, and shipped ones "
                             f"are {names}")
 

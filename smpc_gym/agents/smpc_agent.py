@@ -71,7 +71,7 @@ def settings_from(config: dict[str, Any]) -> PlannerSettings:
 class SMPCAgent:
     """Stochastic MPC agent (thesis 3.1.5-3.2), receding horizon.
 
-    ``SMPCAgent(env, p=0.9, horizon=50, form="linear", ...)``: keyword arguments are the fields
+    ``SMPCAgent(env, p=0.9, horizon=80, form="linear", ...)``: keyword arguments are the fields
     of :class:`~smpc_gym.planning.PlannerSettings`, plus ``vehicle`` (the planner's own model:
     a preset name or VehicleParams; default the env's) and ``algorithm`` ("receding" or
     "single": plan once per episode with the single-horizon algorithm and follow that plan).

@@ -8,11 +8,14 @@ A suite file (YAML)::
     agents: [smpc_p0.9, mpc, lane_keeping, ppo, sac]        # see AGENT KINDS below
     seeds: {start: 10000, count: 5}                          # or a list of ints
 
+Names: a scenario is its short name (a key of ``envs/scenarios.yaml``) or its full id
+(``smpc_gym/Crosswind-v0``), in any case; agents likewise (``smpc`` is SMPCAgent's default).
+
 Agent kinds: a key of ``agents/smpc.yaml`` (an SMPC planner preset; ``mpc`` is p = 0.5 with
-Sigma = 0), ``lane_keeping`` (the LQR baseline), ``ppo`` / ``sac`` (the shipped checkpoint
-for the scenario's env, ``<algo>_<Scenario>``), or ``ppo:<path>`` / ``sac:<path>`` (a
-checkpoint file), or ``package.module:factory`` (your own agent: ``factory(env)`` returns an
-object with SB3's ``predict`` and optionally ``reset``).
+Sigma = 0), ``smpc`` (SMPCAgent's defaults), ``lane_keeping`` (the LQR baseline), ``ppo`` /
+``sac`` (the shipped checkpoint for the scenario's env, ``<algo>_<Scenario>``), or
+``ppo:<path>`` / ``sac:<path>`` (a checkpoint file), or ``package.module:factory`` (your
+own agent: ``factory(env)`` returns an object with SB3's ``predict`` and optionally ``reset``).
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from ..envs.config import EVAL_SEEDS
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO_FILE = ROOT / "envs" / "scenarios.yaml"
 AGENT_FILE = ROOT / "agents" / "smpc.yaml"
-BUILTIN_AGENTS = ("lane_keeping", "ppo", "sac")
+BUILTIN_AGENTS = ("smpc", "lane_keeping", "ppo", "sac")
 
 DEFAULT_SUITE: dict[str, Any] = {
     "name": "default",
@@ -77,6 +80,52 @@ def _read_yaml(path: Path, what: str) -> dict[str, Any]:
     return data
 
 
+def scenario_presets() -> dict[str, dict[str, Any]]:
+    """The named scenarios of ``envs/scenarios.yaml``: name -> {id, kwargs}."""
+    return _read_yaml(SCENARIO_FILE, "scenario preset")
+
+
+def resolve_scenario(name: str, presets: dict[str, Any] | None = None) -> str:
+    """The preset name of ``name``: a short name or a full env id, in any case
+    (``crosswind``, ``Crosswind``, ``smpc_gym/Crosswind-v0``, ``Crosswind-v0``). A full id
+    names the preset of that id without overrides."""
+    presets = scenario_presets() if presets is None else presets
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"scenario name must be a non-empty string, got {name!r}; allowed: "
+                         f"{sorted(presets)} or their ids")
+    key = name.strip().lower()
+    for k in presets:
+        if k.lower() == key:
+            return k
+    plain = [k for k, e in presets.items() if not (e or {}).get("kwargs")]
+    for k in plain:
+        eid = presets[k]["id"].lower()
+        if key in (eid, eid.split("/")[-1], eid.split("/")[-1].rsplit("-", 1)[0]):
+            return k
+    raise ValueError(f"unknown scenario {name!r}; allowed (short name or full id, any case): "
+                     f"{sorted(presets)} (from {SCENARIO_FILE}) or "
+                     f"{sorted({presets[k]['id'] for k in plain})}")
+
+
+def resolve_agent(name: str, smpc_presets: dict[str, Any] | None = None) -> str:
+    """The canonical name of agent ``name`` (case-insensitive for presets and built-ins;
+    ``ppo:<path>`` and ``package.module:factory`` keep their path / module as given)."""
+    smpc_presets = _read_yaml(AGENT_FILE, "agent preset") if smpc_presets is None \
+        else smpc_presets
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"agent name must be a non-empty string, got {name!r}; allowed: "
+                         f"{sorted(smpc_presets)}, {list(BUILTIN_AGENTS)}, ppo:<path>, "
+                         "sac:<path> or package.module:factory")
+    name = name.strip()
+    head, sep, rest = name.partition(":")
+    if sep:
+        return f"{head.lower()}:{rest}" if head.lower() in ("ppo", "sac") else name
+    for k in (*smpc_presets, *BUILTIN_AGENTS):
+        if k.lower() == name.lower():
+            return k
+    return name  # _resolve_agent refuses it with the list of allowed names
+
+
 def _check_scenario(name: str, entry: dict[str, Any], where: str) -> None:
     """Construct the env once, so a bad id or option fails before any episode runs."""
     import gymnasium as gym
@@ -94,8 +143,8 @@ def _resolve_agent(name: str, smpc_presets: dict[str, Any], scenarios: dict[str,
                    where: str) -> dict[str, Any]:
     from ..agents.smpc_agent import settings_from
 
-    if name in smpc_presets:
-        cfg = dict(smpc_presets[name] or {})
+    if name in smpc_presets or name == "smpc":
+        cfg = dict(smpc_presets.get(name) or {})
         try:
             settings_from(cfg)
         except (ValueError, TypeError) as exc:
@@ -136,22 +185,29 @@ def _resolve_agent(name: str, smpc_presets: dict[str, Any], scenarios: dict[str,
                                  f"{algo}:<path>")
             ck[s] = f"{algo}_{short}"
         return {"kind": "rl", "algo": algo, "checkpoints": ck}
-    raise ValueError(f"{where}: unknown agent {name!r}; allowed: {sorted(smpc_presets)} (from "
-                     f"{AGENT_FILE}), {list(BUILTIN_AGENTS)}, or ppo:<path> / sac:<path>")
+    raise ValueError(f"{where}: unknown agent {name!r}; allowed (any case): "
+                     f"{sorted(smpc_presets)} (from {AGENT_FILE}), {list(BUILTIN_AGENTS)}, "
+                     "ppo:<path> / sac:<path>, or package.module:factory")
 
 
 def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
                envs: list[str] | None = None, episodes: int | None = None) -> Suite:
-    """Read (or take the default) suite, apply CLI overrides, validate every entry."""
+    """Read (or take the default) suite, apply CLI overrides, validate every entry. With
+    overrides the suite's name records them (``default[agents=mpc,smpc; episodes=6]``); an
+    empty override list is refused."""
     where = str(path) if path else "the default suite"
     raw = dict(DEFAULT_SUITE) if path is None else _read_yaml(Path(path), "suite")
     unknown = sorted(set(raw) - {"name", "scenarios", "agents", "seeds"})
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: name, scenarios, "
                          "agents, seeds")
-    if agents:
+    for flag, given in (("--agents", agents), ("--envs", envs)):
+        if given is not None and not [g for g in given if str(g).strip()]:
+            raise ValueError(f"{flag} is empty; give comma-separated names (see `smpc-gym "
+                             "bench --help`), or leave it out for the suite's own list")
+    if agents is not None:
         raw["agents"] = agents
-    if envs:
+    if envs is not None:
         raw["scenarios"] = envs
     for key in ("scenarios", "agents"):
         if not isinstance(raw.get(key), list) or not raw[key]:
@@ -167,8 +223,8 @@ def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
         if episodes < 1:
             raise ValueError(f"--episodes must be >= 1, got {episodes}")
         seeds = list(range(seeds[0], seeds[0] + episodes))
-    presets = _read_yaml(SCENARIO_FILE, "scenario preset")
-    scenarios = {}
+    presets = scenario_presets()
+    scenarios: dict[str, dict[str, Any]] = {}
     for s in raw["scenarios"]:
         if isinstance(s, dict):  # inline: {name: {id: ..., kwargs: {...}}}
             if len(s) != 1 or not isinstance(next(iter(s.values())), dict) or "id" not in next(
@@ -176,15 +232,29 @@ def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
                 raise ValueError(f"{where}: inline scenario {s!r} must be {{name: {{id: ..., "
                                  "kwargs: {...}}}}")
             name, entry = next(iter(s.items()))
-            scenarios[name] = {"id": entry["id"], "kwargs": dict(entry.get("kwargs") or {})}
-            _check_scenario(name, scenarios[name], where)
-            continue
-        if not isinstance(s, str) or s not in presets:
-            raise ValueError(f"{where}: unknown scenario {s!r}; allowed (from {SCENARIO_FILE}): "
-                             f"{sorted(presets)}")
-        entry = presets[s]
-        scenarios[s] = {"id": entry["id"], "kwargs": dict(entry.get("kwargs") or {})}
-        _check_scenario(s, scenarios[s], where)
+            entry = {"id": entry["id"], "kwargs": dict(entry.get("kwargs") or {})}
+        else:
+            try:
+                name = resolve_scenario(s, presets)
+            except ValueError as exc:
+                raise ValueError(f"{where}: {exc}") from None
+            entry = {"id": presets[name]["id"],
+                     "kwargs": dict(presets[name].get("kwargs") or {})}
+        if name in scenarios:
+            raise ValueError(f"{where}: scenario {name!r} is listed twice")
+        scenarios[name] = entry
+        _check_scenario(name, entry, where)
     smpc_presets = _read_yaml(AGENT_FILE, "agent preset")
-    resolved = {a: _resolve_agent(a, smpc_presets, scenarios, where) for a in raw["agents"]}
-    return Suite(str(raw.get("name", "custom")), scenarios, resolved, tuple(seeds))
+    resolved: dict[str, dict[str, Any]] = {}
+    for given in raw["agents"]:
+        a = resolve_agent(given, smpc_presets)
+        if a in resolved:
+            raise ValueError(f"{where}: agent {a!r} is listed twice")
+        resolved[a] = _resolve_agent(a, smpc_presets, scenarios, where)
+    name = str(raw.get("name", "custom"))
+    changed = [f"agents={','.join(resolved)}" if agents is not None else "",
+               f"envs={','.join(scenarios)}" if envs is not None else "",
+               f"episodes={episodes}" if episodes is not None else ""]
+    if any(changed):
+        name += "[" + "; ".join(c for c in changed if c) + "]"
+    return Suite(name, scenarios, resolved, tuple(seeds))
