@@ -6,55 +6,90 @@ import argparse
 import sys
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="smpc-gym", description=__doc__)
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    d = sub.add_parser("demo", help="SMPC, MPC and lane keeping on two scenarios; table + plots")
-    d.add_argument("--out", default="out/demo")
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults in every option's help; descriptions keep their line breaks."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``smpc-gym`` parser (every option has a help line; --help shows the defaults)."""
+    from . import __version__
+
+    ap = argparse.ArgumentParser(prog="smpc-gym", description=__doc__, formatter_class=_Formatter)
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+
+    def cmd(name: str, help: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help, description=help, formatter_class=_Formatter)
+
+    d = cmd("demo", "SMPC (p = 0.9), MPC and lane keeping on StaticObstacle and Crosswind: a "
+            "table and one figure per scenario")
+    d.add_argument("--out", default="out/demo", help="folder for demo_table.md and the figures")
     d.add_argument("--seeds", type=int, default=3, help="episodes per agent and scenario")
-    n = sub.add_parser("estimate-noise", help="fit the LPV model-mismatch noise (thesis 3.1.8)")
-    n.add_argument("--vehicle", default="all", help="preset name or 'all'")
-    n.add_argument("--dt", type=float, default=0.05)
-    n.add_argument("--samples", type=int, default=20000)
-    n.add_argument("--seed", type=int, default=0)
-    n.add_argument("--out", default=None, help="folder (default: the package data folder)")
-    r = sub.add_parser("record-traffic", help="record seeded highway-env scenes for replay")
-    r.add_argument("--episodes", type=int, default=8)
+    n = cmd("estimate-noise", "fit the LPV model-mismatch noise (thesis 3.1.8)")
+    n.add_argument("--vehicle", default="all", help="vehicle preset name or 'all'")
+    n.add_argument("--dt", type=float, default=0.05, help="control step (s)")
+    n.add_argument("--samples", type=int, default=20000, help="state samples to fit on")
+    n.add_argument("--seed", type=int, default=0, help="seed of the samples")
+    n.add_argument("--out", default=None, help="folder; None: the package data folder")
+    r = cmd("record-traffic", "record seeded highway-env scenes for replay")
+    r.add_argument("--episodes", type=int, default=8, help="scenes to record")
     r.add_argument("--seed", type=int, default=1000, help="first highway-env seed")
     r.add_argument("--duration", type=float, default=40.0, help="seconds per episode")
-    r.add_argument("--dt", type=float, default=0.05)
+    r.add_argument("--dt", type=float, default=0.05, help="recording step (s)")
     r.add_argument("--traffic", default="{}", help="JSON of HighwayScene options")
     r.add_argument("--ego-lane", type=int, default=1, help="our lane index (0 = rightmost)")
-    r.add_argument("--out", default="traffic.npz")
-    t = sub.add_parser("train", help="train a stable-baselines3 baseline (PPO or SAC)")
-    t.add_argument("--algo", choices=["ppo", "sac"], required=True)
-    t.add_argument("--env", required=True, help="env id, e.g. smpc_gym/Crosswind-v0")
-    t.add_argument("--timesteps", type=int, default=None, help="default: the preset's")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--seeds", default=None, help="several seeds, e.g. 0,1,2 (learning curves)")
-    t.add_argument("--n-envs", type=int, default=None)
-    t.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations")
-    t.add_argument("--workers", type=int, default=1, help="parallel runs (with --seeds)")
-    t.add_argument("--backend", choices=["process", "ray"], default="process")
-    t.add_argument("--hyperparams", default=None, help="rl-zoo yaml (default agents/<algo>.yaml)")
-    t.add_argument("--out", default=None)
-    t.add_argument("--no-progress", action="store_true")
-    b = sub.add_parser("bench", help="the SMPC-vs-RL benchmark (default suite: a few minutes)")
-    b.add_argument("suite", nargs="?", default=None, help="suite YAML (default: built in)")
-    b.add_argument("--agents", default=None, help="comma-separated agent names")
-    b.add_argument("--envs", default=None, help="comma-separated scenario names")
-    b.add_argument("--episodes", type=int, default=None, help="seeds per (scenario, agent)")
-    b.add_argument("--workers", type=int, default=1)
-    b.add_argument("--backend", choices=["process", "ray"], default="process")
-    b.add_argument("--out", default="out/bench")
-    st = sub.add_parser("study", help="reproduce one of the thesis's studies")
+    r.add_argument("--out", default="traffic.npz", help="recording file")
+    t = cmd("train", "train a stable-baselines3 baseline (PPO or SAC)")
+    t.add_argument("--algo", choices=["ppo", "sac"], required=True, help="algorithm")
+    t.add_argument("--env", required=True, help="scenario: short name or full id, any case "
+                   "(Crosswind, crosswind, smpc_gym/Crosswind-v0)")
+    t.add_argument("--timesteps", type=int, default=None,
+                   help="env steps to train; None: the preset's n_timesteps")
+    t.add_argument("--seed", type=int, default=0, help="training seed (one run)")
+    t.add_argument("--seeds", default=None,
+                   help="several seeds, e.g. 0,1,2: one run each, then learning curves")
+    t.add_argument("--n-envs", type=int, default=None,
+                   help="parallel envs per run; None: the preset's")
+    t.add_argument("--eval-freq", type=int, default=None,
+                   help="env steps between evaluations; None: a tenth of --timesteps")
+    t.add_argument("--workers", type=int, default=1, help="runs in parallel (with --seeds)")
+    t.add_argument("--backend", choices=["process", "ray"], default="process",
+                   help="executor for --seeds")
+    t.add_argument("--hyperparams", default=None,
+                   help="rl-zoo yaml; None: agents/<algo>.yaml")
+    t.add_argument("--out", default=None, help="output folder; None: runs/<algo>_<env>_s<seed> "
+                   "(runs/curves_<algo>_<env> with --seeds)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b = cmd("bench", "the SMPC-vs-RL benchmark (default suite: a few minutes)")
+    b.add_argument("suite", nargs="?", default=None,
+                   help="suite YAML; None: the built-in default suite")
+    b.add_argument("--agents", default=None, help="comma-separated agent names (any case), "
+                   "replacing the suite's: presets of agents/smpc.yaml, smpc, lane_keeping, ppo, "
+                   "sac, ppo:<path>, package.module:factory")
+    b.add_argument("--envs", default=None, help="comma-separated scenarios (short name or full "
+                   "id, any case), replacing the suite's")
+    b.add_argument("--episodes", type=int, default=None,
+                   help="seeds per (scenario, agent), from the suite's first seed")
+    b.add_argument("--workers", type=int, default=1, help="episodes in parallel")
+    b.add_argument("--backend", choices=["process", "ray"], default="process",
+                   help="executor: a local process pool or a Ray cluster")
+    b.add_argument("--out", default="out/bench", help="results folder (resumed if it exists)")
+    b.add_argument("--fresh", action="store_true",
+                   help="delete the results in --out first instead of resuming")
+    st = cmd("study", "reproduce one of the thesis's studies")
     st.add_argument("name", help="risk, location, crosswind, uncertainty, forms or accuracy")
-    st.add_argument("--config", default=None, help="YAML of the study's options "
-                    "(default: benchmarks/studies/<name>.yaml if present)")
+    st.add_argument("--config", default=None, help="YAML of the study's options; None: "
+                    "benchmarks/studies/<name>.yaml if present")
     st.add_argument("--quick", action="store_true", help="the reduced form the tests run")
-    st.add_argument("--out", default="docs/studies")
-    pl = sub.add_parser("plot", help="regenerate figures from a results folder")
-    pl.add_argument("folder")
+    st.add_argument("--out", default="docs/studies", help="folder for the figure, CSV and text")
+    pl = cmd("plot", "regenerate report and figures from a results folder")
+    pl.add_argument("folder", help="a bench results folder or a train --seeds folder")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the ``smpc-gym`` command line; returns the exit code."""
+    ap = build_parser()
     args = ap.parse_args(argv)
     if args.cmd == "train":
         return _train(args)
@@ -102,30 +137,75 @@ def main(argv: list[str] | None = None) -> int:
 def _train(args: argparse.Namespace) -> int:
     import smpc_gym  # noqa: F401
 
+    from .benchmark.suite import resolve_scenario, scenario_presets
+
     try:
+        presets = scenario_presets()
+        name = resolve_scenario(args.env, presets)
         from .agents.training import TrainingRun, train_many
+    except ValueError as exc:
+        print(f"train: --env: {exc}", file=sys.stderr)
+        return 2
     except ImportError as exc:
         print(exc, file=sys.stderr)
         return 2
+    env_id, env_kwargs = presets[name]["id"], dict(presets[name].get("kwargs") or {})
     common = dict(timesteps=args.timesteps, n_envs=args.n_envs, eval_freq=args.eval_freq,
-                  hyperparams=args.hyperparams)
+                  hyperparams=args.hyperparams, env_kwargs=env_kwargs)
     try:
         if args.seeds:
             seeds = [int(s) for s in args.seeds.split(",")]
-            name = args.env.split("/")[-1].split("-")[0]
-            train_many(args.algo, args.env, seeds, args.out or f"runs/curves_{args.algo}_{name}",
-                       workers=args.workers, backend=args.backend, **common)
+            train_many(args.algo, env_id, seeds, args.out or f"runs/curves_{args.algo}_{name}",
+                       workers=args.workers, backend=args.backend,
+                       progress=not args.no_progress, **common)
             return 0
-        run = TrainingRun(args.algo, args.env, seed=args.seed, out=args.out,
+        run = TrainingRun(args.algo, env_id, seed=args.seed,
+                          out=args.out or f"runs/{args.algo}_{name}_s{args.seed}",
                           progress=not args.no_progress, **common)
         res = run.run()
     except (ValueError, FileNotFoundError, ImportError) as exc:
         print(f"train: {exc}", file=sys.stderr)
         return 2
-    print(f"{args.algo} on {args.env}: eval return {res['return']:.1f} +- "
+    print(f"{args.algo} on {name} ({env_id}): eval return {res['return']:.1f} +- "
           f"{res['return_std']:.1f}, cost {res['cost']:.1f}, collision rate "
           f"{res['collision_rate']:.2f}, {res['steps_per_s']:.0f} env steps/s -> {run.out}")
     return 0
+
+
+def _split(v: str | None) -> list[str] | None:
+    """Comma-separated names; None stays None, an empty string gives [] (refused later)."""
+    return None if v is None else [x.strip() for x in v.split(",") if x.strip()]
+
+
+def _reused(out, suite) -> int:
+    """Finished episodes of ``suite`` already in ``out`` (0 if it holds another suite)."""
+    import json
+    from pathlib import Path
+
+    from .benchmark.runner import read_rows
+
+    manifest = Path(out) / "manifest.json"
+    if not manifest.is_file() or json.loads(manifest.read_text()).get("digest") != suite.digest:
+        return 0
+    keys = {(t["scenario"], t["agent"], t["seed"]) for t in suite.tasks()}
+    return sum(r["status"] == "ok" and (r["scenario"], r["agent"], r["seed"]) in keys
+               for r in read_rows(Path(out) / "episodes.csv"))
+
+
+def _clear_results(out) -> None:
+    """--fresh: remove what a bench run writes into ``out`` (nothing else)."""
+    import shutil
+    from pathlib import Path
+
+    out = Path(out)
+    for name in ("episodes.csv", "manifest.json", "report.md"):
+        (out / name).unlink(missing_ok=True)
+    for pattern in ("metrics_*.png", "trajectories_*.png", "step_times.png",
+                    "violation_vs_p.png", "violation_vs_risk.png"):
+        for f in out.glob(pattern):
+            f.unlink()
+    for folder in ("trajectories", "videos"):
+        shutil.rmtree(out / folder, ignore_errors=True)
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -133,17 +213,23 @@ def _bench(args: argparse.Namespace) -> int:
 
     from .benchmark import load_suite, run_suite, write_report
 
-    def split(v: str | None) -> list[str] | None:
-        return [x.strip() for x in v.split(",") if x.strip()] if v else None
-
     try:
-        suite = load_suite(args.suite, split(args.agents), split(args.envs), args.episodes)
+        suite = load_suite(args.suite, _split(args.agents), _split(args.envs), args.episodes)
     except (ValueError, FileNotFoundError) as exc:
         print(f"bench: {exc}", file=sys.stderr)
         return 2
     n = len(suite.tasks())
     print(f"suite {suite.name!r}: {len(suite.scenarios)} scenarios x {len(suite.agents)} agents "
           f"x {len(suite.seeds)} seeds = {n} episodes -> {args.out}", file=sys.stderr)
+    if args.fresh:
+        _clear_results(args.out)
+    reused = _reused(args.out, suite)
+    if reused == n:
+        print(f"{n} of {n} episodes already in {args.out}; nothing to run; --fresh to start "
+              "over", file=sys.stderr)
+    elif reused:
+        print(f"{reused} of {n} episodes already in {args.out} (kept); running the other "
+              f"{n - reused}; --fresh to start over", file=sys.stderr)
     t0 = time.perf_counter()
     try:
         rows = run_suite(suite, args.out, args.workers, args.backend)
@@ -153,8 +239,10 @@ def _bench(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     written = write_report(args.out)
     failed = sum(r["status"] != "ok" for r in rows)
-    print(f"{len(rows)} episodes ({failed} failed) in {wall:.1f} s with {args.workers} "
-          f"worker(s), backend {args.backend}; report: {written[0]}")
+    ran = f"{n - reused} run in {wall:.1f} s with {args.workers} worker(s), backend " \
+        f"{args.backend}" if n > reused else "none run"
+    print(f"{len(rows)} episodes ({failed} failed; {reused} reused, {ran}); report: "
+          f"{written[0]}")
     return 0
 
 

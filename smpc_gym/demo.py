@@ -1,5 +1,7 @@
-"""`smpc-gym demo`: SMPC, MPC and the lane-keeping baseline on StaticObstacle-v0 and
-Crosswind-v0; prints a table and writes plots."""
+"""`smpc-gym demo`: SMPC (p = 0.9, the default), MPC and the lane-keeping baseline on
+StaticObstacle-v0 and Crosswind-v0; prints a table and writes one figure per scenario (the
+trajectories, the SMPC's plan with its 1-sigma band and the inflated obstacle, steering,
+lateral offset and wind over time), in the benchmark's agent colours."""
 
 from __future__ import annotations
 
@@ -9,13 +11,15 @@ import gymnasium as gym
 import numpy as np
 
 from .agents import LaneKeepingAgent, MPCAgent, SMPCAgent
+from .benchmark.figures import NEUTRAL, agent_color, legend_outside
 from .envs.rollout import rollout
 
 AGENTS = {
-    "SMPC p=0.95": lambda env: SMPCAgent(env, p=0.95),
-    "MPC": lambda env: MPCAgent(env),
-    "LaneKeeping": lambda env: LaneKeepingAgent(env),
+    "smpc_p0.9": lambda env: SMPCAgent(env, p=0.9),
+    "mpc": lambda env: MPCAgent(env),
+    "lane_keeping": lambda env: LaneKeepingAgent(env),
 }
+"""The demo's agents, named as in the benchmark (and coloured alike)."""
 
 
 def run_episode(env, agent, seed: int) -> dict:
@@ -44,37 +48,38 @@ def _plot(scn: str, results: dict, out: Path) -> None:
     fig, axes = plt.subplots(4, 1, figsize=(10, 10))
     ax = axes[0]
     for name, r in results.items():
-        ax.plot(r["traj"][:, 0], r["traj"][:, 1], label=name)
-    smpc = next((r for n, r in results.items() if n.startswith("SMPC")), None)
+        ax.plot(r["traj"][:, 0], r["traj"][:, 1], label=name, color=agent_color(name))
+    smpc = next((r for n, r in results.items() if n.startswith("smpc")), None)
     if smpc is not None and smpc["plans"]:
         # the plan at the step closest to the obstacle: gamma-inflated regions and 1-sigma band
         k = int(np.argmin(smpc["traj"][:, 6]))
         plan = smpc["plans"][max(k - 20, 0)]
         s0 = smpc["traj"][max(k - 20, 0) - 1, 0] if k > 20 else 0.0
         X, sig = plan.states, np.sqrt(np.maximum(plan.sigma[:, 4, 4], 0))
-        ax.fill_between(s0 + X[:, 5], X[:, 4] - sig, X[:, 4] + sig, color="tab:green",
-                        alpha=0.3, label="SMPC plan +-1 sigma")
-        ax.plot(s0 + X[:, 5], X[:, 4], "g--", lw=1)
+        ax.fill_between(s0 + X[:, 5], X[:, 4] - sig, X[:, 4] + sig, color=NEUTRAL["band"],
+                        alpha=0.8, label="SMPC plan +-1 sigma", zorder=0)
+        ax.plot(s0 + X[:, 5], X[:, 4], "--", color=NEUTRAL["obstacle"], lw=1, label="SMPC plan")
         for j in np.flatnonzero(plan.active):
             c = plan.obstacle_centers[j, -1]
             g = float(plan.gamma_obstacles[j].max())
             for rr in (g, 0.0):
                 ax.add_patch(Ellipse((s0 + c[0], c[1]), 2 * (4.8 + rr), 2 * (1.9 + rr),
-                                     fc="none", ec="tab:red" if rr else "tab:orange",
-                                     ls="--" if rr else "-"))
+                                     fc="none", ec=NEUTRAL["bound"] if rr else NEUTRAL[
+                                         "obstacle"], ls="--" if rr else "-", lw=1.2))
     ax.set_xlabel("s (m)")
     ax.set_ylabel("e_y (m)")
-    ax.legend(fontsize=7)
-    ax.set_title(f"{scn}: trajectories (orange: inflated obstacle, red dashed: + gamma)")
+    legend_outside(ax)
+    ax.set_title(f"{scn}: trajectories (grey ellipse: inflated obstacle, black dashed: + gamma)")
     for ax, col, lab in [(axes[1], 2, "steering delta_f (rad)"), (axes[2], 1, "e_y (m)"),
                          (axes[3], 5, "true lateral wind (m/s)")]:
         for name, r in results.items():
-            ax.plot(np.arange(len(r["traj"])) * 0.05, r["traj"][:, col], label=name)
+            ax.plot(np.arange(len(r["traj"])) * 0.05, r["traj"][:, col], label=name,
+                    color=agent_color(name))
         ax.set_ylabel(lab)
         ax.set_xlabel("t (s)")
-    axes[1].legend(fontsize=7)
+        legend_outside(ax)
     fig.tight_layout()
-    fig.savefig(out / f"demo_{scn}.png", dpi=90)
+    fig.savefig(out / f"demo_{scn}.png", dpi=90, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -85,6 +90,7 @@ def main(out: str = "out/demo", seeds: tuple[int, ...] = (0, 1, 2)) -> None:
     lines = ["| scenario | agent | collisions | min clearance (m) | lateral RMS (m) | "
              "max a_y (m/s^2) | max jerk (m/s^3) | solve median (ms) | solve p95 (ms) |",
              "|---|---|---|---|---|---|---|---|---|"]
+    print("\n".join(lines), flush=True)
     for scn in ("StaticObstacle", "Crosswind"):
         results = {}
         for name, make_agent in AGENTS.items():
@@ -104,5 +110,4 @@ def main(out: str = "out/demo", seeds: tuple[int, ...] = (0, 1, 2)) -> None:
             print(lines[-1], flush=True)
         _plot(scn, results, out_dir)
     (out_dir / "demo_table.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
     print(f"plots and table written to {out_dir}/")

@@ -322,10 +322,26 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
     return written
 
 
+def _steps_done(folder: Path) -> int:
+    """Env steps of the latest evaluation in ``folder/curve.csv`` (0 before the first)."""
+    try:
+        with (folder / "curve.csv").open(newline="") as f:
+            rows = list(csv.DictReader(f))
+        return int(rows[-1]["timesteps"]) if rows else 0
+    except (OSError, KeyError, ValueError):
+        return 0
+
+
 def train_many(algo: str, env_id: str, seeds: list[int], out: str | Path, workers: int = 1,
-               backend: str = "process", references: bool = True, **kwargs: Any
-               ) -> list[dict[str, Any]]:
-    """Several seeds through the shared executor, then the learning-curve figures."""
+               backend: str = "process", references: bool = True, progress: bool = True,
+               poll_s: float = 2.0, **kwargs: Any) -> list[dict[str, Any]]:
+    """Several seeds through the shared executor, then the learning-curve figures. A progress
+    bar in env steps (summed over the runs, read from each run's ``curve.csv`` at every
+    evaluation) runs while they train."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from tqdm import tqdm
+
     from ..executor import make_executor
 
     out = Path(out)
@@ -333,21 +349,33 @@ def train_many(algo: str, env_id: str, seeds: list[int], out: str | Path, worker
     name = env_id.split("/")[-1].split("-")[0]
     tasks = [dict(algo=algo, env_id=env_id, seed=s, out=out / f"{algo}_{name}_s{s}",
                   progress=False, **kwargs) for s in seeds]
+    per_run = kwargs.get("timesteps") or split_hyperparams(
+        load_hyperparams(algo, env_id, kwargs.get("hyperparams")))[1]
+    bar = tqdm(total=int(per_run) * len(tasks), unit="step", unit_scale=True,
+               desc=f"train {algo} {name} x{len(tasks)} seeds", disable=not progress,
+               file=sys.stderr)
     ex = make_executor(backend, workers)
     try:
-        futures = [ex.submit(train_task, t) for t in tasks]
-        results = []
-        for t, fut in zip(tasks, futures, strict=True):
-            res = fut.result()
-            results.append(res)
-            print(f"seed {t['seed']}: return {res['return']:.1f}, cost {res['cost']:.1f}, "
-                  f"collisions {res['collision_rate']:.2f}, {res['steps_per_s']:.0f} steps/s",
-                  file=sys.stderr)
+        futures = {ex.submit(train_task, t): t for t in tasks}
+        results: dict[int, dict[str, Any]] = {}
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
+            for fut in done:
+                t = futures[fut]
+                res = results[t["seed"]] = fut.result()
+                bar.write(f"seed {t['seed']}: return {res['return']:.1f}, cost "
+                          f"{res['cost']:.1f}, collisions {res['collision_rate']:.2f}, "
+                          f"{res['steps_per_s']:.0f} steps/s", file=sys.stderr)
+            steps = sum(int(per_run) if results.get(t["seed"]) else _steps_done(t["out"])
+                        for t in tasks)
+            bar.update(min(steps, bar.total) - bar.n)
     finally:
         ex.shutdown()
+        bar.close()
     if references and not (out / "references.json").is_file():
         refs = reference_lines(env_id, kwargs.get("eval_seeds", EVAL_SEEDS),
                                kwargs.get("env_kwargs"))
         (out / "references.json").write_text(json.dumps(refs, indent=1))
     plot_learning_curves(out)
-    return results
+    return [results[t["seed"]] for t in tasks]
