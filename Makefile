@@ -4,7 +4,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-EXTRAS ?= dev,rl,highway,ray
+EXTRAS ?= dev,rl,highway,ray,video
 
 .PHONY: test demo bench lint clean
 

@@ -76,6 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="out/bench", help="results folder (resumed if it exists)")
     b.add_argument("--fresh", action="store_true",
                    help="delete the results in --out first instead of resuming")
+    b.add_argument("--video", type=int, default=0, metavar="N",
+                   help="record the first N episodes of each (scenario, agent) as MP4 in "
+                   "--out/videos (needs the video extra)")
     st = cmd("study", "reproduce one of the thesis's studies")
     st.add_argument("name", help="risk, location, crosswind, uncertainty, forms or accuracy")
     st.add_argument("--config", default=None, help="YAML of the study's options; None: "
@@ -84,6 +87,14 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--out", default="docs/studies", help="folder for the figure, CSV and text")
     pl = cmd("plot", "regenerate report and figures from a results folder")
     pl.add_argument("folder", help="a bench results folder or a train --seeds folder")
+    rd = cmd("render", "render a stored bench episode to MP4 or GIF (no agent is re-run)")
+    rd.add_argument("folder", help="a bench results folder")
+    rd.add_argument("--scenario", required=True, help="scenario name in that folder (any case)")
+    rd.add_argument("--agent", required=True, help="agent name in that folder (any case)")
+    rd.add_argument("--seed", type=int, default=None, help="episode seed; None: the first")
+    rd.add_argument("--out", default=None, help="output .mp4 or .gif; None: "
+                    "FOLDER/videos/<scenario>__<agent>__<seed>.mp4")
+    rd.add_argument("--fps", type=float, default=None, help="frames per second; None: 1 / dt")
     return ap
 
 
@@ -99,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
         return _study(args)
     if args.cmd == "plot":
         return _plot(args)
+    if args.cmd == "render":
+        return _render(args)
     if args.cmd == "record-traffic":
         return _record_traffic(args)
     if args.cmd == "demo":
@@ -221,6 +234,16 @@ def _bench(args: argparse.Namespace) -> int:
     n = len(suite.tasks())
     print(f"suite {suite.name!r}: {len(suite.scenarios)} scenarios x {len(suite.agents)} agents "
           f"x {len(suite.seeds)} seeds = {n} episodes -> {args.out}", file=sys.stderr)
+    if args.video:
+        from .benchmark.video import require_moviepy
+
+        try:
+            if args.video < 0:
+                raise ValueError(f"--video must be >= 0, got {args.video}")
+            require_moviepy()
+        except (ValueError, ImportError) as exc:
+            print(f"bench: {exc}", file=sys.stderr)
+            return 2
     if args.fresh:
         _clear_results(args.out)
     reused = _reused(args.out, suite)
@@ -232,7 +255,7 @@ def _bench(args: argparse.Namespace) -> int:
               f"{n - reused}; --fresh to start over", file=sys.stderr)
     t0 = time.perf_counter()
     try:
-        rows = run_suite(suite, args.out, args.workers, args.backend)
+        rows = run_suite(suite, args.out, args.workers, args.backend, video=args.video)
     except ValueError as exc:
         print(f"bench: {exc}", file=sys.stderr)
         return 2
@@ -297,6 +320,19 @@ def _plot(args: argparse.Namespace) -> int:
         return 2
     for w in written:
         print(w)
+    return 0
+
+
+def _render(args: argparse.Namespace) -> int:
+    from .benchmark.video import render_stored
+
+    try:
+        path = render_stored(args.folder, args.scenario, args.agent, args.seed, args.out,
+                             args.fps)
+    except (ValueError, ImportError) as exc:
+        print(f"render: {exc}", file=sys.stderr)
+        return 2
+    print(path)
     return 0
 
 

@@ -113,6 +113,10 @@ def write_report(folder: str | Path) -> list[Path]:
                   for q in pts]
         lines.append("")
     lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})\n" for p in figs]
+    videos = sorted(p for p in (folder / "videos").glob("*") if p.suffix in (".mp4", ".gif"))
+    if videos:
+        lines += ["", "## Episode videos", ""] + [f"- [{p.stem}](videos/{p.name})"
+                                                  for p in videos]
     counts = status_counts(rows)
     if counts:
         lines += ["", "## Planner status counts (summed over all episodes)", ""]

@@ -70,23 +70,39 @@ def run_episode(task: dict[str, Any], out: str | None = None,
     import smpc_gym  # noqa: F401 - the registry, in any worker
     from smpc_gym.envs.rollout import rollout
 
+    from .video import VIDEO_DIR, plan_rows, record_env, video_name
+
     row: dict[str, Any] = {k: task[k] for k in KEY}
     try:
-        env = gym.make(task["env"]["id"], **task["env"]["kwargs"])
+        video = bool(task.get("video")) and out is not None
+        env = gym.make(task["env"]["id"], **task["env"]["kwargs"],
+                       **({"render_mode": "rgb_array"} if video else {}))
         agent = make_agent(task["agent_spec"], env, task["scenario"])
         cfg = env.unwrapped.config
+        name = video_name(task["scenario"], task["agent"], task["seed"])
+        if video:  # frames are drawn in env.step, outside the timed predict
+            env = record_env(env, Path(out) / VIDEO_DIR, name)
 
-        def obstacle_positions(env, info):  # the true obstacle centres, for the figures
+        def obstacle_positions(env, info):  # the true obstacles, for figures and videos
             fr = env.unwrapped._frame
-            return np.where(fr.active[:, None], fr.pos, np.nan)
+            return (np.where(fr.active[:, None], fr.pos, np.nan), fr.half.copy())
+
+        plans: list = []
+
+        def keep_plan(env, agent):  # the plan made at this state (s, e_y, std), for videos
+            rows = plan_rows(getattr(agent, "last_plan", None), float(env.unwrapped.state[5]))
+            if rows is not None:
+                plans.append(rows[::4])
+                if video:
+                    env.unwrapped.show_plan(rows)
 
         ep = rollout(env, agent, task["seed"], info_keys=tuple(INFO_KEYS.values()),
-                     on_step=obstacle_positions if keep_obstacles else None)
+                     on_step=obstacle_positions if keep_obstacles else None,
+                     on_action=keep_plan)
         s, ey = ep.states[:, 5], ep.states[:, 4]
         rec = {k: ep.infos[src].astype(float) for k, src in INFO_KEYS.items()}
         rec.update(reward=ep.rewards, step_time=ep.step_times, s=s, e_y=ey,
                    kappa=cfg.road.curvature_at(s))
-        obstacles = ep.extras
         row.update(episode_metrics(rec, cfg.dt, cfg.e_ref))
         row.update(status="ok", error="", reason=ep.reason)
         settings = getattr(agent, "settings", None)
@@ -96,10 +112,15 @@ def run_episode(task: dict[str, Any], out: str | None = None,
         if out is not None:
             folder = Path(out) / "trajectories"
             folder.mkdir(parents=True, exist_ok=True)
-            name = f"{task['scenario']}__{task['agent']}__{task['seed']}"
-            extra = {"obstacles": np.array(obstacles, np.float32)} if keep_obstacles else {}
+            extra = {}
+            if keep_obstacles and ep.extras:
+                extra["obstacles"] = np.array([e[0] for e in ep.extras], np.float32)
+                extra["obstacle_half"] = np.array([e[1] for e in ep.extras], np.float32)
+            if plans and len({p.shape for p in plans}) == 1 and len(plans) == ep.length:
+                extra["plan"] = np.array(plans, np.float32)
             tmp = folder / f"{name}.tmp.npz"
             np.savez_compressed(tmp, s=np.array(s, np.float32), e_y=np.array(ey, np.float32),
+                                states=np.array(ep.states, np.float32),
                                 step_time=np.array(rec["step_time"], np.float32),
                                 bounds=np.array(cfg.road.bounds(0.5 * cfg.params.width)),
                                 e_ref=cfg.e_ref, **extra)
@@ -114,7 +135,7 @@ def run_episode(task: dict[str, Any], out: str | None = None,
 
 def _episode_task(task: dict[str, Any], out: str) -> dict[str, Any]:
     """Executor entry (module-level, picklable)."""
-    return run_episode(task, out, keep_obstacles=task["seed"] == task.get("first_seed"))
+    return run_episode(task, out, keep_obstacles=True)
 
 
 def versions() -> dict[str, str]:
@@ -160,9 +181,12 @@ def _check_manifest(out: Path, suite: Suite, vers: dict[str, str]) -> None:
 
 
 def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "process",
-              progress: bool = True, max_episodes: int | None = None) -> list[dict[str, Any]]:
+              progress: bool = True, max_episodes: int | None = None,
+              video: int = 0) -> list[dict[str, Any]]:
     """Run every task not yet in ``out/episodes.csv``; return all rows of the suite.
-    ``max_episodes`` stops after that many new episodes (as a kill would)."""
+    ``max_episodes`` stops after that many new episodes (as a kill would); ``video`` records
+    the episodes of the first ``video`` seeds of each (scenario, agent) to ``out/videos``
+    (not part of the suite: the results are the same with or without)."""
     from tqdm import tqdm
 
     from ..executor import make_executor
@@ -181,7 +205,8 @@ def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "p
     done = {(r["scenario"], r["agent"], r["seed"]) for r in read_rows(path)
             if r["status"] == "ok"}
     first = suite.seeds[0]
-    pending = [dict(t, first_seed=first) for t in suite.tasks()
+    filmed = set(suite.seeds[:max(int(video), 0)])
+    pending = [dict(t, first_seed=first, video=t["seed"] in filmed) for t in suite.tasks()
                if (t["scenario"], t["agent"], t["seed"]) not in done]
     if max_episodes is not None:
         pending = pending[:max_episodes]

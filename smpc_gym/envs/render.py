@@ -44,8 +44,11 @@ class TopDownRenderer:
         ax.add_patch(Rectangle((s - 0.5 * p.length, ey - 0.5 * p.width), p.length, p.width,
                                angle=float(np.rad2deg(st[core.S_EPSI])), rotation_point="center",
                                fc="tab:blue"))
-        if plan is not None and len(plan):
-            ax.plot(plan[:, 0], plan[:, 1], "-", color="tab:green", lw=1.5, label="plan")
+        if plan is not None and len(plan):  # rows (s, e_y[, std of e_y]): line and band
+            if plan.shape[1] >= 3:
+                ax.fill_between(plan[:, 0], plan[:, 1] - plan[:, 2], plan[:, 1] + plan[:, 2],
+                                color="0.6", alpha=0.5, lw=0, label="plan +-1 sigma")
+            ax.plot(plan[:, 0], plan[:, 1], "-", color="black", lw=1.2, label="plan")
         from ..wind import mean_profile
 
         for xs in np.linspace(x0 + 5, x1 - 5, 8):

@@ -223,7 +223,8 @@ class RoadEnv(gym.Env):
 
     # --- extras ----------------------------------------------------------------------------
     def show_plan(self, plan: np.ndarray | None) -> None:
-        """Give the renderer an agent's planned trajectory: (T, >= 2) rows (s, e_y, ...)."""
+        """Give the renderer an agent's planned trajectory: (T, >= 2) rows (s, e_y[, std of
+        e_y]); a third column is drawn as a band."""
         self._plan = None if plan is None else np.asarray(plan, dtype=float).copy()
 
     @property

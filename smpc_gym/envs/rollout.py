@@ -49,10 +49,13 @@ class Episode:
 
 def rollout(env, agent, seed: int, info_keys: Iterable[str] = (), record_plans: bool = False,
             on_step: Callable[[Any, dict], Any] | None = None, reset_agent: bool = True,
-            deterministic: bool = True) -> Episode:
+            deterministic: bool = True,
+            on_action: Callable[[Any, Any], None] | None = None) -> Episode:
     """Run ``agent`` on ``env`` for one episode from ``env.reset(seed=seed)`` until it
     terminates or is truncated. ``agent`` has ``predict(obs, deterministic=...)`` (and, if
-    ``reset_agent``, an optional ``reset()`` called after the env's reset)."""
+    ``reset_agent``, an optional ``reset()`` called after the env's reset).
+    ``on_action(env, agent)`` runs after each (timed) ``predict`` and before ``env.step``,
+    e.g. to hand the agent's plan to the renderer."""
     keys = tuple(info_keys)
     obs, info = env.reset(seed=int(seed))
     if reset_agent and hasattr(agent, "reset"):
@@ -64,6 +67,8 @@ def rollout(env, agent, seed: int, info_keys: Iterable[str] = (), record_plans: 
         t0 = time.perf_counter()
         action, _ = agent.predict(obs, deterministic=deterministic)
         times.append(time.perf_counter() - t0)
+        if on_action is not None:
+            on_action(env, agent)
         if record_plans:
             plans.append(agent.last_plan)
         obs, r, te, tr, info = env.step(action)
