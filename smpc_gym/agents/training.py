@@ -272,6 +272,8 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..benchmark.figures import agent_color, legend_outside
+
     folder = Path(folder)
     groups: dict[str, list[dict[str, np.ndarray]]] = {}
     for path in sorted(folder.glob("*/curve.csv")):
@@ -296,22 +298,23 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
                 grid = np.linspace(0, min(r[xkey][-1] for r in runs), 50)
                 ys = np.array([np.interp(grid, r[xkey], r[m]) for r in runs])
                 mu = ys.mean(0)
-                ax.plot(grid, mu, label=f"{algo} ({len(runs)} seeds)")
-                ax.fill_between(grid, ys.min(0), ys.max(0), alpha=0.25)
+                ax.plot(grid, mu, label=f"{algo} ({len(runs)} seeds)", color=agent_color(algo))
+                ax.fill_between(grid, ys.min(0), ys.max(0), alpha=0.25, color=agent_color(algo),
+                                lw=0)
                 if xkey == "timesteps":
                     summary.append({"algo": algo, "metric": m, "seeds": len(runs),
                                     "final_mean": float(np.mean([r[m][-1] for r in runs])),
                                     "final_min": float(np.min([r[m][-1] for r in runs])),
                                     "final_max": float(np.max([r[m][-1] for r in runs]))})
-            for i, (name, ref) in enumerate(refs.items()):
-                ax.axhline(ref[m], color=f"C{i + 3}", ls="--", label=name)
+            for name, ref in refs.items():  # "SMPC" / "MPC": the benchmark's smpc / mpc
+                ax.axhline(ref[m], color=agent_color(name), ls="--", label=name)
             ax.set_xlabel(xlabel)
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
-        axes[0].legend()
+        legend_outside(axes[-1])
         fig.tight_layout()
         out = folder / f"learning_curves_vs_{'steps' if xkey == 'timesteps' else 'time'}.png"
-        fig.savefig(out, dpi=110)
+        fig.savefig(out, dpi=110, bbox_inches="tight")
         plt.close(fig)
         written.append(out)
     if summary:

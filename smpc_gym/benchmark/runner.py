@@ -213,7 +213,7 @@ def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "p
     new_file = not path.is_file()
     attempts: dict[tuple, int] = {}
     bar = tqdm(total=len(pending), desc=f"bench {suite.name}", unit="episode",
-               disable=not progress)
+               disable=not progress or not pending)
     with path.open("a", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
         if new_file:
