@@ -81,6 +81,9 @@ def run_episode(task: dict[str, Any], out: str | None = None,
         cfg = env.unwrapped.config
         name = video_name(task["scenario"], task["agent"], task["seed"])
         if video:  # frames are drawn in env.step, outside the timed predict
+            from .figures import agent_color
+
+            env.unwrapped.ego_color = agent_color(task["agent"])
             env = record_env(env, Path(out) / VIDEO_DIR, name)
 
         def obstacle_positions(env, info):  # the true obstacles, for figures and videos

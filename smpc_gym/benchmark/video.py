@@ -138,7 +138,9 @@ def render_stored(folder: str | Path, scenario: str, agent: str, seed: int | Non
     env = gym.make(entry["id"], **entry["kwargs"])
     cfg = env.unwrapped.config
     env.close()
-    renderer = TopDownRenderer(cfg)
+    from .figures import agent_color
+
+    renderer = TopDownRenderer(cfg, ego_color=agent_color(agent))
     states, pos, half = data["states"], data.get("obstacles"), data.get("obstacle_half")
     plans = data.get("plan")
     frames = []

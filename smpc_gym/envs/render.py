@@ -11,7 +11,8 @@ from .config import ScenarioConfig
 class TopDownRenderer:
     """Draws the road-aligned frame (s horizontal, e_y vertical) around the ego."""
 
-    def __init__(self, cfg: ScenarioConfig, human: bool = False, width_m: float = 120.0):
+    def __init__(self, cfg: ScenarioConfig, human: bool = False, width_m: float = 120.0,
+                 ego_color: str = "tab:blue"):
         import matplotlib
 
         if not human:
@@ -19,6 +20,7 @@ class TopDownRenderer:
         import matplotlib.pyplot as plt
 
         self.plt, self.cfg, self.human, self.width_m = plt, cfg, human, width_m
+        self.ego_color = ego_color  # the agent's colour (smpc_gym.benchmark.figures)
         self.fig, self.ax = plt.subplots(figsize=(8, 2.6), dpi=80)
 
     def draw(self, st, frame, cfgv, wtab, plan):
@@ -32,18 +34,18 @@ class TopDownRenderer:
         for i in range(1, road.n_lanes):
             ax.axhline(road.right_edge + i * road.lane_width, color="w", ls="--", lw=1)
         lo, hi = road.bounds(0.5 * p.width)
-        ax.axhline(lo, color="tab:red", lw=0.6, ls=":")
-        ax.axhline(hi, color="tab:red", lw=0.6, ls=":")
+        ax.axhline(lo, color="black", lw=0.6, ls=":")
+        ax.axhline(hi, color="black", lw=0.6, ls=":")
         if frame is not None:
             for i in np.flatnonzero(frame.active):
                 so, eo = frame.pos[i]
                 a, b = frame.half[i, 0] + 0.5 * p.length, frame.half[i, 1] + 0.5 * p.width
-                ax.add_patch(Ellipse((so, eo), 2 * a, 2 * b, fc="tab:orange", alpha=0.35))
+                ax.add_patch(Ellipse((so, eo), 2 * a, 2 * b, fc="0.45", alpha=0.35))
                 ax.add_patch(Rectangle((so - frame.half[i, 0], eo - frame.half[i, 1]),
-                                       2 * frame.half[i, 0], 2 * frame.half[i, 1], fc="tab:brown"))
+                                       2 * frame.half[i, 0], 2 * frame.half[i, 1], fc="0.2"))
         ax.add_patch(Rectangle((s - 0.5 * p.length, ey - 0.5 * p.width), p.length, p.width,
                                angle=float(np.rad2deg(st[core.S_EPSI])), rotation_point="center",
-                               fc="tab:blue"))
+                               fc=self.ego_color))
         if plan is not None and len(plan):  # rows (s, e_y[, std of e_y]): line and band
             if plan.shape[1] >= 3:
                 ax.fill_between(plan[:, 0], plan[:, 1] - plan[:, 2], plan[:, 1] + plan[:, 2],

@@ -212,7 +212,8 @@ class RoadEnv(gym.Env):
         from .render import TopDownRenderer
 
         if self._renderer is None:
-            self._renderer = TopDownRenderer(self.config, human=self.render_mode == "human")
+            self._renderer = TopDownRenderer(self.config, human=self.render_mode == "human",
+                                             ego_color=getattr(self, "ego_color", "tab:blue"))
         return self._renderer.draw(self._st, self._frame, self._cfg, self._wtab, self._plan)
 
     def close(self):
