@@ -58,7 +58,7 @@ class TopDownRenderer:
             if abs(w) > 0.2:
                 y = road.right_edge if w > 0 else road.left_edge
                 ax.annotate("", (xs, y + 0.15 * w), (xs, y),
-                            arrowprops={"arrowstyle": "->", "color": "tab:cyan"})
+                            arrowprops={"arrowstyle": "->", "color": "0.3"})
         ax.set_xlim(x0, x1)
         ax.set_ylim(road.right_edge - 3, road.left_edge + 3)
         ax.set_xlabel("s (m)")
