@@ -272,6 +272,8 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..benchmark.figures import agent_color, legend_outside
+
     folder = Path(folder)
     groups: dict[str, list[dict[str, np.ndarray]]] = {}
     for path in sorted(folder.glob("*/curve.csv")):
@@ -296,22 +298,23 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
                 grid = np.linspace(0, min(r[xkey][-1] for r in runs), 50)
                 ys = np.array([np.interp(grid, r[xkey], r[m]) for r in runs])
                 mu = ys.mean(0)
-                ax.plot(grid, mu, label=f"{algo} ({len(runs)} seeds)")
-                ax.fill_between(grid, ys.min(0), ys.max(0), alpha=0.25)
+                ax.plot(grid, mu, label=f"{algo} ({len(runs)} seeds)", color=agent_color(algo))
+                ax.fill_between(grid, ys.min(0), ys.max(0), alpha=0.25, color=agent_color(algo),
+                                lw=0)
                 if xkey == "timesteps":
                     summary.append({"algo": algo, "metric": m, "seeds": len(runs),
                                     "final_mean": float(np.mean([r[m][-1] for r in runs])),
                                     "final_min": float(np.min([r[m][-1] for r in runs])),
                                     "final_max": float(np.max([r[m][-1] for r in runs]))})
-            for i, (name, ref) in enumerate(refs.items()):
-                ax.axhline(ref[m], color=f"C{i + 3}", ls="--", label=name)
+            for name, ref in refs.items():  # "SMPC" / "MPC": the benchmark's smpc / mpc
+                ax.axhline(ref[m], color=agent_color(name), ls="--", label=name)
             ax.set_xlabel(xlabel)
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
-        axes[0].legend()
+        legend_outside(axes[-1])
         fig.tight_layout()
         out = folder / f"learning_curves_vs_{'steps' if xkey == 'timesteps' else 'time'}.png"
-        fig.savefig(out, dpi=110)
+        fig.savefig(out, dpi=110, bbox_inches="tight")
         plt.close(fig)
         written.append(out)
     if summary:
@@ -322,10 +325,26 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
     return written
 
 
+def _steps_done(folder: Path) -> int:
+    """Env steps of the latest evaluation in ``folder/curve.csv`` (0 before the first)."""
+    try:
+        with (folder / "curve.csv").open(newline="") as f:
+            rows = list(csv.DictReader(f))
+        return int(rows[-1]["timesteps"]) if rows else 0
+    except (OSError, KeyError, ValueError):
+        return 0
+
+
 def train_many(algo: str, env_id: str, seeds: list[int], out: str | Path, workers: int = 1,
-               backend: str = "process", references: bool = True, **kwargs: Any
-               ) -> list[dict[str, Any]]:
-    """Several seeds through the shared executor, then the learning-curve figures."""
+               backend: str = "process", references: bool = True, progress: bool = True,
+               poll_s: float = 2.0, **kwargs: Any) -> list[dict[str, Any]]:
+    """Several seeds through the shared executor, then the learning-curve figures. A progress
+    bar in env steps (summed over the runs, read from each run's ``curve.csv`` at every
+    evaluation) runs while they train."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from tqdm import tqdm
+
     from ..executor import make_executor
 
     out = Path(out)
@@ -333,21 +352,33 @@ def train_many(algo: str, env_id: str, seeds: list[int], out: str | Path, worker
     name = env_id.split("/")[-1].split("-")[0]
     tasks = [dict(algo=algo, env_id=env_id, seed=s, out=out / f"{algo}_{name}_s{s}",
                   progress=False, **kwargs) for s in seeds]
+    per_run = kwargs.get("timesteps") or split_hyperparams(
+        load_hyperparams(algo, env_id, kwargs.get("hyperparams")))[1]
+    bar = tqdm(total=int(per_run) * len(tasks), unit="step", unit_scale=True,
+               desc=f"train {algo} {name} x{len(tasks)} seeds", disable=not progress,
+               file=sys.stderr)
     ex = make_executor(backend, workers)
     try:
-        futures = [ex.submit(train_task, t) for t in tasks]
-        results = []
-        for t, fut in zip(tasks, futures, strict=True):
-            res = fut.result()
-            results.append(res)
-            print(f"seed {t['seed']}: return {res['return']:.1f}, cost {res['cost']:.1f}, "
-                  f"collisions {res['collision_rate']:.2f}, {res['steps_per_s']:.0f} steps/s",
-                  file=sys.stderr)
+        futures = {ex.submit(train_task, t): t for t in tasks}
+        results: dict[int, dict[str, Any]] = {}
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
+            for fut in done:
+                t = futures[fut]
+                res = results[t["seed"]] = fut.result()
+                bar.write(f"seed {t['seed']}: return {res['return']:.1f}, cost "
+                          f"{res['cost']:.1f}, collisions {res['collision_rate']:.2f}, "
+                          f"{res['steps_per_s']:.0f} steps/s", file=sys.stderr)
+            steps = sum(int(per_run) if results.get(t["seed"]) else _steps_done(t["out"])
+                        for t in tasks)
+            bar.update(min(steps, bar.total) - bar.n)
     finally:
         ex.shutdown()
+        bar.close()
     if references and not (out / "references.json").is_file():
         refs = reference_lines(env_id, kwargs.get("eval_seeds", EVAL_SEEDS),
                                kwargs.get("env_kwargs"))
         (out / "references.json").write_text(json.dumps(refs, indent=1))
     plot_learning_curves(out)
-    return results
+    return [results[t["seed"]] for t in tasks]

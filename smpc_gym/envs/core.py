@@ -247,3 +247,20 @@ def vector_observe_one(st, cfg, ks, kv, wtab, table, n_wp, o_half, o_active, det
                    det_off, key, obs, lo, hi, rtab)
 
 
+
+
+@njit(cache=True)
+def vector_obstacle_truth(st, tables, n_wp, o_half, out):
+    """Fill ``out`` (N, M, 5) with the true s, e_y, heading, length, width of every scripted
+    obstacle of each sub-env at its current time (``info["obstacles"]`` of the vector env)."""
+    n, m = st.shape[0], o_half.shape[1]
+    pos = np.empty((m, 2))
+    vel = np.empty((m, 2))
+    head = np.empty(m)
+    for e in range(n):
+        waypoint_positions(st[e, S_T], tables[e], n_wp[e], pos, vel)
+        headings_from_velocity(vel, head)
+        for i in range(m):
+            out[e, i, 0], out[e, i, 1], out[e, i, 2] = pos[i, 0], pos[i, 1], head[i]
+            out[e, i, 3], out[e, i, 4] = 2.0 * o_half[e, i, 0], 2.0 * o_half[e, i, 1]
+    return out

@@ -218,7 +218,8 @@ class RoadEnv(gym.Env):
         from .render import TopDownRenderer
 
         if self._renderer is None:
-            self._renderer = TopDownRenderer(self.config, human=self.render_mode == "human")
+            self._renderer = TopDownRenderer(self.config, human=self.render_mode == "human",
+                                             ego_color=getattr(self, "ego_color", "tab:blue"))
         return self._renderer.draw(self._st, self._frame, self._cfg, self._wtab, self._plan)
 
     def close(self):
@@ -229,7 +230,8 @@ class RoadEnv(gym.Env):
 
     # --- extras ----------------------------------------------------------------------------
     def show_plan(self, plan: np.ndarray | None) -> None:
-        """Give the renderer an agent's planned trajectory: (T, >= 2) rows (s, e_y, ...)."""
+        """Give the renderer an agent's planned trajectory: (T, >= 2) rows (s, e_y[, std of
+        e_y]); a third column is drawn as a band."""
         self._plan = None if plan is None else np.asarray(plan, dtype=float).copy()
 
     @property

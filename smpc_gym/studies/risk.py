@@ -93,7 +93,8 @@ def run(cfg: RiskConfig, out: Path) -> StudyResult:
                   bool(np.all(np.isnan(nearest)))}
     text = (f"One static obstacle {cfg.distance:g} m ahead, {abs(cfg.offset):g} m right of the "
             f"ego's lane centre, ego at 20 m/s, thesis Algorithm 1 (nominal then tightened), "
-            f"open-loop Sigma (eq. 3.14). Planned clearance beyond the ellipse enclosing both bodies: "
+            f"open-loop Sigma (eq. 3.14). Planned clearance beyond the ellipse enclosing both "
+            f"bodies: "
             + ", ".join(f"p = {p}: {c:.2f} m" for p, c in zip(cfg.ps, clear, strict=True))
             + ". Larger p widens the margin through gamma = Phi^-1(p) sqrt(n^T Sigma n) "
             "(eq. 3.19), as the thesis reports; p = 0.5 is the deterministic MPC that touches "
