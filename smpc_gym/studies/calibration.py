@@ -177,6 +177,7 @@ def open_loop(scenario: str, vehicle: str, p: float, seed: int, n: int) -> dict 
             "active_step": k_act + 1, "violation": float(viol.mean()),
             "mc_se": float(np.sqrt(max(viol.mean() * (1 - viol.mean()), (1 - p) * p) / n)),
             "mean_offset_std": float(offset), "planned_std_m": std_plan,
+            "plan_slack_m": float(nrm[0] * z[5] + nrm[1] * z[4] - plan.rhs[j, k_act]),
             "gamma_m": float(plan.gamma_obstacles[j, k_act]),
             "contact_rate": float(contact.mean()),
             **{f"ey_spread_ratio_k{k}": round(v, 3) for k, v in spread.items()},
@@ -240,25 +241,27 @@ def _figure(rows, closed, cfg, out: Path) -> list[Path]:
     plt = figure()
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 4.8))
     risk = np.array([1 - p for p in cfg.ps])
-    ax.plot([0, risk.max() * 1.1], [0, risk.max() * 1.1], "k--", lw=1, label="promise 1 - p")
-    ax.fill_between([0, risk.max() * 1.1], [0, 0.55 * risk.max()], [0, risk.max() * 1.1],
-                    color="0.92", label="target band [0.5, 1] (1 - p)")
+    grid = np.geomspace(risk.min() * 0.7, risk.max() * 1.4, 50)
+    ax.plot(grid, grid, "k--", lw=1, label="promise 1 - p")
+    ax.fill_between(grid, 0.5 * grid, grid, color="0.9", label="target band [0.5, 1] (1 - p)")
     for (scen, veh), rs in _groups(rows).items():
         vs = [_pooled(rs, p) for p in cfg.ps]
         ax.errorbar(risk, [v for v, _ in vs], yerr=[3 * s for _, s in vs], marker="o",
                     capsize=3, label=f"{scen}, {veh}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.set_xlabel("1 - p (promised violation probability)")
     ax.set_ylabel("Monte Carlo violation fraction (+- 3 SE)")
     ax.set_title("open loop: active obstacle constraint, real plant")
     ax.legend(fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
-    for scen in cfg.closed_loop_scenarios:
+    for i, scen in enumerate(cfg.closed_loop_scenarios):
         cs = [c for c in closed if c["scenario"] == scen]
-        x = np.array([1 - c["p"] for c in cs])
+        x = np.array([1 - c["p"] for c in cs]) + 0.0015 * (i - 0.5)  # side by side
         y = np.array([c["contact_rate"] for c in cs])
         err = np.array([[max(c["contact_rate"] - c["wilson_lo"], 0) for c in cs],
                         [max(c["wilson_hi"] - c["contact_rate"], 0) for c in cs]])
-        ax2.errorbar(x, y, yerr=err, marker="s", capsize=3, label=scen)
+        ax2.errorbar(x, y, yerr=err, marker="s", capsize=3, ls="none", label=scen)
     ax2.plot([0, 0.11], [0, 0.11], "k--", lw=1, label="1 - p")
     ax2.set_xlabel("1 - p")
     ax2.set_ylabel("episodes with body contact (Wilson 95%)")
@@ -278,8 +281,9 @@ def _write_up(rows, closed, cfg):
              "constraint; violation fraction of the untightened half-plane at the active "
              "step, Monte Carlo SE, mean offset in planned std, e_y spread ratio at k = 40):",
              "", "| scenario | vehicle | p | plans | violation | 1 - p | within [0.5 (1-p), "
-             "(1-p) + 3 SE] | mean offset (std) | e_y spread ratio k=40 | body contacts |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "(1-p) + 3 SE] | mean offset (std) | e_y spread ratio k=40 | body contacts | "
+             "plan slack at the active step (mm, min) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     ok_all, offset_ok, spread_ok = True, True, True
     for (scen, veh), rs in _groups(rows).items():
         for p in cfg.ps:
@@ -297,8 +301,10 @@ def _write_up(rows, closed, cfg):
             if veh == "bus" and spr:
                 spread_ok &= 0.8 <= sr <= 1.25
             con = float(np.mean([r["contact_rate"] for r in sel]))
+            slack = 1000 * min(r["plan_slack_m"] for r in sel)
             lines.append(f"| {scen} | {veh} | {p} | {len(sel)} | {v:.3f} | {1 - p:.2f} | "
-                         f"{'yes' if ok else 'NO'} | {off:.2f} | {sr:.2f} | {con:.3f} |")
+                         f"{'yes' if ok else 'NO'} | {off:.2f} | {sr:.2f} | {con:.3f} | "
+                         f"{slack:.1f} |")
     lines += ["", "Closed loop (receding horizon, car, per-episode body contact):", "",
               "| scenario | p | episodes | contacts | rate [Wilson 95%] | 1 - p "
               "| min clearance m |",
