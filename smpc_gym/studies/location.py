@@ -25,6 +25,8 @@ class LocationConfig:
     distances: tuple[float, ...] = (25.0, 35.0, 45.0, 55.0, 65.0)
     offsets: tuple[float, ...] = (0.0, -0.5, -1.0)
     p: float = 0.95
+    model: str = "lpv_euler"
+    """The thesis's model (Euler LPV, its Sigma_w); the exact default is reported beside."""
 
 
 def run(cfg: LocationConfig, out: Path) -> StudyResult:
@@ -36,8 +38,8 @@ def run(cfg: LocationConfig, out: Path) -> StudyResult:
         gam, mar = [], []
         for d in cfg.distances:
             inp, scen = single_horizon_input(d, off)
-            smpc, _ = plan_once(inp, scen, p=cfg.p, feedback=False)
-            mpc, _ = plan_once(inp, scen, p=0.5, feedback=False)
+            smpc, _ = plan_once(inp, scen, p=cfg.p, feedback=False, model=cfg.model)
+            mpc, _ = plan_once(inp, scen, p=0.5, feedback=False, model=cfg.model)
             k = int(np.argmin(np.abs(smpc.states[1:, 5] - d)))
             g = float(smpc.gamma_obstacles[0, k])
             m = planned_clearance(smpc, inp) - planned_clearance(mpc, inp)
@@ -66,6 +68,12 @@ def run(cfg: LocationConfig, out: Path) -> StudyResult:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     g0 = [r["gamma_m"] for r in rows if r["offset_m"] == cfg.offsets[0]]
+    exact = []  # the same sweep with the exact (default) model, offset 0
+    for d in (cfg.distances[0], cfg.distances[-1]):
+        inp, scen = single_horizon_input(d, cfg.offsets[0])
+        pl, _ = plan_once(inp, scen, p=cfg.p, feedback=False)
+        k = int(np.argmin(np.abs(pl.states[1:, 5] - d)))
+        exact.append(float(pl.gamma_obstacles[0, k]))
     claims = {f"gamma grows with the distance (offset {o:g} m)": monotone(
         [r["gamma_m"] for r in rows if r["offset_m"] == o]) for o in cfg.offsets}
     for o in cfg.offsets:
@@ -73,12 +81,17 @@ def run(cfg: LocationConfig, out: Path) -> StudyResult:
             margins[o][-1] > margins[o][0] + 0.05
     text = (f"A static obstacle at {', '.join(f'{d:g}' for d in cfg.distances)} m ahead and "
             f"{', '.join(f'{o:g}' for o in cfg.offsets)} m lateral offsets, ego at 20 m/s, "
-            f"p = {cfg.p}, single horizon with the thesis's open-loop Sigma. The tightening at "
+            f"p = {cfg.p}, single horizon with the thesis's open-loop Sigma and its model "
+            f"({cfg.model}: Euler LPV, whose Sigma_w is mostly its own discretisation error). "
+            f"The tightening at "
             f"the obstacle grows from {g0[0]:.2f} m to {g0[-1]:.2f} m (offset "
             f"{cfg.offsets[0]:g}) as the obstacle moves later into the horizon: Sigma_k "
             "accumulates the model-mismatch noise step by step, as the thesis observes. The "
             "planned margin over the deterministic MPC follows (not strictly step by step: "
             "the passing manoeuvre's geometry also changes with the distance). In receding "
             "horizon Sigma restarts from zero at every measurement, so the margin shrinks as "
-            "the obstacle approaches.")
+            "the obstacle approaches. With the exact (default) model the one-step mismatch is "
+            "100x smaller and the tightening is set by the detection std: "
+            f"{exact[0]:.2f} m at {cfg.distances[0]:g} m and {exact[1]:.2f} m at "
+            f"{cfg.distances[-1]:g} m.")
     return StudyResult("location", rows, [path], text, claims)

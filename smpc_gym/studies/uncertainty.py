@@ -98,7 +98,10 @@ def run(cfg: UncertaintyConfig, out: Path) -> StudyResult:
     claims = {"the band-exit rate falls as Sigma_w is scaled up": monotone(
                   [r[f"band_exit_rate_{h}"] for r in rows], increasing=False, tol=0.01),
               "clearance does not shrink as Sigma_w is scaled up (more conservative)":
-                  rows[-1]["mean_min_clearance_m"] >= rows[0]["mean_min_clearance_m"] - 0.005}
+                  rows[-1]["mean_min_clearance_m"] >= rows[0]["mean_min_clearance_m"] - 0.005,
+              "executed deviations from a plan are not Sigma_w's: the normalised error's std "
+              "is far above 1 at every scale (replanning, not model mismatch, moves the path)":
+                  all(r[f"z_std_{h}"] > 3.0 for r in rows)}
     dclear = rows[-1]["mean_min_clearance_m"] - rows[0]["mean_min_clearance_m"]
     one = next(r for r in rows if r["noise_scale"] == 1.0) if 1.0 in cfg.scales else rows[0]
     text = (f"Receding-horizon SMPC (p = {cfg.p}) on StaticObstacle-v0, {len(cfg.seeds)} seeds "
@@ -118,5 +121,10 @@ def run(cfg: UncertaintyConfig, out: Path) -> StudyResult:
               f"({dclear:+.3f} m from the smallest to the largest scale): the obstacle's "
               "tightening is dominated by its detection std, not by Sigma_w. Conservativeness "
               "therefore comes mainly from p and the obstacle uncertainty; that trade-off is "
-              "the one the thesis concludes with.")
+              "the one the thesis concludes with. (3) This is no calibration of the chance "
+              "constraints: a plan's Sigma describes the spread of ONE plan executed with its "
+              "feedback law, while this closed loop replans each step on new detections; with "
+              "the exact discretisation Sigma_w is about 100x smaller than the thesis's Euler "
+              "one, hence the normalised std of 30-100 (it was about 4 with Euler). Whether p "
+              "holds is measured by `smpc-gym study calibration`.")
     return StudyResult("uncertainty", rows, [path], text, claims)
