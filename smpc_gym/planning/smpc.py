@@ -45,7 +45,7 @@ class SMPCPlanner:
         self._box = (u_min, u_max, du)
         self.exact = not settings.model.endswith("_euler")
         """Exact (zero-order hold) discretisation of the prediction model, else Euler."""
-        self._pattern = structural_pattern(self._p)
+        self._pattern = structural_pattern(self._p, exact=self.exact)
         self._qps: dict[int, HorizonQP] = {}
         for k in range(self.K, 0, -1):  # all sizes up front: no setup inside a control loop
             self.qp = self._qp_for(k)

@@ -348,12 +348,13 @@ def ltv_matrices(xs, us, kappa, dkappa, w_x, w_y, dt, p, exact=False):
     return A, B, c, Ew
 
 
-def structural_pattern(p: np.ndarray, n_samples: int = 400, seed: int = 0
+def structural_pattern(p: np.ndarray, n_samples: int = 400, seed: int = 0, exact: bool = True
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Entries of the discrete A (6x6) and B (6x2) that are nonzero anywhere: the union over
-    random states, inputs, curvatures and winds of the LTV and LPV models (plus the diagonal).
-    The QP stores only these, which keeps its factorisation small; the planner checks at
-    every step that no dropped entry became nonzero."""
+    random states, inputs, curvatures and winds of the LTV and LPV models (plus the diagonal),
+    discretised exactly (``exact``: nearly dense, the matrix exponential couples every state)
+    or by Euler (28 of 48 entries). The QP stores only these, which keeps its factorisation
+    small; the planner checks at every step that no dropped entry became nonzero."""
     rng = np.random.default_rng(seed)
     T = n_samples
     xs = np.column_stack([rng.uniform(0.5, 40, T), rng.uniform(-3, 3, T), rng.uniform(-1, 1, T),
@@ -362,9 +363,8 @@ def structural_pattern(p: np.ndarray, n_samples: int = 400, seed: int = 0
     kappa, dk = rng.uniform(-0.05, 0.05, T), rng.uniform(-1e-3, 1e-3, T)
     wx, wy = rng.uniform(-10, 10, T), rng.uniform(-25, 25, T)
     a_pat, b_pat = np.eye(6, dtype=bool), np.zeros((6, 2), dtype=bool)
-    for exact in (False, True):
-        A, B, _, _ = ltv_matrices(xs, us, kappa, dk, wx, wy, 0.05, p, exact)
-        A2, B2, _ = lpv_matrices(xs[:, 0].copy(), kappa, 0.05, p, exact)
-        a_pat |= (np.abs(A).max(0) > 0) | (np.abs(A2).max(0) > 0)
-        b_pat |= (np.abs(B).max(0) > 0) | (np.abs(B2).max(0) > 0)
+    A, B, _, _ = ltv_matrices(xs, us, kappa, dk, wx, wy, 0.05, p, exact)
+    A2, B2, _ = lpv_matrices(xs[:, 0].copy(), kappa, 0.05, p, exact)
+    a_pat |= (np.abs(A).max(0) > 0) | (np.abs(A2).max(0) > 0)
+    b_pat |= (np.abs(B).max(0) > 0) | (np.abs(B2).max(0) > 0)
     return a_pat, b_pat
