@@ -117,12 +117,26 @@ class ObstacleFrame:
     def truth(self) -> np.ndarray:
         """(M_present, 5) true s, e_y, heading, length, width of the present obstacles
         (m, m, rad, m, m): what collisions and clearances are judged on."""
-        a = self.active.astype(bool)
-        return np.column_stack([self.pos[a], self.heading[a], 2.0 * self.half[a]])
+        return _truth_rows(self.pos, self.heading, self.half, self.active)
 
 
 #: Below this speed (m/s) an obstacle's heading is taken along the road (a parked vehicle).
 AT_REST = 0.1
+
+
+@njit(cache=True)
+def _truth_rows(pos, heading, half, active):
+    n = 0
+    for i in range(active.shape[0]):
+        n += 1 if active[i] else 0
+    out = np.empty((n, 5))
+    r = 0
+    for i in range(active.shape[0]):
+        if active[i]:
+            out[r, 0], out[r, 1], out[r, 2] = pos[i, 0], pos[i, 1], heading[i]
+            out[r, 3], out[r, 4] = 2.0 * half[i, 0], 2.0 * half[i, 1]
+            r += 1
+    return out
 
 
 @njit(cache=True)
@@ -199,7 +213,9 @@ class ScriptedStream(ObstacleStream):
         self.n_wp = np.ones(m, dtype=np.int64)
         self._pos, self._vel = np.zeros((m, 2)), np.zeros((m, 2))
         self._half = np.zeros((m, 2))
+        self._head = np.zeros(m)
         self._active = np.zeros(m, dtype=bool)
+        self._rate0 = np.zeros(m)
         for i, sp in enumerate(self.specs):
             self._half[i] = 0.5 * sp.length, 0.5 * sp.width
             self._active[i] = True
@@ -227,5 +243,6 @@ class ScriptedStream(ObstacleStream):
 
     def frame(self, t: float) -> ObstacleFrame:
         waypoint_positions(t, self.table, self.n_wp, self._pos, self._vel)
-        return ObstacleFrame(self._pos, self._vel, self._half, self._active,
-                             np.zeros(self.max_obstacles))
+        headings_from_velocity(self._vel, self._head)
+        return ObstacleFrame(self._pos, self._vel, self._half, self._active, self._rate0,
+                             self._head)
