@@ -276,9 +276,11 @@ class SMPCPlanner:
             # warm-started from the soft solution: only the tightening changes
             alt, z2, y2 = self._run(inp, Xg, Ug, 0.5, sides, z if z is not None else warm,
                                     max_iter, tol, t0, admm_iter=admm_iter)
-            # only a plan that meets its (untightened) constraints replaces the soft one:
-            # slacks of differently tightened problems are not comparable
-            if alt.status == "optimal":
+            # Deliberately the deterministic MPC whenever it needs less slack than the tightened
+            # problem (a fallback to p = 0.5, not a like-for-like comparison): accepting it
+            # only when feasible, or comparing the soft plan's slack minus its tightening,
+            # kept erratic soft p = 0.9 plans and drove off the road in live traffic (seed 1).
+            if alt.status != "failed" and alt.max_slack < plan.max_slack:
                 alt.status = "lower_p"
                 plan, z, y = alt, z2, y2
         if plan.status == "failed" and "brake" in cfg.fallback:
