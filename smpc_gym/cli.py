@@ -47,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--workers", type=int, default=1)
     b.add_argument("--backend", choices=["process", "ray"], default="process")
     b.add_argument("--out", default="out/bench")
+    b.add_argument("--episode-timeout", type=float, default=None,
+                   help="seconds before a running episode is killed and recorded as failed "
+                        "(default: 20x the scenario's simulated time, at least 60 s)")
     st = sub.add_parser("study", help="reproduce one of the thesis's studies")
     st.add_argument("name", help="risk, location, crosswind, uncertainty, forms or accuracy")
     st.add_argument("--config", default=None, help="YAML of the study's options "
@@ -144,10 +147,17 @@ def _bench(args: argparse.Namespace) -> int:
     n = len(suite.tasks())
     print(f"suite {suite.name!r}: {len(suite.scenarios)} scenarios x {len(suite.agents)} agents "
           f"x {len(suite.seeds)} seeds = {n} episodes -> {args.out}", file=sys.stderr)
+    from .benchmark.runner import Interrupted
+    from .benchmark.store import FolderLocked, ResultsWriteError
+
     t0 = time.perf_counter()
     try:
-        rows = run_suite(suite, args.out, args.workers, args.backend)
-    except ValueError as exc:
+        rows = run_suite(suite, args.out, args.workers, args.backend,
+                         episode_timeout=args.episode_timeout)
+    except Interrupted as exc:
+        print(f"bench: {exc}", file=sys.stderr)
+        return 130
+    except (ValueError, FolderLocked, ResultsWriteError, ConnectionError, ImportError) as exc:
         print(f"bench: {exc}", file=sys.stderr)
         return 2
     wall = time.perf_counter() - t0

@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from .metrics import METRICS, aggregate
-from .runner import read_rows
+from .runner import read_rows, trajectory_name
+from .store import safe_name
 
 TABLE_METRICS = ("collision", "offroad", "any_violation", "violation_rate", "min_clearance",
                  "ey_rms", "length_ratio", "a_lat_max", "jerk_rms", "steer_rate_max",
@@ -77,13 +78,14 @@ def _figures(folder: Path, rows: list[dict[str, Any]]) -> list[Path]:
             ax.set_title(METRICS[m], fontsize=9)
             ax.grid(axis="y", alpha=0.3)
         fig.suptitle(f"{scen}: mean and 95% interval over episodes")
-        written.append(_save(plt, fig, folder / f"metrics_{scen}.png"))
+        written.append(_save(plt, fig, folder / f"metrics_{safe_name(scen)}.png"))
         # a representative episode (the suite's first seed) per agent
         fig, ax = plt.subplots(figsize=(12, 4))
         drawn_obstacles = False
         for i, a in enumerate(names):
             seed = min(r["seed"] for r in agents[a])
-            f = folder / "trajectories" / f"{scen}__{a}__{seed}.npz"
+            f = folder / "trajectories" / (trajectory_name(
+                {"scenario": scen, "agent": a, "seed": seed}) + ".npz")
             if not f.is_file():
                 continue
             with np.load(f) as z:
@@ -102,13 +104,14 @@ def _figures(folder: Path, rows: list[dict[str, Any]]) -> list[Path]:
                      "obstacle centres over time)")
         ax.legend(fontsize=8, ncol=4)
         ax.grid(alpha=0.3)
-        written.append(_save(plt, fig, folder / f"trajectories_{scen}.png"))
+        written.append(_save(plt, fig, folder / f"trajectories_{safe_name(scen)}.png"))
     # solve-time distribution over all episodes
     fig, ax = plt.subplots(figsize=(9, 4))
     agent_names = sorted({r["agent"] for r in rows if r["status"] == "ok"})
     for i, a in enumerate(agent_names):
-        times = [np.load(f)["step_time"] for f in (folder / "trajectories").glob(
-            f"*__{a}__*.npz")]
+        files = [folder / "trajectories" / (trajectory_name(r) + ".npz") for r in rows
+                 if r["agent"] == a and r["status"] == "ok"]
+        times = [np.load(f)["step_time"] for f in files if f.is_file()]
         if times:
             t = 1e3 * np.concatenate(times)
             ax.hist(t, bins=np.logspace(-2, 2.5, 60), histtype="step", color=f"C{i}", label=a)
