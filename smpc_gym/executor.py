@@ -203,6 +203,23 @@ class ProcessExecutor(Executor):
             fut.set_result(value) if kind == "ok" else fut.set_exception(value)
 
     def _manage(self) -> None:
+        try:
+            self._loop()
+        except BaseException as exc:  # noqa: BLE001 - e.g. a worker that cannot start
+            with self._lock:
+                self._closing = self._cancel = True
+                futs = [f for f, *_ in self._queue] + [s.future for s in self._slots
+                                                        if s.future is not None]
+                self._queue.clear()
+            for s in self._slots:
+                s.proc.kill()
+            for f in futs:
+                if not f.done():
+                    f.set_exception(RuntimeError(f"worker pool failed: {exc}"))
+            return
+        self._stop_workers()
+
+    def _loop(self) -> None:
         while True:
             self._dispatch()
             with self._lock:
@@ -220,6 +237,8 @@ class ProcessExecutor(Executor):
             for s in busy:
                 if s.conn in ready or s.proc.sentinel in ready:
                     self._finish(s)
+
+    def _stop_workers(self) -> None:
         with self._lock:
             for fut, *_ in self._queue:
                 fut.cancel()

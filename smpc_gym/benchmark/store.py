@@ -31,6 +31,8 @@ from pathlib import Path
 from typing import Any
 
 TMP_PREFIX = ".tmp-"
+_write = os.write
+"""The one call that writes rows (a seam for the disk-full tests)."""
 
 
 class FolderLocked(RuntimeError):
@@ -174,7 +176,7 @@ class ResultsFolder:
                 raise ValueError(f"{self.path} has an unexpected header "
                                  f"{text.split(chr(10))[0][:80]!r}: not a results file of "
                                  "this smpc-gym; use another --out")
-            if raw:
+            if self.path.is_file():
                 self.notes.append(f"{self.path.name} had no complete header ({len(raw)} "
                                   "bytes): rewritten")
             atomic_write(self.path, header)
@@ -222,7 +224,7 @@ class ResultsFolder:
         try:
             view = memoryview(data)
             while view:
-                n = os.write(self._fd, view)
+                n = _write(self._fd, view)
                 view = view[n:]
             os.fsync(self._fd)
         except OSError as exc:
