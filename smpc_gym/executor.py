@@ -163,16 +163,15 @@ class ProcessExecutor(Executor):
             self._slots = [s for s in self._slots if s.future is not None or s.proc.is_alive()]
             idle = [s for s in self._slots if s.future is None]
             while self._queue and not self._cancel:
-                fut, fn, args, kwargs = self._queue.popleft()
-                if not fut.set_running_or_notify_cancel():
-                    continue
                 if not idle and len(self._slots) < self._n:
                     slot = _Slot(self._ctx, self._init)
                     self._slots.append(slot)
                     idle.append(slot)
                 if not idle:
-                    self._queue.appendleft((fut, fn, args, kwargs))
                     break
+                fut, fn, args, kwargs = self._queue.popleft()
+                if not fut.set_running_or_notify_cancel():
+                    continue
                 slot = idle.pop()
                 slot.future = fut
                 try:
