@@ -17,9 +17,8 @@ import pytest
 import yaml
 
 import smpc_gym  # noqa: F401
-from smpc_gym.benchmark import load_suite, read_rows, run_suite, write_report
+from smpc_gym.benchmark import load_suite, read_rows, run_suite, store, write_report
 from smpc_gym.benchmark import runner as runner_mod
-from smpc_gym.benchmark import store
 from smpc_gym.benchmark.runner import COLUMNS
 from smpc_gym.benchmark.store import FolderLocked, ResultsFolder, ResultsWriteError
 

@@ -16,8 +16,8 @@ import yaml
 
 import smpc_gym  # noqa: F401
 from smpc_gym.benchmark import load_suite, run_suite
-from smpc_gym.benchmark.store import ResultsFolder
 from smpc_gym.benchmark.runner import COLUMNS
+from smpc_gym.benchmark.store import ResultsFolder
 
 BAD = textwrap.dedent("""
     import os, time
