@@ -113,7 +113,7 @@ def test_evaluate_policy_runs_ppo_sac_and_smpc_alike():
                                   "sac_StaticObstacle", "ppo_HighwayReplay",
                                   "sac_HighwayReplay"])
 def test_shipped_checkpoints_load_and_run(name):
-    if not (CHECKPOINT_DIR / f"{name}.zip").is_file():
+    if not (CHECKPOINT_DIR / f"{name}.json").is_file():
         pytest.fail(f"shipped checkpoint {name} missing from {CHECKPOINT_DIR}")
     agent = load_rl_agent(name)
     env_id = agent.meta["env_id"]
@@ -137,3 +137,106 @@ def test_missing_rl_extra_gives_one_clear_line(tmp_path):
     assert out.returncode == 2
     assert "pip install 'smpc-gym[rl]'" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_shipped_checkpoints_give_the_actions_of_the_sb3_zips_they_replace():
+    """tests/data/shipped_rl_actions.npz: actions of the former SB3 zips (loaded with SB3's
+    ``load``) on fixed observations; the weights-only files must give the same."""
+    from pathlib import Path
+
+    ref = np.load(Path(__file__).parent / "data" / "shipped_rl_actions.npz")
+    for short in ("StaticObstacle", "Crosswind", "HighwayReplay"):
+        for algo in ("ppo", "sac"):
+            a, _ = load_rl_agent(f"{algo}_{short}").predict(ref[f"obs_{short}"])
+            np.testing.assert_array_equal(a, ref[f"{algo}_{short}"], err_msg=f"{algo} {short}")
+    assert not list(CHECKPOINT_DIR.glob("*.zip")) and not list(CHECKPOINT_DIR.glob("*.pkl"))
+
+
+@pytest.mark.expensive
+def test_bench_with_shipped_rl_agents_gives_the_rows_of_the_sb3_zips(tmp_path):
+    from pathlib import Path
+
+    from smpc_gym.benchmark import load_suite, run_suite
+
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump({
+        "name": "rlref", "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay"],
+        "agents": ["ppo", "sac"], "seeds": [10000]}))
+    rows = run_suite(load_suite(tmp_path / "s.yaml"), tmp_path / "out", workers=2,
+                     progress=False)
+    ref = json.loads((Path(__file__).parent / "data" / "shipped_rl_bench_rows.json").read_text())
+    got = {f"{r['scenario']}/{r['agent']}": {k: r[k] for k in ref["Crosswind/ppo"]}
+           for r in rows}
+    assert got == ref
+
+
+class _Boom:
+    """Unpickling this runs os.system (the payload of the malicious files below)."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_malicious_checkpoint_files_are_refused_and_run_nothing(tmp_path, hp_file):
+    import base64
+    import pickle
+    import zipfile
+
+    _run(tmp_path, hp_file, 1024).run()
+    marker = tmp_path / "pwned"
+    payload = pickle.dumps(_Boom(marker))
+    # 1. an SB3 zip whose data entry carries a :serialized: cloudpickle
+    bad = tmp_path / "evil"
+    with zipfile.ZipFile(bad.with_suffix(".zip"), "w") as z:
+        z.writestr("data", json.dumps({"policy_class": {
+            ":type:": "<class 'abc.ABCMeta'>",
+            ":serialized:": base64.b64encode(payload).decode()}}))
+    with pytest.raises(ValueError, match="stable-baselines3 zip: not loaded"):
+        load_rl_agent(bad)
+    # ... also when a JSON sidecar claims it is a checkpoint of ours
+    meta = json.loads((tmp_path / "run" / "final.json").read_text())
+    bad.with_suffix(".json").write_text(json.dumps({**meta, "format": "sb3"}))
+    with pytest.raises(ValueError, match="format 'sb3'"):
+        load_rl_agent(bad)
+    # 2. a pickle in place of the weights
+    final = tmp_path / "run" / "final.pt"
+    final.write_bytes(payload)
+    with pytest.raises(ValueError, match="final.pt: not a weights-only tensor file"):
+        load_rl_agent(tmp_path / "run" / "final")
+    # 3. a resume folder with pickles planted in it (the old vecnormalize / replay buffer)
+    ck = tmp_path / "run" / "checkpoint"
+    for name in ("vecnormalize.pkl", "replay_buffer.pkl", "model.zip"):
+        (ck / name).write_bytes(payload)
+    run = _run(tmp_path, hp_file, 2048)
+    run.run()
+    (ck / "state.pt").write_bytes(payload)
+    with pytest.raises(ValueError, match="state.pt: not a weights-only tensor file"):
+        _run(tmp_path, hp_file, 4096).run()
+    assert not marker.exists()
+
+
+def test_sac_resume_restores_the_replay_buffer_without_pickles(tmp_path):
+    hp = tmp_path / "sac.yaml"
+    hp.write_text(yaml.safe_dump({"default": {
+        "n_timesteps": 600, "policy": "MlpPolicy", "n_envs": 1, "buffer_size": 2000,
+        "batch_size": 64, "learning_starts": 100, "train_freq": 8, "gradient_steps": 1,
+        "normalize": "dict(norm_obs=True, norm_reward=False)",
+        "policy_kwargs": "dict(net_arch=[32, 32])"}}))
+
+    def run(ts):
+        return TrainingRun("sac", ENV, seed=0, timesteps=ts, out=tmp_path / "sac",
+                           eval_freq=300, eval_seeds=(1,), hyperparams=hp, progress=False,
+                           env_kwargs={"max_episode_steps": 50})
+
+    run(300).run()
+    ck = tmp_path / "sac" / "checkpoint"
+    assert (ck / "replay_buffer.npz").is_file() and not list(ck.glob("*.pkl"))
+    with np.load(ck / "replay_buffer.npz", allow_pickle=False) as z:
+        steps = json.loads((ck / "state.json").read_text())["num_timesteps"]
+        assert int(z["pos"]) == steps >= 300 and z["observations"].shape[0] == steps
+    r = run(600)
+    r.run()
+    assert json.loads((tmp_path / "sac" / "final.json").read_text())["timesteps"] == 600

@@ -1,9 +1,10 @@
 """stable-baselines3 baselines: hyperparameters, seeded evaluation, checkpoints, RL agents.
 
-The RL agents read the same observation as the SMPC (no privileged features). Observation
-normalisation statistics (SB3's ``VecNormalize``) are stored with each checkpoint in a small
-``.npz`` next to the model zip, with a JSON sidecar naming the env id, the observation layout
-and the command that made it; loading refuses a checkpoint of another env id or layout.
+The RL agents read the same observation as the SMPC (no privileged features). A checkpoint is
+weights-only (:mod:`.weights`): the policy's tensors (``.pt``), observation-normalisation
+statistics (``.npz``) and a JSON naming the algorithm, policy, env id, observation layout and
+the command that made it; loading unpickles nothing and refuses a checkpoint of another env id
+or layout.
 
 torch and stable-baselines3 come with the ``rl`` extra; they are imported lazily.
 """
@@ -25,7 +26,7 @@ from ..envs.layout import DS_ROAD, H_FORECAST, K_OBSTACLES, OBS_DIM, OBSTACLE_FI
 
 ALGOS = ("ppo", "sac")
 CHECKPOINT_DIR = Path(str(resources.files("smpc_gym") / "data" / "checkpoints"))
-"""Where the shipped checkpoints live (``<algo>_<Scenario>.zip`` + ``.npz`` + ``.json``)."""
+"""Where the shipped checkpoints live (``<algo>_<Scenario>.pt`` + ``.npz`` + ``.json``)."""
 PRESET_DIR = Path(__file__).resolve().parents[2] / "agents"
 """Root ``agents/`` folder of a source checkout (rl-zoo-format hyperparameter files)."""
 
@@ -136,14 +137,16 @@ def evaluate_on_seeds(predict: Callable, env_id: str, seeds: Iterable[int],
 
 # --- agents and checkpoints -------------------------------------------------------------
 class RLAgent:
-    """A trained SB3 model behind the same ``predict`` protocol as the SMPC agents, with its
-    observation normalisation applied (so it runs on a raw env, e.g. in ``evaluate_policy``)."""
+    """A trained SB3 model or policy behind the same ``predict`` protocol as the SMPC agents,
+    with its observation normalisation applied (so it runs on a raw env, e.g. in
+    ``evaluate_policy``)."""
 
     def __init__(self, model, obs_mean: np.ndarray | None = None,
                  obs_var: np.ndarray | None = None, clip_obs: float = 10.0,
-                 epsilon: float = 1e-8, meta: dict | None = None):
+                 epsilon: float = 1e-8, meta: dict | None = None,
+                 obs_count: float | None = None):
         self.model = model
-        self.obs_mean, self.obs_var = obs_mean, obs_var
+        self.obs_mean, self.obs_var, self.obs_count = obs_mean, obs_var, obs_count
         self.clip_obs, self.epsilon = clip_obs, epsilon
         self.meta = meta or {}
 
@@ -163,61 +166,77 @@ class RLAgent:
         """Stateless (MLP policies)."""
 
     def save(self, prefix: str | Path, meta: dict[str, Any]) -> Path:
-        """Write ``prefix.zip`` (SB3), ``prefix.npz`` (normalisation), ``prefix.json``."""
-        prefix = Path(prefix)
-        prefix.parent.mkdir(parents=True, exist_ok=True)
-        self.model.save(prefix.with_suffix(".zip"))
+        """Write the weights-only checkpoint ``prefix.pt`` / ``.npz`` / ``.json``."""
+        from .weights import save_checkpoint
+
+        stats = None
         if self.obs_mean is not None:
-            np.savez(prefix.with_suffix(".npz"), mean=self.obs_mean, var=self.obs_var,
-                     clip_obs=self.clip_obs, epsilon=self.epsilon)
-        full = {**meta, "obs_dim": OBS_DIM, "layout": layout_signature(),
-                "normalized": self.obs_mean is not None}
-        prefix.with_suffix(".json").write_text(json.dumps(full, indent=1))
-        self.meta = full
-        return prefix.with_suffix(".zip")
+            stats = {"mean": self.obs_mean, "var": self.obs_var, "clip_obs": self.clip_obs,
+                     "epsilon": self.epsilon}
+            if self.obs_count is not None:
+                stats["count"] = self.obs_count
+        full = {**meta, "obs_dim": OBS_DIM, "layout": layout_signature()}
+        path = save_checkpoint(Path(prefix), meta["algo"], self.model, stats, full)
+        self.meta = json.loads(path.read_text())
+        return path
+
+
+SUFFIXES = (".json", ".pt", ".npz", ".zip")
 
 
 def checkpoint_prefix(name_or_path: str | Path) -> Path:
-    """A shipped checkpoint name (``ppo_Crosswind``) or a path (with or without .zip)."""
+    """A shipped checkpoint name (``ppo_Crosswind``) or a path (with or without a suffix)."""
     p = Path(name_or_path)
-    if p.suffix == ".zip":
+    if p.suffix in SUFFIXES:
         p = p.with_suffix("")
-    if p.with_suffix(".zip").is_file():
+    if p.with_suffix(".json").is_file():
         return p
+    if p.with_suffix(".zip").is_file():
+        raise ValueError(f"{p.with_suffix('.zip')} is a stable-baselines3 zip: not loaded, "
+                         "since its pickled entries can run code; convert a trusted one with "
+                         "benchmarks/convert_sb3_checkpoints.py")
     shipped = CHECKPOINT_DIR / p.name
-    if shipped.with_suffix(".zip").is_file():
+    if shipped.with_suffix(".json").is_file():
         return shipped
-    names = sorted(f.stem for f in CHECKPOINT_DIR.glob("*.zip")) if CHECKPOINT_DIR.is_dir() \
+    names = sorted(f.stem for f in CHECKPOINT_DIR.glob("*.json")) if CHECKPOINT_DIR.is_dir() \
         else []
     raise FileNotFoundError(f"no checkpoint {name_or_path!r}: not a file, and shipped ones "
                             f"are {names}")
 
 
-def load_rl_agent(name_or_path: str | Path, env_id: str | None = None,
-                  device: str = "cpu") -> RLAgent:
-    """Load a checkpoint; refuse one trained for another env id or observation layout."""
-    require_sb3()
-    from stable_baselines3 import PPO, SAC
-
+def checkpoint_meta(name_or_path: str | Path) -> tuple[Path, dict[str, Any]]:
+    """(prefix, JSON) of a checkpoint, without loading its weights."""
     prefix = checkpoint_prefix(name_or_path)
     meta_path = prefix.with_suffix(".json")
-    if not meta_path.is_file():
-        raise ValueError(f"checkpoint {prefix}.zip has no {meta_path.name}: env id and "
-                         "observation layout unknown")
-    meta = json.loads(meta_path.read_text())
+    try:
+        return prefix, json.loads(meta_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{meta_path}: not valid JSON ({exc})") from None
+
+
+def check_checkpoint(meta: dict[str, Any], name: str, env_id: str | None) -> None:
+    """Refuse a checkpoint of another env id or observation layout, naming both."""
     if env_id is not None and meta.get("env_id") != env_id:
-        raise ValueError(f"checkpoint {prefix.name} was trained on {meta.get('env_id')!r}, "
+        raise ValueError(f"checkpoint {name} was trained on {meta.get('env_id')!r}, "
                          f"not {env_id!r}")
     if meta.get("layout") != layout_signature() or meta.get("obs_dim") != OBS_DIM:
-        raise ValueError(f"checkpoint {prefix.name} has observation layout "
+        raise ValueError(f"checkpoint {name} has observation layout "
                          f"{meta.get('layout')} (dim {meta.get('obs_dim')}); this smpc-gym has "
                          f"{layout_signature()} (dim {OBS_DIM})")
-    cls = {"ppo": PPO, "sac": SAC}[meta["algo"]]
-    model = cls.load(prefix.with_suffix(".zip"), device=device)
-    mean = var = None
-    clip, eps = 10.0, 1e-8
-    if meta.get("normalized"):
-        with np.load(prefix.with_suffix(".npz")) as z:
-            mean, var = z["mean"], z["var"]
-            clip, eps = float(z["clip_obs"]), float(z["epsilon"])
-    return RLAgent(model, mean, var, clip, eps, meta)
+
+
+def load_rl_agent(name_or_path: str | Path, env_id: str | None = None,
+                  device: str = "cpu") -> RLAgent:
+    """Load a weights-only checkpoint (nothing is unpickled); refuse one trained for another
+    env id or observation layout."""
+    require_sb3()
+    from .weights import load_checkpoint
+
+    prefix, meta = checkpoint_meta(name_or_path)
+    check_checkpoint(meta, prefix.name, env_id)
+    policy, meta, stats = load_checkpoint(prefix)
+    policy = policy.to(device)
+    if stats is None:
+        return RLAgent(policy, meta=meta)
+    return RLAgent(policy, stats["mean"], stats["var"], float(stats["clip_obs"]),
+                   float(stats["epsilon"]), meta)

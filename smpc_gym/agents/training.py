@@ -29,13 +29,13 @@ CURVE_FIELDS = ("timesteps", "wall_time", "return", "return_std", "cost", "colli
                 "length", "train_return", "train_cost")
 
 
-def _obs_stats(venv) -> tuple[np.ndarray | None, np.ndarray | None, float, float]:
+def _obs_stats(venv) -> tuple[np.ndarray | None, np.ndarray | None, float, float, float | None]:
     from stable_baselines3.common.vec_env import VecNormalize
 
     if isinstance(venv, VecNormalize):
         return (venv.obs_rms.mean.copy(), venv.obs_rms.var.copy(), float(venv.clip_obs),
-                float(venv.epsilon))
-    return None, None, 10.0, 1e-8
+                float(venv.epsilon), float(venv.obs_rms.count))
+    return None, None, 10.0, 1e-8, None
 
 
 def _callback_class():
@@ -108,8 +108,8 @@ class TrainingRun:
         return venv
 
     def agent_view(self, model) -> RLAgent:
-        mean, var, clip, eps = _obs_stats(model.get_env())
-        return RLAgent(model, mean, var, clip, eps)
+        mean, var, clip, eps, count = _obs_stats(model.get_env())
+        return RLAgent(model, mean, var, clip, eps, obs_count=count)
 
     def evaluate(self, model, logger=None) -> dict[str, float]:
         res = evaluate_on_seeds(self.agent_view(model).predict, self.env_id, self.eval_seeds,
@@ -147,29 +147,38 @@ class TrainingRun:
                            f"--n-envs {self.n_envs}"}
 
     def checkpoint(self, model) -> None:
-        """Resumable state in ``out/checkpoint``: written to a temporary name, then renamed."""
+        """Resumable, weights-only state in ``out/checkpoint`` (:mod:`.weights`): written to a
+        temporary folder, then renamed."""
+        from .weights import save_state
+
         tmp = self.out / "checkpoint.tmp"
+        shutil.rmtree(tmp, ignore_errors=True)
         self.agent_view(model).save(tmp / "model", self.meta(model))
-        if self.algo == "sac":
-            model.save_replay_buffer(tmp / "replay_buffer.pkl")
-        venv = model.get_env()
-        if self.norm_kw is not None:
-            venv.save(str(tmp / "vecnormalize.pkl"))
+        save_state(tmp, self.algo, model)
         final = self.out / "checkpoint"
         if final.exists():
             old = self.out / "checkpoint.old"
+            shutil.rmtree(old, ignore_errors=True)
             final.rename(old)
             tmp.rename(final)
             shutil.rmtree(old, ignore_errors=True)
         else:
             tmp.rename(final)
 
-    def _resume(self, venv):
+    def _new_model(self, venv):
         from stable_baselines3 import PPO, SAC
-        from stable_baselines3.common.vec_env import VecNormalize
+
+        cls = {"ppo": PPO, "sac": SAC}[self.algo]
+        return cls(self.policy, venv, seed=self.seed, device="cpu", verbose=0,
+                   tensorboard_log=str(self.out / "tb"), **self.algo_kwargs)
+
+    def _resume(self, venv):
+        """Rebuild the model from our hyperparameters and load the checkpoint's tensors and
+        counters into it (nothing is unpickled; a ``*.pkl`` in the folder is ignored)."""
+        from .weights import load_checkpoint, load_state
 
         ck = self.out / "checkpoint"
-        if not (ck / "model.zip").is_file():
+        if not (ck / "model.json").is_file():
             return None, venv
         meta = json.loads((ck / "model.json").read_text())
         if meta.get("env_id") != self.env_id or meta.get("algo") != self.algo or meta.get(
@@ -177,12 +186,17 @@ class TrainingRun:
             raise ValueError(f"{ck} holds a {meta.get('algo')} run on {meta.get('env_id')} "
                              f"(layout {meta.get('layout')}); refusing to resume it as "
                              f"{self.algo} on {self.env_id}")
-        if self.norm_kw is not None:
-            venv = VecNormalize.load(str(ck / "vecnormalize.pkl"), venv.venv)
-        cls = {"ppo": PPO, "sac": SAC}[self.algo]
-        model = cls.load(ck / "model.zip", env=venv, device="cpu")
-        if self.algo == "sac" and (ck / "replay_buffer.pkl").is_file():
-            model.load_replay_buffer(ck / "replay_buffer.pkl")
+        policy, meta, stats = load_checkpoint(ck / "model")
+        if (stats is None) != (self.norm_kw is None):
+            raise ValueError(f"{ck}: observation normalisation "
+                             f"{'off' if stats is None else 'on'} in the checkpoint, "
+                             f"{'off' if self.norm_kw is None else 'on'} in this run")
+        if stats is not None:
+            venv.obs_rms.mean, venv.obs_rms.var = stats["mean"], stats["var"]
+            venv.obs_rms.count = float(stats.get("count", 1e4))
+        model = self._new_model(venv)
+        model.policy.load_state_dict(policy.state_dict())
+        load_state(ck, self.algo, model)
         self._t_wall = float(meta.get("wall_time", 0.0))
         # the curve keeps only rows up to the checkpoint (later ones are re-done)
         path = self.out / "curve.csv"
@@ -199,7 +213,6 @@ class TrainingRun:
     def run(self) -> dict[str, Any]:
         """Train (resuming from ``out/checkpoint`` if present); returns the final evaluation."""
         import torch
-        from stable_baselines3 import PPO, SAC
 
         torch.set_num_threads(1)
         self.out.mkdir(parents=True, exist_ok=True)
@@ -207,9 +220,7 @@ class TrainingRun:
         model, venv = self._resume(venv)
         resumed = model is not None
         if model is None:
-            cls = {"ppo": PPO, "sac": SAC}[self.algo]
-            model = cls(self.policy, venv, seed=self.seed, device="cpu", verbose=0,
-                        tensorboard_log=str(self.out / "tb"), **self.algo_kwargs)
+            model = self._new_model(venv)
         self._t0 = time.perf_counter()
         remaining = self.timesteps - model.num_timesteps
         if not resumed:

@@ -10,9 +10,11 @@ A suite file (YAML)::
 
 Agent kinds: a key of ``agents/smpc.yaml`` (an SMPC planner preset; ``mpc`` is p = 0.5 with
 Sigma = 0), ``lane_keeping`` (the LQR baseline), ``ppo`` / ``sac`` (the shipped checkpoint
-for the scenario's env, ``<algo>_<Scenario>``), or ``ppo:<path>`` / ``sac:<path>`` (a
-checkpoint file), or ``package.module:factory`` (your own agent: ``factory(env)`` returns an
-object with SB3's ``predict`` and optionally ``reset``).
+trained on that scenario, ``<algo>_<Scenario>``, or the one the suite maps it to under
+``checkpoints: {ppo: {Scenario: name-or-path}}``; never a substitute), or ``ppo:<path>`` /
+``sac:<path>`` (a checkpoint, refused on a scenario of another env id or layout), or
+``package.module:factory`` (your own agent: ``factory(env)`` returns an object with SB3's
+``predict`` and optionally ``reset``; this is code and runs as such).
 """
 
 from __future__ import annotations
@@ -90,8 +92,55 @@ def _check_scenario(name: str, entry: dict[str, Any], where: str) -> None:
                          f"{type(exc).__name__}: {exc}") from None
 
 
+def _checkpoint_for(ref: str, scenario: str, entry: dict[str, Any], agent: str,
+                    where: str) -> str:
+    """Validate that checkpoint ``ref`` was trained on the scenario's env id and layout."""
+    from ..agents.rl import check_checkpoint, checkpoint_meta
+
+    try:
+        prefix, meta = checkpoint_meta(ref)
+        check_checkpoint(meta, str(prefix), entry["id"])
+    except (ValueError, FileNotFoundError) as exc:
+        raise ValueError(f"{where}: agent {agent!r} on scenario {scenario!r}: {exc}") from None
+    return ref
+
+
+def _resolve_rl(name: str, algo: str, path: str, scenarios: dict[str, Any],
+                mapping: dict[str, Any], where: str) -> dict[str, Any]:
+    """``ppo:<path>`` (one checkpoint for every scenario, each checked against its env) or
+    ``ppo`` (per scenario: the suite's ``checkpoints`` mapping, else the shipped
+    ``<algo>_<scenario>`` trained on that very env and kwargs; never a substitute)."""
+    from ..agents.rl import CHECKPOINT_DIR, checkpoint_meta, require_sb3
+
+    try:
+        require_sb3()
+    except ImportError as exc:
+        raise ValueError(f"{where}: agent {name!r}: {exc}") from None
+    if path:
+        return {"kind": "rl", "algo": algo, "checkpoints": {
+            s: _checkpoint_for(path, s, e, name, where) for s, e in scenarios.items()}}
+    ck = {}
+    own = mapping.get(algo, {}) or {}
+    for s, entry in scenarios.items():
+        if s in own:
+            ck[s] = _checkpoint_for(str(own[s]), s, entry, name, where)
+            continue
+        shipped = CHECKPOINT_DIR / f"{algo}_{s}"
+        kwargs = {k: v for k, v in entry["kwargs"].items() if k != "max_episode_steps"}
+        meta = checkpoint_meta(shipped)[1] if shipped.with_suffix(".json").is_file() else {}
+        if meta.get("env_id") != entry["id"] or (meta.get("env_kwargs") or {}) != kwargs:
+            raise ValueError(
+                f"{where}: agent {name!r} has no checkpoint of its own for scenario {s!r} "
+                f"({entry['id']} with {kwargs}); shipped {shipped.name!r} is "
+                f"{(meta.get('env_id'), meta.get('env_kwargs')) if meta else 'absent'}. Train "
+                f"one (`smpc-gym train --algo {algo} --env {entry['id']}`) and map it in the "
+                f"suite: `checkpoints: {{{algo}: {{{s}: <name or path>}}}}`")
+        ck[s] = _checkpoint_for(shipped.name, s, entry, name, where)
+    return {"kind": "rl", "algo": algo, "checkpoints": ck}
+
+
 def _resolve_agent(name: str, smpc_presets: dict[str, Any], scenarios: dict[str, Any],
-                   where: str) -> dict[str, Any]:
+                   where: str, mapping: dict[str, Any] | None = None) -> dict[str, Any]:
     from ..agents.smpc_agent import settings_from
 
     if name in smpc_presets:
@@ -115,27 +164,7 @@ def _resolve_agent(name: str, smpc_presets: dict[str, Any], scenarios: dict[str,
             raise ValueError(f"{where}: agent factory {name!r} is not callable")
         return {"kind": "factory", "factory": name}
     if algo in ("ppo", "sac"):
-        from ..agents.rl import CHECKPOINT_DIR, checkpoint_prefix, require_sb3
-
-        try:
-            require_sb3()
-        except ImportError as exc:
-            raise ValueError(f"{where}: agent {name!r}: {exc}") from None
-
-        if path:
-            checkpoint_prefix(path)  # raises naming the file
-            return {"kind": "rl", "algo": algo, "checkpoints": {s: path for s in scenarios}}
-        ck = {}
-        for s, entry in scenarios.items():
-            short = entry["id"].split("/")[-1].split("-")[0]
-            file = CHECKPOINT_DIR / f"{algo}_{short}.zip"
-            if not file.is_file():
-                raise ValueError(f"{where}: agent {name!r} has no shipped checkpoint for "
-                                 f"scenario {s!r} ({file.name}); train one with `smpc-gym "
-                                 f"train --algo {algo} --env {entry['id']}` and name it "
-                                 f"{algo}:<path>")
-            ck[s] = f"{algo}_{short}"
-        return {"kind": "rl", "algo": algo, "checkpoints": ck}
+        return _resolve_rl(name, algo, path, scenarios, mapping or {}, where)
     raise ValueError(f"{where}: unknown agent {name!r}; allowed: {sorted(smpc_presets)} (from "
                      f"{AGENT_FILE}), {list(BUILTIN_AGENTS)}, or ppo:<path> / sac:<path>")
 
@@ -145,10 +174,15 @@ def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
     """Read (or take the default) suite, apply CLI overrides, validate every entry."""
     where = str(path) if path else "the default suite"
     raw = dict(DEFAULT_SUITE) if path is None else _read_yaml(Path(path), "suite")
-    unknown = sorted(set(raw) - {"name", "scenarios", "agents", "seeds"})
+    unknown = sorted(set(raw) - {"name", "scenarios", "agents", "seeds", "checkpoints"})
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: name, scenarios, "
-                         "agents, seeds")
+                         "agents, seeds, checkpoints")
+    mapping = raw.get("checkpoints") or {}
+    if not isinstance(mapping, dict) or not all(
+            a in ("ppo", "sac") and isinstance(m, dict) for a, m in mapping.items()):
+        raise ValueError(f"{where}: checkpoints must map ppo / sac to {{scenario: checkpoint}}, "
+                         f"got {mapping!r}")
     if agents:
         raw["agents"] = agents
     if envs:
@@ -186,5 +220,11 @@ def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
         scenarios[s] = {"id": entry["id"], "kwargs": dict(entry.get("kwargs") or {})}
         _check_scenario(s, scenarios[s], where)
     smpc_presets = _read_yaml(AGENT_FILE, "agent preset")
-    resolved = {a: _resolve_agent(a, smpc_presets, scenarios, where) for a in raw["agents"]}
+    for algo, m in mapping.items():
+        extra = sorted(set(m) - set(scenarios))
+        if extra:
+            raise ValueError(f"{where}: checkpoints.{algo} names scenario(s) {extra} that are "
+                             f"not in the suite; scenarios: {sorted(scenarios)}")
+    resolved = {a: _resolve_agent(a, smpc_presets, scenarios, where, mapping)
+                for a in raw["agents"]}
     return Suite(str(raw.get("name", "custom")), scenarios, resolved, tuple(seeds))
