@@ -135,12 +135,13 @@ def test_bad_suites_are_refused_before_any_episode(tmp_path):
     with pytest.raises(ValueError, match="bad3.yaml: scenario 'X'.*does not construct"):
         _suite(tmp_path, {**SMALL, "scenarios": [{"X": {"id": "smpc_gym/Crosswind-v0",
                                                         "kwargs": {"wnd": 1}}}]}, "bad3.yaml")
-    with pytest.raises(FileNotFoundError, match="no checkpoint '/nope.zip'"):
+    with pytest.raises(ValueError, match="bad4.yaml: agent 'ppo:/nope.zip' on scenario "
+                                         "'Short': no checkpoint '/nope.zip'"):
         _suite(tmp_path, {**SMALL, "agents": ["ppo:/nope.zip"]}, "bad4.yaml")
     (tmp_path / "broken.yaml").write_text("agents: [a\n")
     with pytest.raises(ValueError, match="broken.yaml: malformed YAML"):
         load_suite(tmp_path / "broken.yaml")
-    with pytest.raises(ValueError, match="no shipped checkpoint for scenario 'Bend'"):
+    with pytest.raises(ValueError, match="no checkpoint of its own for scenario 'Bend'"):
         _suite(tmp_path, {**SMALL, "scenarios": [{"Bend": {"id": "smpc_gym/CurvedRoad-v0"}}],
                           "agents": ["ppo"]}, "bad5.yaml")
 
@@ -189,3 +190,25 @@ def test_rl_agent_without_the_rl_extra_is_refused_before_running(tmp_path):
     assert out.returncode == 2
     assert "agent 'ppo'" in out.stderr and "pip install 'smpc-gym[rl]'" in out.stderr
     assert not (tmp_path / "o" / "episodes.csv").exists()
+
+
+def test_rl_checkpoints_must_match_their_scenario_never_substituted(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from smpc_gym.agents.rl import CHECKPOINT_DIR
+
+    cw = str(CHECKPOINT_DIR / "ppo_Crosswind")
+    with pytest.raises(ValueError, match="agent 'ppo:.*ppo_Crosswind' on scenario 'Short'.*"
+                                         "trained on 'smpc_gym/Crosswind-v0', not "
+                                         "'smpc_gym/StaticObstacle-v0'"):
+        _suite(tmp_path, {**SMALL, "agents": [f"ppo:{cw}"]})
+    with pytest.raises(ValueError, match="'sac' has no checkpoint of its own for scenario "
+                                         "'Crosswind_bus'.*vehicle.*checkpoints: "):
+        _suite(tmp_path, {**SMALL, "scenarios": ["Crosswind_bus"], "agents": ["sac"]})
+    mapped = _suite(tmp_path, {**SMALL, "scenarios": ["Crosswind_bus", "Crosswind"],
+                               "agents": ["ppo", f"ppo:{cw}"],
+                               "checkpoints": {"ppo": {"Crosswind_bus": "ppo_Crosswind"}}})
+    assert mapped.agents["ppo"]["checkpoints"] == {"Crosswind_bus": "ppo_Crosswind",
+                                                   "Crosswind": "ppo_Crosswind"}
+    with pytest.raises(ValueError, match="checkpoints.ppo names scenario\\(s\\) \\['Nope'\\]"):
+        _suite(tmp_path, {**SMALL, "agents": ["lane_keeping"],
+                          "checkpoints": {"ppo": {"Nope": "ppo_Crosswind"}}})
