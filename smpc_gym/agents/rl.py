@@ -23,12 +23,11 @@ import gymnasium as gym
 import numpy as np
 
 from ..envs.layout import DS_ROAD, H_FORECAST, K_OBSTACLES, OBS_DIM, OBSTACLE_FIELDS, R_ROAD
+from ..presets import PRESET_DIR  # packaged copies of agents/<algo>.yaml
 
 ALGOS = ("ppo", "sac")
 CHECKPOINT_DIR = Path(str(resources.files("smpc_gym") / "data" / "checkpoints"))
 """Where the shipped checkpoints live (``<algo>_<Scenario>.pt`` + ``.npz`` + ``.json``)."""
-PRESET_DIR = Path(__file__).resolve().parents[2] / "agents"
-"""Root ``agents/`` folder of a source checkout (rl-zoo-format hyperparameter files)."""
 
 
 def layout_signature() -> str:

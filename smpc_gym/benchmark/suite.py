@@ -28,10 +28,8 @@ from typing import Any
 import yaml
 
 from ..envs.config import EVAL_SEEDS
+from ..presets import AGENT_FILE, SCENARIO_FILE
 
-ROOT = Path(__file__).resolve().parents[2]
-SCENARIO_FILE = ROOT / "envs" / "scenarios.yaml"
-AGENT_FILE = ROOT / "agents" / "smpc.yaml"
 BUILTIN_AGENTS = ("lane_keeping", "ppo", "sac")
 
 DEFAULT_SUITE: dict[str, Any] = {

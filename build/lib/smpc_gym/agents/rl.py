@@ -1,0 +1,241 @@
+"""stable-baselines3 baselines: hyperparameters, seeded evaluation, checkpoints, RL agents.
+
+The RL agents read the same observation as the SMPC (no privileged features). A checkpoint is
+weights-only (:mod:`.weights`): the policy's tensors (``.pt``), observation-normalisation
+statistics (``.npz``) and a JSON naming the algorithm, policy, env id, observation layout and
+the command that made it; loading unpickles nothing and refuses a checkpoint of another env id
+or layout.
+
+torch and stable-baselines3 come with the ``rl`` extra; they are imported lazily.
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import json
+from collections.abc import Callable, Iterable
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ..envs.layout import DS_ROAD, H_FORECAST, K_OBSTACLES, OBS_DIM, OBSTACLE_FIELDS, R_ROAD
+from ..presets import PRESET_DIR  # packaged copies of agents/<algo>.yaml
+
+ALGOS = ("ppo", "sac")
+CHECKPOINT_DIR = Path(str(resources.files("smpc_gym") / "data" / "checkpoints"))
+"""Where the shipped checkpoints live (``<algo>_<Scenario>.pt`` + ``.npz`` + ``.json``)."""
+
+
+def layout_signature() -> str:
+    """Short hash of the observation layout; a checkpoint is only valid for the same one."""
+    key = f"{OBS_DIM}:{K_OBSTACLES}x{OBSTACLE_FIELDS}:{H_FORECAST}:{R_ROAD}@{DS_ROAD}"
+    return hashlib.sha1(key.encode()).hexdigest()[:12]
+
+
+def require_sb3():
+    """Import stable_baselines3, or fail with one line naming the extra."""
+    try:
+        import stable_baselines3
+    except ImportError as exc:
+        raise ImportError("RL baselines need stable-baselines3 and torch: "
+                          "pip install 'smpc-gym[rl]'") from exc
+    return stable_baselines3
+
+
+# --- hyperparameters --------------------------------------------------------------------
+def _literal_call(text: str) -> Any:
+    """Parse rl-zoo's ``"dict(net_arch=[64, 64], ...)"`` strings without ``eval``."""
+    node = ast.parse(text, mode="eval").body
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
+        if node.args:
+            raise ValueError(f"only keyword arguments are supported in {text!r}")
+        return {kw.arg: ast.literal_eval(kw.value) for kw in node.keywords}
+    return ast.literal_eval(node)
+
+
+def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> dict[str, Any]:
+    """The rl-zoo entry for ``env_id`` (else ``default``) of ``agents/<algo>.yaml``."""
+    import yaml
+
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
+    path = Path(path) if path else PRESET_DIR / f"{algo}.yaml"
+    if not path.is_file():
+        raise FileNotFoundError(f"hyperparameter file {path} not found (pass --hyperparams)")
+    data = yaml.safe_load(path.read_text()) or {}
+    entry = data.get(env_id, data.get("default"))
+    if not isinstance(entry, dict):
+        raise ValueError(f"{path}: no entry for {env_id!r} and no 'default'")
+    return dict(entry)
+
+
+def split_hyperparams(hp: dict[str, Any]) -> tuple[dict[str, Any], int, int, dict | None]:
+    """rl-zoo entry -> (algorithm kwargs, n_timesteps, n_envs, VecNormalize kwargs or None)."""
+    hp = dict(hp)
+    n_timesteps = int(float(hp.pop("n_timesteps", 1e5)))
+    n_envs = int(hp.pop("n_envs", 1))
+    norm = hp.pop("normalize", False)
+    if isinstance(norm, str):
+        norm = _literal_call(norm)
+    norm_kw = None if norm is False else ({"norm_obs": True, "norm_reward": False}
+                                          if norm is True else dict(norm))
+    if isinstance(hp.get("policy_kwargs"), str):
+        hp["policy_kwargs"] = _literal_call(hp["policy_kwargs"])
+    for k in ("learning_rate", "buffer_size", "batch_size", "learning_starts"):
+        if isinstance(hp.get(k), str):
+            hp[k] = float(hp[k])
+    for k in ("buffer_size", "batch_size", "learning_starts", "n_steps", "n_epochs",
+              "train_freq", "gradient_steps"):
+        if k in hp and not isinstance(hp[k], (list, tuple)):
+            hp[k] = int(hp[k])
+    return hp, n_timesteps, n_envs, norm_kw
+
+
+# --- the episode-cost wrapper and seeded evaluation -------------------------------------
+class EpisodeCost(gym.Wrapper):
+    """Adds ``info["episode_cost"]`` (running sum of ``info["cost"]``) and
+    ``info["episode_collision"]`` (a collision so far): SB3's ``Monitor(info_keywords=...)``
+    records the values at the episode's last step."""
+
+    def reset(self, **kwargs):
+        self._cost, self._hit = 0.0, False
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, r, te, tr, info = self.env.step(action)
+        self._cost += float(info.get("cost", 0.0))
+        self._hit = self._hit or bool(info.get("collision", False))
+        info["episode_cost"], info["episode_collision"] = self._cost, float(self._hit)
+        return obs, r, te, tr, info
+
+
+def evaluate_on_seeds(predict: Callable, env_id: str, seeds: Iterable[int],
+                      env_kwargs: dict | None = None, reset: Callable | None = None
+                      ) -> dict[str, float]:
+    """Run one deterministic episode per seed; mean return, cost, collision rate, length."""
+    from types import SimpleNamespace
+
+    from ..envs.rollout import rollout
+
+    env = gym.make(env_id, **(env_kwargs or {}))
+    agent = SimpleNamespace(predict=lambda obs, deterministic=True: predict(obs))
+    if reset is not None:
+        agent.reset = reset
+    eps = [rollout(env, agent, seed, info_keys=("cost", "collision")) for seed in seeds]
+    env.close()
+    rets = [ep.ret for ep in eps]
+    return {"return": float(np.mean(rets)), "return_std": float(np.std(rets)),
+            "cost": float(np.mean([ep.infos["cost"].sum() for ep in eps])),
+            "collision_rate": float(np.mean([ep.infos["collision"].any() for ep in eps])),
+            "length": float(np.mean([ep.length for ep in eps])), "episodes": len(eps)}
+
+
+# --- agents and checkpoints -------------------------------------------------------------
+class RLAgent:
+    """A trained SB3 model or policy behind the same ``predict`` protocol as the SMPC agents,
+    with its observation normalisation applied (so it runs on a raw env, e.g. in
+    ``evaluate_policy``)."""
+
+    def __init__(self, model, obs_mean: np.ndarray | None = None,
+                 obs_var: np.ndarray | None = None, clip_obs: float = 10.0,
+                 epsilon: float = 1e-8, meta: dict | None = None,
+                 obs_count: float | None = None):
+        self.model = model
+        self.obs_mean, self.obs_var, self.obs_count = obs_mean, obs_var, obs_count
+        self.clip_obs, self.epsilon = clip_obs, epsilon
+        self.meta = meta or {}
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        if self.obs_mean is None:
+            return obs
+        z = (obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)
+        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """SB3 ``PolicyPredictor`` protocol (single or batched observations)."""
+        obs = self.normalize(np.asarray(observation, dtype=np.float32))
+        return self.model.predict(obs, state=state, episode_start=episode_start,
+                                  deterministic=deterministic)
+
+    def reset(self) -> None:
+        """Stateless (MLP policies)."""
+
+    def save(self, prefix: str | Path, meta: dict[str, Any]) -> Path:
+        """Write the weights-only checkpoint ``prefix.pt`` / ``.npz`` / ``.json``."""
+        from .weights import save_checkpoint
+
+        stats = None
+        if self.obs_mean is not None:
+            stats = {"mean": self.obs_mean, "var": self.obs_var, "clip_obs": self.clip_obs,
+                     "epsilon": self.epsilon}
+            if self.obs_count is not None:
+                stats["count"] = self.obs_count
+        full = {**meta, "obs_dim": OBS_DIM, "layout": layout_signature()}
+        path = save_checkpoint(Path(prefix), meta["algo"], self.model, stats, full)
+        self.meta = json.loads(path.read_text())
+        return path
+
+
+SUFFIXES = (".json", ".pt", ".npz", ".zip")
+
+
+def checkpoint_prefix(name_or_path: str | Path) -> Path:
+    """A shipped checkpoint name (``ppo_Crosswind``) or a path (with or without a suffix)."""
+    p = Path(name_or_path)
+    if p.suffix in SUFFIXES:
+        p = p.with_suffix("")
+    if p.with_suffix(".json").is_file():
+        return p
+    if p.with_suffix(".zip").is_file():
+        raise ValueError(f"{p.with_suffix('.zip')} is a stable-baselines3 zip: not loaded, "
+                         "since its pickled entries can run code; convert a trusted one with "
+                         "benchmarks/convert_sb3_checkpoints.py")
+    shipped = CHECKPOINT_DIR / p.name
+    if shipped.with_suffix(".json").is_file():
+        return shipped
+    names = sorted(f.stem for f in CHECKPOINT_DIR.glob("*.json")) if CHECKPOINT_DIR.is_dir() \
+        else []
+    raise FileNotFoundError(f"no checkpoint {name_or_path!r}: not a file, and shipped ones "
+                            f"are {names}")
+
+
+def checkpoint_meta(name_or_path: str | Path) -> tuple[Path, dict[str, Any]]:
+    """(prefix, JSON) of a checkpoint, without loading its weights."""
+    prefix = checkpoint_prefix(name_or_path)
+    meta_path = prefix.with_suffix(".json")
+    try:
+        return prefix, json.loads(meta_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{meta_path}: not valid JSON ({exc})") from None
+
+
+def check_checkpoint(meta: dict[str, Any], name: str, env_id: str | None) -> None:
+    """Refuse a checkpoint of another env id or observation layout, naming both."""
+    if env_id is not None and meta.get("env_id") != env_id:
+        raise ValueError(f"checkpoint {name} was trained on {meta.get('env_id')!r}, "
+                         f"not {env_id!r}")
+    if meta.get("layout") != layout_signature() or meta.get("obs_dim") != OBS_DIM:
+        raise ValueError(f"checkpoint {name} has observation layout "
+                         f"{meta.get('layout')} (dim {meta.get('obs_dim')}); this smpc-gym has "
+                         f"{layout_signature()} (dim {OBS_DIM})")
+
+
+def load_rl_agent(name_or_path: str | Path, env_id: str | None = None,
+                  device: str = "cpu") -> RLAgent:
+    """Load a weights-only checkpoint (nothing is unpickled); refuse one trained for another
+    env id or observation layout."""
+    require_sb3()
+    from .weights import load_checkpoint
+
+    prefix, meta = checkpoint_meta(name_or_path)
+    check_checkpoint(meta, prefix.name, env_id)
+    policy, meta, stats = load_checkpoint(prefix)
+    policy = policy.to(device)
+    if stats is None:
+        return RLAgent(policy, meta=meta)
+    return RLAgent(policy, stats["mean"], stats["var"], float(stats["clip_obs"]),
+                   float(stats["epsilon"]), meta)

@@ -1,0 +1,228 @@
+"""SMPC and MPC agents: the planner behind stable-baselines3's ``predict`` protocol.
+
+They read only the observation (decoded with the public layout), plus their own model of the
+vehicle (by default the env's preset, which may deliberately be changed with ``vehicle=``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..envs.layout import (
+    DS_ROAD,
+    EGO,
+    K_OBSTACLES,
+    OBSTACLE_FIELDS,
+    obstacle_slots,
+    road_info,
+    wind_forecast,
+)
+from ..options import refuse_unknown
+from ..planning import Plan, PlannerInput, PlannerSettings, QPWeights, SMPCPlanner
+from ..vehicle.params import VehicleParams, vehicle_preset
+from .lane_choice import LaneChoiceSettings, LaneChooser
+
+
+def decode_observation(obs: np.ndarray) -> PlannerInput:
+    """Planner input from one observation vector (layout.py)."""
+    o = np.asarray(obs, dtype=float)
+    ego = o[EGO]
+    x0 = np.array([ego[0], ego[1], ego[2], ego[3], ego[4], 0.0])
+    slots = obstacle_slots(o).reshape(K_OBSTACLES, OBSTACLE_FIELDS).copy()
+    wm, ws = wind_forecast(o)
+    ey_min, ey_max, ey_ref, v_ref, kappa = road_info(o)
+    return PlannerInput(x0=x0, u_prev=ego[5:7].copy(), obstacles=slots, wind_mean=wm.copy(),
+                        wind_std=ws.copy(), ey_min=ey_min, ey_max=ey_max, ey_ref=ey_ref,
+                        v_ref=v_ref, curvature=kappa.copy(), curvature_ds=DS_ROAD)
+
+
+def physical_to_action(u: np.ndarray, params: VehicleParams) -> np.ndarray:
+    """Inverse of the env's action scaling: (delta_f, a_x) -> normalised [-1, 1]^2."""
+    a0 = float(u[0]) / params.delta_max
+    a1 = float(u[1]) / params.a_max if u[1] >= 0 else float(u[1]) / -params.a_min
+    return np.array([min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)], dtype=np.float32)
+
+
+def _env_config(env):
+    base = env.unwrapped if hasattr(env, "unwrapped") else env
+    cfg = getattr(base, "config", None)
+    if cfg is None and hasattr(env, "get_attr"):  # SB3 VecEnv
+        cfg = env.get_attr("config")[0]
+    if cfg is None:
+        raise ValueError("SMPCAgent needs an smpc_gym env (or its ScenarioConfig) to read dt "
+                         "and the action scaling")
+    return cfg
+
+
+def settings_from(config: dict[str, Any]) -> PlannerSettings:
+    """PlannerSettings from a flat dict (YAML presets); unknown keys are refused by name."""
+    refuse_unknown(PlannerSettings, config, "planner option")
+    c = dict(config)
+    if isinstance(c.get("weights"), dict):
+        c["weights"] = QPWeights(**{k: tuple(v) if isinstance(v, list) else v
+                                    for k, v in c["weights"].items()})
+    if isinstance(c.get("fallback"), list):
+        c["fallback"] = tuple(c["fallback"])
+    return PlannerSettings(**c)
+
+
+class SMPCAgent:
+    """Stochastic MPC agent (thesis 3.1.5-3.2), receding horizon.
+
+    ``SMPCAgent(env, p=0.9, horizon=50, form="linear", ...)``: keyword arguments are the fields
+    of :class:`~smpc_gym.planning.PlannerSettings`, plus ``vehicle`` (the planner's own model:
+    a preset name or VehicleParams; default the env's) and ``algorithm`` ("receding" or
+    "single": plan once per episode with the single-horizon algorithm and follow that plan).
+
+    ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``
+    accepts one observation (161,) or a batch (n, 161); each batch row has its own planner and
+    warm start, reset where ``episode_start`` is True. ``last_plan`` is the latest
+    :class:`~smpc_gym.planning.Plan` (row 0 for batches), ``plans`` one per row.
+    """
+
+    default_p = 0.9
+
+    def __init__(self, env=None, vehicle: str | VehicleParams | None = None,
+                 algorithm: str = "receding", dt: float | None = None,
+                 lane_choice: LaneChoiceSettings | dict | None = None, **config: Any):
+        scenario = _env_config(env) if env is not None else None
+        params = scenario.params if scenario is not None else None
+        env_dt = scenario.dt if scenario is not None else None
+        if scenario is not None and "traffic" not in config:
+            config["traffic"] = scenario.name == "Highway"
+        if vehicle is not None:
+            params = vehicle_preset(vehicle)
+        if params is None or (dt or env_dt) is None:
+            raise ValueError("SMPCAgent needs env=... or both vehicle=... and dt=...")
+        if algorithm not in ("receding", "single"):
+            raise ValueError(f"algorithm must be 'receding' or 'single', got {algorithm!r}")
+        config.setdefault("p", self.default_p)
+        self.settings = self._settings(config)
+        self.params, self.dt, self.algorithm = params, float(dt or env_dt), algorithm
+        base = getattr(env, "unwrapped", None)
+        # the renderer draws the plan (only when the env renders: it costs a copy per step)
+        self._show_plan = (getattr(base, "show_plan", None)
+                           if getattr(base, "render_mode", None) is not None else None)
+        self._lanes = None
+        if self.settings.traffic and scenario is not None and scenario.road.n_lanes > 1:
+            road = scenario.road
+            lc = lane_choice
+            if isinstance(lane_choice, dict):
+                refuse_unknown(LaneChoiceSettings, lane_choice, "lane_choice option")
+                lc = LaneChoiceSettings(**lane_choice)
+            home = road.reference_lane if scenario.target_lane is None else scenario.target_lane
+            self._lanes = (np.array([road.lane_center(i) for i in range(road.n_lanes)]), home,
+                           road.lane_width, lc)
+        self.choosers: list[LaneChooser] = []
+        self.planners: list[SMPCPlanner] = []
+        self.plans: list[Plan | None] = []
+        self._step_in_plan: list[int] = []
+
+    def _settings(self, config: dict[str, Any]) -> PlannerSettings:
+        return settings_from(config)
+
+    def _planner(self, i: int) -> SMPCPlanner:
+        while len(self.planners) <= i:
+            self.planners.append(SMPCPlanner(self.params, self.dt, self.settings, K_OBSTACLES))
+            if self._lanes is not None:
+                self.choosers.append(LaneChooser(*self._lanes[:3], self.dt, self._lanes[3]))
+            self.plans.append(None)
+            self._step_in_plan.append(0)
+        return self.planners[i]
+
+    @property
+    def last_plan(self) -> Plan | None:
+        """The latest plan of batch row 0."""
+        return self.plans[0] if self.plans else None
+
+    @property
+    def status_counts(self) -> dict[str, int]:
+        """How often each plan status occurred, over all rows since construction."""
+        return self._total("counts")
+
+    @property
+    def solver_counts(self) -> dict[str, int]:
+        """Solver events ("refined", "inexact", "pattern_miss"), over all rows."""
+        return self._total("solver_counts")
+
+    def _total(self, name: str) -> dict[str, int]:
+        total: dict[str, int] = {}
+        for pl in self.planners:
+            for k, v in getattr(pl, name).items():
+                total[k] = total.get(k, 0) + v
+        return total
+
+    def reset(self) -> None:
+        """Forget warm starts and passing sides (call at each new episode)."""
+        for pl in self.planners:
+            pl.reset()
+        for ch in self.choosers:
+            ch.reset()
+        self.plans = [None] * len(self.planners)
+        self._step_in_plan = [0] * len(self.planners)
+
+    def _act_one(self, i: int, obs: np.ndarray) -> np.ndarray:
+        pl = self._planner(i)
+        inp = decode_observation(obs)
+        if self.choosers:
+            lane = self.choosers[i](inp.obstacles, inp.x0[4], inp.x0[0], inp.v_ref)
+            inp.ey_ref = float(self.choosers[i].centres[lane])
+        if self.algorithm == "single":
+            if self.plans[i] is None:
+                self.plans[i] = pl.plan_single_horizon(inp)
+                self._step_in_plan[i] = 0
+            k = min(self._step_in_plan[i], pl.T - 1)
+            self._step_in_plan[i] += 1
+            return physical_to_action(self.plans[i].inputs[k], self.params)
+        plan = pl.step(inp)
+        self.plans[i] = plan
+        if i == 0 and self._show_plan is not None:
+            self._show_plan(plan.states[:, [5, 4]])
+        return physical_to_action(plan.inputs[0], self.params)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """SB3 ``PolicyPredictor`` protocol; returns (actions, state) with state passed through."""
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        if episode_start is not None:
+            for i, start in enumerate(np.atleast_1d(episode_start)):
+                if start and i < len(self.planners):
+                    self.planners[i].reset()
+                    if self.choosers:
+                        self.choosers[i].reset()
+                    self.plans[i] = None
+        acts = np.stack([self._act_one(i, batch[i]) for i in range(batch.shape[0])])
+        return (acts[0] if single else acts), state
+
+
+class MPCAgent(SMPCAgent):
+    """Deterministic MPC: the same planner with p = 0.5 and Sigma = 0 (its plans touch the
+    inflated obstacle as detected)."""
+
+    default_p = 0.5
+
+    def _settings(self, config: dict[str, Any]) -> PlannerSettings:
+        config = {**config, "p": 0.5, "noise_scale": 0.0, "wind_aware": config.get(
+            "wind_aware", True)}
+        return settings_from(config)
+
+
+def load_agent_presets(path: str) -> dict[str, PlannerSettings]:
+    """Read a YAML file of named planner presets (root ``agents/smpc.yaml``); every entry is
+    validated, and a bad one is refused naming the entry and the file."""
+    import yaml
+
+    with open(path) as f:
+        data = yaml.safe_load(f) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping of preset names to settings")
+    out = {}
+    for name, cfg in data.items():
+        try:
+            out[name] = settings_from(dict(cfg or {}))
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"{path}: preset {name!r}: {e}") from None
+    return out

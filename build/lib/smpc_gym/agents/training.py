@@ -1,0 +1,364 @@
+"""``smpc-gym train``: reproducible SB3 training with seeded evaluation, resumable checkpoints
+and learning curves against the SMPC and MPC on the same evaluation seeds."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..envs.config import EVAL_SEEDS
+from .rl import (
+    EpisodeCost,
+    RLAgent,
+    evaluate_on_seeds,
+    layout_signature,
+    load_hyperparams,
+    require_sb3,
+    split_hyperparams,
+)
+
+CURVE_FIELDS = ("timesteps", "wall_time", "return", "return_std", "cost", "collision_rate",
+                "length", "train_return", "train_cost")
+
+
+def _obs_stats(venv) -> tuple[np.ndarray | None, np.ndarray | None, float, float, float | None]:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if isinstance(venv, VecNormalize):
+        return (venv.obs_rms.mean.copy(), venv.obs_rms.var.copy(), float(venv.clip_obs),
+                float(venv.epsilon), float(venv.obs_rms.count))
+    return None, None, 10.0, 1e-8, None
+
+
+def _callback_class():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class SeededEvaluation(BaseCallback):
+        """Every ``eval_freq`` env steps: evaluate deterministically on fixed seeds, log to
+        TensorBoard (eval/return, eval/cost, eval/collision_rate), append to the curve CSV,
+        and write a resumable checkpoint (model, normalisation, replay buffer for SAC)."""
+
+        def __init__(self, run, eval_freq: int):
+            super().__init__()
+            self.run, self.eval_freq = run, eval_freq
+            self._next = 0
+
+        def _on_training_start(self) -> None:
+            self._next = (self.num_timesteps // self.eval_freq + 1) * self.eval_freq
+
+        def _on_rollout_start(self) -> None:  # after the previous update
+            if self.num_timesteps >= self._next:
+                while self._next <= self.num_timesteps:
+                    self._next += self.eval_freq
+                self.run.evaluate(self.model, self.logger)
+                self.run.checkpoint(self.model)
+
+        def _on_step(self) -> bool:
+            return True
+
+    return SeededEvaluation
+
+
+class TrainingRun:
+    """One (algo, env, seed) training run writing into ``out``."""
+
+    def __init__(self, algo: str, env_id: str, seed: int = 0, timesteps: int | None = None,
+                 n_envs: int | None = None, out: str | Path | None = None,
+                 eval_freq: int | None = None, eval_seeds: tuple[int, ...] = EVAL_SEEDS,
+                 hyperparams: str | Path | None = None, env_kwargs: dict | None = None,
+                 progress: bool = True):
+        require_sb3()
+        hp = load_hyperparams(algo, env_id, hyperparams)
+        self.algo_kwargs, n_ts, n_env, self.norm_kw = split_hyperparams(hp)
+        self.policy = self.algo_kwargs.pop("policy", "MlpPolicy")
+        self.algo, self.env_id, self.seed = algo, env_id, int(seed)
+        self.timesteps = int(timesteps or n_ts)
+        self.n_envs = int(n_envs or n_env)
+        self.env_kwargs = dict(env_kwargs or {})
+        self.eval_seeds = tuple(eval_seeds)
+        self.eval_freq = int(eval_freq or max(self.timesteps // 10, 1000))
+        name = env_id.split("/")[-1].split("-")[0]
+        self.out = Path(out or f"runs/{algo}_{name}_s{seed}")
+        self.progress = progress
+        self.hp = hp
+        self._t_wall = 0.0
+        self._t0 = 0.0
+
+    # --- pieces ---------------------------------------------------------------------------
+    def make_env(self):
+        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        import smpc_gym  # noqa: F401 - registry
+
+        venv = make_vec_env(_CostEnvFactory(self.env_id), n_envs=self.n_envs, seed=self.seed,
+                            env_kwargs=self.env_kwargs,
+                            monitor_kwargs={"info_keywords": ("episode_cost",
+                                                              "episode_collision")})
+        if self.norm_kw is not None:
+            venv = VecNormalize(venv, **self.norm_kw)
+        return venv
+
+    def agent_view(self, model) -> RLAgent:
+        mean, var, clip, eps, count = _obs_stats(model.get_env())
+        return RLAgent(model, mean, var, clip, eps, obs_count=count)
+
+    def evaluate(self, model, logger=None) -> dict[str, float]:
+        res = evaluate_on_seeds(self.agent_view(model).predict, self.env_id, self.eval_seeds,
+                                self.env_kwargs)
+        buf = list(getattr(model, "ep_info_buffer", []) or [])
+        res["train_return"] = float(np.mean([e["r"] for e in buf])) if buf else float("nan")
+        res["train_cost"] = float(np.mean([e.get("episode_cost", np.nan) for e in buf])) \
+            if buf else float("nan")
+        res["timesteps"] = int(model.num_timesteps)
+        res["wall_time"] = self._t_wall + (time.perf_counter() - self._t0)
+        if logger is not None:
+            for k in ("return", "cost", "collision_rate"):
+                logger.record(f"eval/{k}", res[k])
+            logger.record("eval/train_cost", res["train_cost"])
+        path = self.out / "curve.csv"
+        new = not path.is_file()
+        with path.open("a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=CURVE_FIELDS, extrasaction="ignore")
+            if new:
+                w.writeheader()
+            w.writerow(res)
+            f.flush()
+            os.fsync(f.fileno())
+        return res
+
+    def meta(self, model) -> dict[str, Any]:
+        import stable_baselines3
+
+        return {"algo": self.algo, "env_id": self.env_id, "seed": self.seed,
+                "timesteps": int(model.num_timesteps), "env_kwargs": self.env_kwargs,
+                "hyperparams": self.hp, "sb3": stable_baselines3.__version__,
+                "wall_time": self._t_wall + (time.perf_counter() - self._t0),
+                "command": f"smpc-gym train --algo {self.algo} --env {self.env_id} "
+                           f"--timesteps {self.timesteps} --seed {self.seed} "
+                           f"--n-envs {self.n_envs}"}
+
+    def checkpoint(self, model) -> None:
+        """Resumable, weights-only state in ``out/checkpoint`` (:mod:`.weights`): written to a
+        temporary folder, then renamed."""
+        from .weights import save_state
+
+        tmp = self.out / "checkpoint.tmp"
+        shutil.rmtree(tmp, ignore_errors=True)
+        self.agent_view(model).save(tmp / "model", self.meta(model))
+        save_state(tmp, self.algo, model)
+        final = self.out / "checkpoint"
+        if final.exists():
+            old = self.out / "checkpoint.old"
+            shutil.rmtree(old, ignore_errors=True)
+            final.rename(old)
+            tmp.rename(final)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(final)
+
+    def _new_model(self, venv):
+        from stable_baselines3 import PPO, SAC
+
+        cls = {"ppo": PPO, "sac": SAC}[self.algo]
+        return cls(self.policy, venv, seed=self.seed, device="cpu", verbose=0,
+                   tensorboard_log=str(self.out / "tb"), **self.algo_kwargs)
+
+    def _resume(self, venv):
+        """Rebuild the model from our hyperparameters and load the checkpoint's tensors and
+        counters into it (nothing is unpickled; a ``*.pkl`` in the folder is ignored)."""
+        from .weights import load_checkpoint, load_state
+
+        ck = self.out / "checkpoint"
+        if not (ck / "model.json").is_file():
+            return None, venv
+        meta = json.loads((ck / "model.json").read_text())
+        if meta.get("env_id") != self.env_id or meta.get("algo") != self.algo or meta.get(
+                "layout") != layout_signature():
+            raise ValueError(f"{ck} holds a {meta.get('algo')} run on {meta.get('env_id')} "
+                             f"(layout {meta.get('layout')}); refusing to resume it as "
+                             f"{self.algo} on {self.env_id}")
+        policy, meta, stats = load_checkpoint(ck / "model")
+        if (stats is None) != (self.norm_kw is None):
+            raise ValueError(f"{ck}: observation normalisation "
+                             f"{'off' if stats is None else 'on'} in the checkpoint, "
+                             f"{'off' if self.norm_kw is None else 'on'} in this run")
+        if stats is not None:
+            venv.obs_rms.mean, venv.obs_rms.var = stats["mean"], stats["var"]
+            venv.obs_rms.count = float(stats.get("count", 1e4))
+        model = self._new_model(venv)
+        model.policy.load_state_dict(policy.state_dict())
+        load_state(ck, self.algo, model)
+        self._t_wall = float(meta.get("wall_time", 0.0))
+        # the curve keeps only rows up to the checkpoint (later ones are re-done)
+        path = self.out / "curve.csv"
+        if path.is_file():
+            with path.open() as f:
+                rows = [r for r in csv.DictReader(f) if int(r["timesteps"]) <= model.num_timesteps]
+            with path.open("w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=CURVE_FIELDS)
+                w.writeheader()
+                w.writerows(rows)
+        return model, venv
+
+    # --- the run --------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        """Train (resuming from ``out/checkpoint`` if present); returns the final evaluation."""
+        import torch
+
+        torch.set_num_threads(1)
+        self.out.mkdir(parents=True, exist_ok=True)
+        venv = self.make_env()
+        model, venv = self._resume(venv)
+        resumed = model is not None
+        if model is None:
+            model = self._new_model(venv)
+        self._t0 = time.perf_counter()
+        remaining = self.timesteps - model.num_timesteps
+        if not resumed:
+            self.evaluate(model)  # the untrained policy: the curve's first point
+        if remaining > 0:
+            cb = _callback_class()(self, self.eval_freq)
+            model.learn(remaining, callback=cb, reset_num_timesteps=not resumed,
+                        tb_log_name="run", progress_bar=self.progress)
+        final = self.evaluate(model)
+        self.agent_view(model).save(self.out / "final", self.meta(model))
+        self.checkpoint(model)
+        final["steps_per_s"] = model.num_timesteps / max(self._t_wall + time.perf_counter()
+                                                          - self._t0, 1e-9)
+        venv.close()
+        return final
+
+
+class _CostEnvFactory:
+    """Picklable ``make_vec_env`` factory: the env with :class:`EpisodeCost` under Monitor."""
+
+    def __init__(self, env_id: str):
+        self.env_id = env_id
+
+    def __call__(self, **kwargs: Any):
+        import gymnasium as gym
+
+        import smpc_gym  # noqa: F401
+
+        return EpisodeCost(gym.make(self.env_id, **kwargs))
+
+
+def train_task(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Executor task: one training run (module-level so process pools and Ray can ship it)."""
+    return TrainingRun(**kwargs).run()
+
+
+def reference_lines(env_id: str, eval_seeds=EVAL_SEEDS, env_kwargs: dict | None = None
+                    ) -> dict[str, dict[str, float]]:
+    """SMPC (default p) and MPC evaluated on the training's evaluation seeds."""
+    import gymnasium as gym
+
+    from .smpc_agent import MPCAgent, SMPCAgent
+
+    env = gym.make(env_id, **(env_kwargs or {}))
+    out = {}
+    for name, cls in (("SMPC", SMPCAgent), ("MPC", MPCAgent)):
+        agent = cls(env)
+        out[name] = evaluate_on_seeds(agent.predict, env_id, eval_seeds, env_kwargs,
+                                      reset=agent.reset)
+    env.close()
+    return out
+
+
+def plot_learning_curves(folder: str | Path) -> list[Path]:
+    """Figures of every ``*/curve.csv`` under ``folder``: return, cost and collision rate vs
+    env steps and vs wall time, mean and spread over seeds, SMPC/MPC as horizontal lines
+    (``references.json``). Also writes ``curves_summary.csv``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    groups: dict[str, list[dict[str, np.ndarray]]] = {}
+    for path in sorted(folder.glob("*/curve.csv")):
+        with path.open() as f:
+            rows = list(csv.DictReader(f))
+        if not rows:
+            continue
+        algo = path.parent.name.split("_")[0].upper()
+        groups.setdefault(algo, []).append(
+            {k: np.array([float(r[k]) for r in rows]) for k in CURVE_FIELDS})
+    refs = {}
+    if (folder / "references.json").is_file():
+        refs = json.loads((folder / "references.json").read_text())
+    written = []
+    metrics = (("return", "evaluation return"), ("cost", "episode cost (violating steps)"),
+               ("collision_rate", "collision rate"))
+    summary = []
+    for xkey, xlabel in (("timesteps", "env steps"), ("wall_time", "wall time (s)")):
+        fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+        for ax, (m, label) in zip(axes, metrics, strict=True):
+            for algo, runs in groups.items():
+                grid = np.linspace(0, min(r[xkey][-1] for r in runs), 50)
+                ys = np.array([np.interp(grid, r[xkey], r[m]) for r in runs])
+                mu = ys.mean(0)
+                ax.plot(grid, mu, label=f"{algo} ({len(runs)} seeds)")
+                ax.fill_between(grid, ys.min(0), ys.max(0), alpha=0.25)
+                if xkey == "timesteps":
+                    summary.append({"algo": algo, "metric": m, "seeds": len(runs),
+                                    "final_mean": float(np.mean([r[m][-1] for r in runs])),
+                                    "final_min": float(np.min([r[m][-1] for r in runs])),
+                                    "final_max": float(np.max([r[m][-1] for r in runs]))})
+            for i, (name, ref) in enumerate(refs.items()):
+                ax.axhline(ref[m], color=f"C{i + 3}", ls="--", label=name)
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+        axes[0].legend()
+        fig.tight_layout()
+        out = folder / f"learning_curves_vs_{'steps' if xkey == 'timesteps' else 'time'}.png"
+        fig.savefig(out, dpi=110)
+        plt.close(fig)
+        written.append(out)
+    if summary:
+        with (folder / "curves_summary.csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(summary[0]))
+            w.writeheader()
+            w.writerows(summary)
+    return written
+
+
+def train_many(algo: str, env_id: str, seeds: list[int], out: str | Path, workers: int = 1,
+               backend: str = "process", references: bool = True, **kwargs: Any
+               ) -> list[dict[str, Any]]:
+    """Several seeds through the shared executor, then the learning-curve figures."""
+    from ..executor import make_executor
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    name = env_id.split("/")[-1].split("-")[0]
+    tasks = [dict(algo=algo, env_id=env_id, seed=s, out=out / f"{algo}_{name}_s{s}",
+                  progress=False, **kwargs) for s in seeds]
+    ex = make_executor(backend, workers)
+    try:
+        futures = [ex.submit(train_task, t) for t in tasks]
+        results = []
+        for t, fut in zip(tasks, futures, strict=True):
+            res = fut.result()
+            results.append(res)
+            print(f"seed {t['seed']}: return {res['return']:.1f}, cost {res['cost']:.1f}, "
+                  f"collisions {res['collision_rate']:.2f}, {res['steps_per_s']:.0f} steps/s",
+                  file=sys.stderr)
+    finally:
+        ex.shutdown()
+    if references and not (out / "references.json").is_file():
+        refs = reference_lines(env_id, kwargs.get("eval_seeds", EVAL_SEEDS),
+                               kwargs.get("env_kwargs"))
+        (out / "references.json").write_text(json.dumps(refs, indent=1))
+    plot_learning_curves(out)
+    return results

@@ -1,0 +1,301 @@
+"""The benchmark runner: each episode is a pure function of (scenario, agent, seed).
+
+Episodes run as executor tasks (:mod:`smpc_gym.executor`: worker processes or Ray), at most
+``workers`` at a time; each finished episode is appended to ``episodes.csv`` and fsynced at
+once, its trajectory renamed into ``trajectories/`` (:mod:`.store`), so a killed run loses
+nothing and resumes where it stopped. One run holds a folder at a time. ``manifest.json``
+records the suite, its digest, versions, a digest of the code and the machine; a resumed run
+with another suite digest or smpc-gym version is refused, with other code it is reported.
+An exception inside an episode becomes a ``failed`` row carrying the error; a worker that dies
+fails only its episode (``worker died``); an episode over its time limit is killed and
+recorded (``timeout``); Ctrl-C ends the workers and leaves the folder resumable.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import json
+import os
+import platform
+import time
+import traceback
+import warnings
+from concurrent.futures import FIRST_COMPLETED, Future
+from concurrent.futures import wait as wait_futures
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .metrics import METRICS, episode_metrics
+from .store import ResultsFolder, code_digest, inside, safe_name, save_npz_atomic
+from .suite import Suite
+
+KEY = ("scenario", "agent", "seed")
+COLUMNS = (*KEY, "status", "error", "reason", "steps", *METRICS, "nominal_risk",
+           "plan_status")
+
+
+def make_agent(spec: dict[str, Any], env, scenario: str):
+    """Build the agent of a resolved suite entry for ``env``."""
+    kind = spec["kind"]
+    if kind == "smpc":
+        from ..agents import SMPCAgent
+
+        return SMPCAgent(env, **spec["config"])
+    if kind == "lane_keeping":
+        from ..agents import LaneKeepingAgent
+
+        return LaneKeepingAgent(env)
+    if kind == "rl":
+        from ..agents.rl import load_rl_agent
+
+        return load_rl_agent(spec["checkpoints"][scenario], env_id=env.spec.id if env.spec
+                             else None)
+    if kind == "factory":
+        mod, _, fn = spec["factory"].partition(":")
+        return getattr(importlib.import_module(mod), fn)(env)
+    raise ValueError(f"unknown agent kind {kind!r}")
+
+
+INFO_KEYS = {"cost": "cost", "collision": "collision", "offroad": "offroad",
+             "bound": "bound_violation", "clearance": "clearance", "a_lat": "a_lat",
+             "jerk": "jerk", "steer_rate": "steer_rate"}
+"""Per-step records of the metrics (metrics.episode_metrics) and the ``info`` keys they
+come from."""
+
+
+def run_episode(task: dict[str, Any], out: str | None = None,
+                keep_obstacles: bool = False) -> dict[str, Any]:
+    """Run one episode and return its row (never raises: errors become a failed row)."""
+    import gymnasium as gym
+
+    import smpc_gym  # noqa: F401 - the registry, in any worker
+    from smpc_gym.envs.rollout import rollout
+
+    row: dict[str, Any] = {k: task[k] for k in KEY}
+    try:
+        env = gym.make(task["env"]["id"], **task["env"]["kwargs"])
+        agent = make_agent(task["agent_spec"], env, task["scenario"])
+        cfg = env.unwrapped.config
+
+        def obstacle_positions(env, info):  # the true obstacle centres, for the figures
+            fr = env.unwrapped._frame
+            return np.where(fr.active[:, None], fr.pos, np.nan)
+
+        ep = rollout(env, agent, task["seed"], info_keys=tuple(INFO_KEYS.values()),
+                     on_step=obstacle_positions if keep_obstacles else None)
+        s, ey = ep.states[:, 5], ep.states[:, 4]
+        rec = {k: ep.infos[src].astype(float) for k, src in INFO_KEYS.items()}
+        rec.update(reward=ep.rewards, step_time=ep.step_times, s=s, e_y=ey)
+        obstacles = ep.extras
+        row.update(episode_metrics(rec, cfg.dt, cfg.e_ref))
+        row.update(status="ok", error="", reason=ep.reason)
+        settings = getattr(agent, "settings", None)
+        row["nominal_risk"] = 1.0 - settings.p if settings is not None else float("nan")
+        counts = {**getattr(agent, "status_counts", {}), **getattr(agent, "solver_counts", {})}
+        row["plan_status"] = json.dumps(counts) if counts else ""
+        if out is not None:
+            folder = Path(out) / "trajectories"
+            folder.mkdir(parents=True, exist_ok=True)
+            extra = {"obstacles": np.array(obstacles, np.float32)} if keep_obstacles else {}
+            save_npz_atomic(inside(folder, trajectory_name(task) + ".npz"),
+                            s=np.array(s, np.float32), e_y=np.array(ey, np.float32),
+                            step_time=np.array(rec["step_time"], np.float32),
+                            bounds=np.array(cfg.road.bounds(0.5 * cfg.params.width)),
+                            e_ref=cfg.e_ref, **extra)
+        env.close()
+    except Exception as exc:  # noqa: BLE001 - an episode's failure is data, not a crash
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}",
+                   reason="", steps=0)
+        row["traceback"] = traceback.format_exc(limit=5)
+    return row
+
+
+def trajectory_name(task: dict[str, Any]) -> str:
+    """File stem of an episode's trajectory (sanitised: names never leave the folder)."""
+    return safe_name(task["scenario"], task["agent"], task["seed"])
+
+
+def _episode_task(task: dict[str, Any], out: str) -> dict[str, Any]:
+    """Executor entry (module-level, picklable)."""
+    return run_episode(task, out, keep_obstacles=task["seed"] == task.get("first_seed"))
+
+
+def versions() -> dict[str, str]:
+    """Versions of the packages that shape the results."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("smpc-gym", "numpy", "scipy", "osqp", "gymnasium", "numba",
+                "stable-baselines3", "torch", "highway-env", "ray"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = ""
+    return out
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """Episode rows of a results file; a later row for the same key replaces an earlier one
+    (a failed episode retried on resume). An empty file, and torn or malformed rows (an
+    interrupted write, repaired when ``bench`` next opens the folder), are skipped."""
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        if reader.fieldnames is None or "seed" not in reader.fieldnames:
+            return []
+        rows = list(reader)
+    last: dict[tuple, dict] = {}
+    for r in rows:
+        if None in r or None in r.values():  # too many or too few fields: a torn row
+            continue
+        try:
+            r["seed"] = int(r["seed"])
+        except ValueError:
+            continue
+        last[(r["scenario"], r["agent"], r["seed"])] = r
+    return list(last.values())
+
+
+def _check_manifest(out: Path, suite: Suite, vers: dict[str, str], code: str) -> dict | None:
+    path = out / "manifest.json"
+    if not path.is_file():
+        return None
+    try:
+        old = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not valid JSON ({exc}); use another --out") from None
+    if old.get("digest") != suite.digest or old.get("versions", {}).get("smpc-gym") != vers[
+            "smpc-gym"]:
+        raise ValueError(f"{out} holds results of another suite or version (suite "
+                         f"{old.get('suite', {}).get('name')!r} digest {old.get('digest')}, "
+                         f"smpc-gym {old.get('versions', {}).get('smpc-gym')}); this run is "
+                         f"{suite.name!r} digest {suite.digest}, smpc-gym {vers['smpc-gym']}. "
+                         "Use another --out.")
+    before = old.get("code_digests", [])
+    if before and before[-1] != code:
+        warnings.warn(f"{out}: resuming with other code (source digest {code}, the earlier "
+                      f"rows were made by {', '.join(before)}); the manifest records both",
+                      stacklevel=3)
+    return old
+
+
+def real_time(entry: dict[str, Any]) -> float:
+    """Simulated seconds of one episode of a scenario (max_episode_steps x dt)."""
+    import gymnasium as gym
+
+    import smpc_gym  # noqa: F401
+
+    env = gym.make(entry["id"], **entry["kwargs"])
+    try:
+        steps = env.spec.max_episode_steps if env.spec is not None else None
+        return float(steps or 1000) * float(env.unwrapped.config.dt)
+    finally:
+        env.close()
+
+
+TIMEOUT_FACTOR = 20.0
+"""Default per-episode time limit: this many times the scenario's real time (at least 60 s)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during a run: the workers were ended and the folder is resumable."""
+
+
+def _failure_row(t: dict[str, Any], error: str) -> dict[str, Any]:
+    return {**{k: t[k] for k in KEY}, "status": "failed", "steps": 0, "error": error,
+            "reason": ""}
+
+
+def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "process",
+              progress: bool = True, max_episodes: int | None = None,
+              episode_timeout: float | None = None, notes: list[str] | None = None
+              ) -> list[dict[str, Any]]:
+    """Run every task not yet ``ok`` in ``out/episodes.csv``; return all rows of the suite.
+
+    ``max_episodes`` stops after that many new episodes (as a kill would);
+    ``episode_timeout`` (s) overrides the default limit of ``TIMEOUT_FACTOR`` x the scenario's
+    real time; ``notes`` receives what opening the folder repaired."""
+    from tqdm import tqdm
+
+    from ..executor import is_worker_failure, make_executor
+
+    if episode_timeout is not None and not episode_timeout > 0:
+        raise ValueError(f"episode_timeout must be > 0 seconds, got {episode_timeout!r}")
+    out = Path(out)
+    vers = versions()
+    code = code_digest()
+    with ResultsFolder(out, COLUMNS) as folder:
+        old = _check_manifest(out, suite, vers, code)
+        for n in folder.notes:
+            warnings.warn(f"{out}: {n}", stacklevel=2)
+        if notes is not None:
+            notes.extend(folder.notes)
+        digests = list((old or {}).get("code_digests", []))
+        if not digests or digests[-1] != code:
+            digests.append(code)
+        folder.write_manifest({
+            "suite": asdict(suite), "digest": suite.digest, "versions": vers,
+            "code_digests": digests,
+            "machine": {"platform": platform.platform(), "python": platform.python_version(),
+                        "cpus": os.cpu_count()},
+            "backend": backend, "workers": workers,
+            "started": (old or {}).get("started", time.strftime("%Y-%m-%dT%H:%M:%S%z")),
+            "resumed": time.strftime("%Y-%m-%dT%H:%M:%S%z") if old else None})
+        done = {(r["scenario"], r["agent"], r["seed"]) for r in read_rows(folder.path)
+                if r["status"] == "ok"}
+        first = suite.seeds[0]
+        pending = [dict(t, first_seed=first) for t in suite.tasks()
+                   if (t["scenario"], t["agent"], t["seed"]) not in done]
+        if max_episodes is not None:
+            pending = pending[:max_episodes]
+        limits = {s: episode_timeout or max(60.0, TIMEOUT_FACTOR * real_time(e))
+                  for s, e in suite.scenarios.items()} if pending else {}
+        bar = tqdm(total=len(pending), desc=f"bench {suite.name}", unit="episode",
+                   disable=not progress)
+        ex = make_executor(backend, workers) if pending else None
+        running: dict[Future, tuple[dict[str, Any], float]] = {}
+        clean = False
+        try:
+            while pending or running:
+                while pending and len(running) < workers:
+                    t = pending.pop(0)
+                    running[ex.submit(_episode_task, t, str(out))] = (
+                        t, time.monotonic() + limits[t["scenario"]])
+                now = time.monotonic()
+                finished, _ = wait_futures(list(running), return_when=FIRST_COMPLETED,
+                                           timeout=max(0.0, min(d for _, d in running.values())
+                                                       - now))
+                for fut in finished:
+                    t, _ = running.pop(fut)
+                    try:
+                        row = fut.result()
+                    except Exception as exc:  # noqa: BLE001 - the worker, not the episode
+                        row = _failure_row(t, "worker died" if is_worker_failure(exc) else
+                                           f"worker error: {type(exc).__name__}: {exc}")
+                    folder.append(row)
+                    bar.update()
+                now = time.monotonic()
+                for fut, (t, deadline) in list(running.items()):
+                    if now >= deadline and not fut.done():
+                        ex.kill(fut)
+                        running.pop(fut)
+                        folder.append(_failure_row(
+                            t, f"timeout: no result within {limits[t['scenario']]:g} s "
+                               "(--episode-timeout)"))
+                        bar.update()
+            clean = True
+        except KeyboardInterrupt:
+            raise Interrupted(f"interrupted: {len(running) + len(pending)} episode(s) not "
+                              f"run; the same command resumes {out}") from None
+        finally:
+            bar.close()
+            if ex is not None:
+                ex.shutdown(wait=True, cancel_futures=not clean)
+        rows = read_rows(folder.path)
+    keys = {(t["scenario"], t["agent"], t["seed"]) for t in suite.tasks()}
+    return [r for r in rows if (r["scenario"], r["agent"], r["seed"]) in keys]

@@ -1,0 +1,228 @@
+"""Benchmark suites: which scenarios, agents and seeds; validated before any episode runs.
+
+A suite file (YAML)::
+
+    name: default
+    scenarios: [StaticObstacle, Crosswind, HighwayReplay]   # keys of envs/scenarios.yaml,
+      # or inline: - Short: {id: smpc_gym/Crosswind-v0, kwargs: {max_episode_steps: 100}}
+    agents: [smpc_p0.9, mpc, lane_keeping, ppo, sac]        # see AGENT KINDS below
+    seeds: {start: 10000, count: 5}                          # or a list of ints
+
+Agent kinds: a key of ``agents/smpc.yaml`` (an SMPC planner preset; ``mpc`` is p = 0.5 with
+Sigma = 0), ``lane_keeping`` (the LQR baseline), ``ppo`` / ``sac`` (the shipped checkpoint
+trained on that scenario, ``<algo>_<Scenario>``, or the one the suite maps it to under
+``checkpoints: {ppo: {Scenario: name-or-path}}``; never a substitute), or ``ppo:<path>`` /
+``sac:<path>`` (a checkpoint, refused on a scenario of another env id or layout), or
+``package.module:factory`` (your own agent: ``factory(env)`` returns an object with SB3's
+``predict`` and optionally ``reset``; this is code and runs as such).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..envs.config import EVAL_SEEDS
+from ..presets import AGENT_FILE, SCENARIO_FILE
+
+BUILTIN_AGENTS = ("lane_keeping", "ppo", "sac")
+
+DEFAULT_SUITE: dict[str, Any] = {
+    "name": "default",
+    "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay"],
+    "agents": ["smpc_p0.9", "smpc_p0.99", "smpc_blind", "smpc_realtime", "mpc", "lane_keeping",
+               "ppo", "sac"],
+    "seeds": list(EVAL_SEEDS[:5]),
+}
+"""What ``smpc-gym bench`` (and ``make demo``) runs without a suite file: a few minutes here."""
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A resolved, validated suite."""
+
+    name: str
+    scenarios: dict[str, dict[str, Any]]
+    """name -> {"id": env id, "kwargs": {...}}"""
+    agents: dict[str, dict[str, Any]]
+    """name -> {"kind": "smpc" | "lane_keeping" | "rl", ...}"""
+    seeds: tuple[int, ...]
+
+    @property
+    def digest(self) -> str:
+        """Hash of everything that defines the episodes (resume refuses other digests)."""
+        return hashlib.sha1(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:16]
+
+    def tasks(self) -> list[dict[str, Any]]:
+        """One task per (scenario, agent, seed), in a fixed order."""
+        return [{"scenario": s, "env": self.scenarios[s], "agent": a,
+                 "agent_spec": self.agents[a], "seed": int(seed)}
+                for s in self.scenarios for a in self.agents for seed in self.seeds]
+
+
+def _read_yaml(path: Path, what: str) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{what} file {path} not found") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: malformed YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping, got {type(data).__name__}")
+    return data
+
+
+def _check_scenario(name: str, entry: dict[str, Any], where: str) -> None:
+    """Construct the env once, so a bad id or option fails before any episode runs."""
+    import gymnasium as gym
+
+    import smpc_gym  # noqa: F401
+
+    try:
+        gym.make(entry["id"], **entry["kwargs"]).close()
+    except Exception as exc:  # noqa: BLE001 - reported with the entry's name
+        raise ValueError(f"{where}: scenario {name!r} ({SCENARIO_FILE}) does not construct: "
+                         f"{type(exc).__name__}: {exc}") from None
+
+
+def _checkpoint_for(ref: str, scenario: str, entry: dict[str, Any], agent: str,
+                    where: str) -> str:
+    """Validate that checkpoint ``ref`` was trained on the scenario's env id and layout."""
+    from ..agents.rl import check_checkpoint, checkpoint_meta
+
+    try:
+        prefix, meta = checkpoint_meta(ref)
+        check_checkpoint(meta, str(prefix), entry["id"])
+    except (ValueError, FileNotFoundError) as exc:
+        raise ValueError(f"{where}: agent {agent!r} on scenario {scenario!r}: {exc}") from None
+    return ref
+
+
+def _resolve_rl(name: str, algo: str, path: str, scenarios: dict[str, Any],
+                mapping: dict[str, Any], where: str) -> dict[str, Any]:
+    """``ppo:<path>`` (one checkpoint for every scenario, each checked against its env) or
+    ``ppo`` (per scenario: the suite's ``checkpoints`` mapping, else the shipped
+    ``<algo>_<scenario>`` trained on that very env and kwargs; never a substitute)."""
+    from ..agents.rl import CHECKPOINT_DIR, checkpoint_meta, require_sb3
+
+    try:
+        require_sb3()
+    except ImportError as exc:
+        raise ValueError(f"{where}: agent {name!r}: {exc}") from None
+    if path:
+        return {"kind": "rl", "algo": algo, "checkpoints": {
+            s: _checkpoint_for(path, s, e, name, where) for s, e in scenarios.items()}}
+    ck = {}
+    own = mapping.get(algo, {}) or {}
+    for s, entry in scenarios.items():
+        if s in own:
+            ck[s] = _checkpoint_for(str(own[s]), s, entry, name, where)
+            continue
+        shipped = CHECKPOINT_DIR / f"{algo}_{s}"
+        kwargs = {k: v for k, v in entry["kwargs"].items() if k != "max_episode_steps"}
+        meta = checkpoint_meta(shipped)[1] if shipped.with_suffix(".json").is_file() else {}
+        if meta.get("env_id") != entry["id"] or (meta.get("env_kwargs") or {}) != kwargs:
+            raise ValueError(
+                f"{where}: agent {name!r} has no checkpoint of its own for scenario {s!r} "
+                f"({entry['id']} with {kwargs}); shipped {shipped.name!r} is "
+                f"{(meta.get('env_id'), meta.get('env_kwargs')) if meta else 'absent'}. Train "
+                f"one (`smpc-gym train --algo {algo} --env {entry['id']}`) and map it in the "
+                f"suite: `checkpoints: {{{algo}: {{{s}: <name or path>}}}}`")
+        ck[s] = _checkpoint_for(shipped.name, s, entry, name, where)
+    return {"kind": "rl", "algo": algo, "checkpoints": ck}
+
+
+def _resolve_agent(name: str, smpc_presets: dict[str, Any], scenarios: dict[str, Any],
+                   where: str, mapping: dict[str, Any] | None = None) -> dict[str, Any]:
+    from ..agents.smpc_agent import settings_from
+
+    if name in smpc_presets:
+        cfg = dict(smpc_presets[name] or {})
+        try:
+            settings_from(cfg)
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"{AGENT_FILE}: preset {name!r}: {exc}") from None
+        return {"kind": "smpc", "config": cfg}
+    if name == "lane_keeping":
+        return {"kind": "lane_keeping"}
+    algo, _, path = name.partition(":")
+    if path and algo not in ("ppo", "sac"):  # "package.module:factory", factory(env) -> agent
+        import importlib
+
+        try:
+            fn = getattr(importlib.import_module(algo), path)
+        except (ImportError, AttributeError) as exc:
+            raise ValueError(f"{where}: agent factory {name!r} not importable: {exc}") from None
+        if not callable(fn):
+            raise ValueError(f"{where}: agent factory {name!r} is not callable")
+        return {"kind": "factory", "factory": name}
+    if algo in ("ppo", "sac"):
+        return _resolve_rl(name, algo, path, scenarios, mapping or {}, where)
+    raise ValueError(f"{where}: unknown agent {name!r}; allowed: {sorted(smpc_presets)} (from "
+                     f"{AGENT_FILE}), {list(BUILTIN_AGENTS)}, or ppo:<path> / sac:<path>")
+
+
+def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
+               envs: list[str] | None = None, episodes: int | None = None) -> Suite:
+    """Read (or take the default) suite, apply CLI overrides, validate every entry."""
+    where = str(path) if path else "the default suite"
+    raw = dict(DEFAULT_SUITE) if path is None else _read_yaml(Path(path), "suite")
+    unknown = sorted(set(raw) - {"name", "scenarios", "agents", "seeds", "checkpoints"})
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: name, scenarios, "
+                         "agents, seeds, checkpoints")
+    mapping = raw.get("checkpoints") or {}
+    if not isinstance(mapping, dict) or not all(
+            a in ("ppo", "sac") and isinstance(m, dict) for a, m in mapping.items()):
+        raise ValueError(f"{where}: checkpoints must map ppo / sac to {{scenario: checkpoint}}, "
+                         f"got {mapping!r}")
+    if agents:
+        raw["agents"] = agents
+    if envs:
+        raw["scenarios"] = envs
+    for key in ("scenarios", "agents"):
+        if not isinstance(raw.get(key), list) or not raw[key]:
+            raise ValueError(f"{where}: {key!r} must be a non-empty list")
+    seeds = raw.get("seeds", list(EVAL_SEEDS))
+    if isinstance(seeds, dict):
+        if set(seeds) != {"start", "count"}:
+            raise ValueError(f"{where}: seeds must be a list or {{start, count}}")
+        seeds = list(range(int(seeds["start"]), int(seeds["start"]) + int(seeds["count"])))
+    if not isinstance(seeds, list) or not all(isinstance(s, int) for s in seeds) or not seeds:
+        raise ValueError(f"{where}: seeds must be a non-empty list of integers")
+    if episodes is not None:
+        if episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {episodes}")
+        seeds = list(range(seeds[0], seeds[0] + episodes))
+    presets = _read_yaml(SCENARIO_FILE, "scenario preset")
+    scenarios = {}
+    for s in raw["scenarios"]:
+        if isinstance(s, dict):  # inline: {name: {id: ..., kwargs: {...}}}
+            if len(s) != 1 or not isinstance(next(iter(s.values())), dict) or "id" not in next(
+                    iter(s.values())):
+                raise ValueError(f"{where}: inline scenario {s!r} must be {{name: {{id: ..., "
+                                 "kwargs: {...}}}}")
+            name, entry = next(iter(s.items()))
+            scenarios[name] = {"id": entry["id"], "kwargs": dict(entry.get("kwargs") or {})}
+            _check_scenario(name, scenarios[name], where)
+            continue
+        if not isinstance(s, str) or s not in presets:
+            raise ValueError(f"{where}: unknown scenario {s!r}; allowed (from {SCENARIO_FILE}): "
+                             f"{sorted(presets)}")
+        entry = presets[s]
+        scenarios[s] = {"id": entry["id"], "kwargs": dict(entry.get("kwargs") or {})}
+        _check_scenario(s, scenarios[s], where)
+    smpc_presets = _read_yaml(AGENT_FILE, "agent preset")
+    for algo, m in mapping.items():
+        extra = sorted(set(m) - set(scenarios))
+        if extra:
+            raise ValueError(f"{where}: checkpoints.{algo} names scenario(s) {extra} that are "
+                             f"not in the suite; scenarios: {sorted(scenarios)}")
+    resolved = {a: _resolve_agent(a, smpc_presets, scenarios, where, mapping)
+                for a in raw["agents"]}
+    return Suite(str(raw.get("name", "custom")), scenarios, resolved, tuple(seeds))

@@ -1,0 +1,51 @@
+"""Gymnasium environments and their registration."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from .config import SCENARIOS, ScenarioConfig
+from .layout import OBS_DIM
+from .road_env import RoadEnv
+from .vector import RoadVectorEnv
+
+MAX_EPISODE_STEPS = {"StaticObstacle": 300, "Crosswind": 400, "CurvedRoad": 400}
+TRAFFIC_ENVS = {"HighwayTraffic": ("smpc_gym.envs.highway:make_highway_traffic_env", 800),
+                "HighwayReplay": ("smpc_gym.envs.highway:make_highway_replay_env", 800)}
+"""Traffic scenarios: entry point and max episode steps (40 s at dt = 0.05 s)."""
+
+
+def make_scenario_env(scenario: str, **kwargs: Any) -> RoadEnv:
+    """Entry point: the named built-in scenario with keyword overrides."""
+    return RoadEnv(SCENARIOS[scenario], **kwargs)
+
+
+def make_scenario_vector_env(scenario: str, num_envs: int = 1, **kwargs: Any) -> RoadVectorEnv:
+    """Vector entry point (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``)."""
+    kwargs.pop("render_mode", None) if kwargs.get("render_mode") is None else None
+    steps = kwargs.pop("max_episode_steps", MAX_EPISODE_STEPS[scenario])
+    return RoadVectorEnv(num_envs, SCENARIOS[scenario], max_episode_steps=steps, **kwargs)
+
+
+def register_envs() -> None:
+    """Register the ids (idempotent)."""
+    for name, steps in MAX_EPISODE_STEPS.items():
+        env_id = f"smpc_gym/{name}-v0"
+        if env_id in gym.registry:
+            continue
+        gym.register(
+            id=env_id,
+            entry_point="smpc_gym.envs:make_scenario_env",
+            vector_entry_point="smpc_gym.envs:make_scenario_vector_env",
+            max_episode_steps=steps,
+            kwargs={"scenario": name},
+        )
+    for name, (entry, steps) in TRAFFIC_ENVS.items():
+        env_id = f"smpc_gym/{name}-v0"
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry, max_episode_steps=steps)
+
+
+__all__ = ["OBS_DIM", "RoadEnv", "RoadVectorEnv", "SCENARIOS", "ScenarioConfig", "register_envs"]

@@ -1,0 +1,199 @@
+"""Scenario settings (one frozen dataclass per concern) and the three built-in scenarios.
+
+Keyword arguments to ``gymnasium.make`` override fields: ``vehicle="bus"``,
+``wind={"mean": 8.0}``, ``road={"n_lanes": 3}``, ``obstacles=[{"s0": 80.0}]``, ``v_ref=25``.
+Unknown names and invalid values fail at construction with the field and the allowed values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..obstacles.streams import DetectionNoise, ObstacleSpec
+from ..options import refuse_unknown
+from ..road import RoadSpec
+from ..vehicle.params import VehicleParams, vehicle_preset
+from ..wind import WindComponent, WindSpec
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Per-step reward = min(progress, 1) - w_ey (e_y - e_ref)^2/lane^2 - w_lat (a_y/3)^2
+    - w_jerk (jerk/10)^2 - w_steer (delta_rate/0.5)^2, and - crash_penalty on a terminal event.
+    Progress is the distance covered along s over v_ref dt."""
+
+    w_ey: float = 0.5
+    """Weight of the normalised lateral deviation from the reference lane centre."""
+    w_lat: float = 0.1
+    """Weight of the lateral acceleration (per 3 m/s^2)."""
+    w_jerk: float = 0.02
+    """Weight of the lateral jerk (per 10 m/s^3)."""
+    w_steer: float = 0.1
+    """Weight of the steering rate (per 0.5 rad/s)."""
+    crash_penalty: float = 100.0
+    """Subtracted on collision, leaving the road, spinning out or stalling."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"reward.{f.name} must be finite and >= 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Everything that defines a scenario (seed-independent)."""
+
+    name: str = "custom"
+    """Scenario name (for reports)."""
+    vehicle: str | VehicleParams = "car"
+    """Vehicle preset name (see ``smpc_gym.vehicle.VEHICLE_PRESETS``) or parameters."""
+    road: RoadSpec = field(default_factory=RoadSpec)
+    """Road geometry."""
+    wind: WindSpec = field(default_factory=WindSpec)
+    """Crosswind field and forecast quality."""
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    """Scripted obstacles."""
+    detection: DetectionNoise = field(default_factory=DetectionNoise)
+    """Obstacle detection error."""
+    dt: float = 0.05
+    """Control step (s)."""
+    n_substeps: int = 5
+    """RK4 sub-steps of the plant per control step (0.01 s at dt = 0.05)."""
+    v_ref: float = 20.0
+    """Reference speed (m/s)."""
+    v0: float = 20.0
+    """Initial speed (m/s)."""
+    v0_jitter: float = 1.0
+    """Half range of the uniform initial-speed perturbation (m/s)."""
+    e_y0_jitter: float = 0.2
+    """Half range of the uniform initial lateral offset (m)."""
+    target_lane: int | None = None
+    """Lane to drive in (default: the reference lane)."""
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    """Reward weights."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "vehicle", vehicle_preset(self.vehicle))
+        if not (np.isfinite(self.dt) and 0.005 <= self.dt <= 0.5):
+            raise ValueError(f"dt must be in [0.005, 0.5] s, got {self.dt!r}")
+        if int(self.n_substeps) != self.n_substeps or not 1 <= self.n_substeps <= 100:
+            raise ValueError(f"n_substeps must be an integer in [1, 100], got {self.n_substeps!r}")
+        for k in ("v_ref", "v0"):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and 1.0 <= v <= 60.0):
+                raise ValueError(f"{k} must be a speed in [1, 60] m/s, got {v!r}")
+        for k in ("v0_jitter", "e_y0_jitter"):
+            if not getattr(self, k) >= 0:
+                raise ValueError(f"{k} must be >= 0, got {getattr(self, k)!r}")
+        if self.target_lane is not None:
+            self.road.lane_center(self.target_lane)  # validates
+
+    @property
+    def params(self) -> VehicleParams:
+        """The plant's vehicle parameters."""
+        assert isinstance(self.vehicle, VehicleParams)
+        return self.vehicle
+
+    @property
+    def e_ref(self) -> float:
+        """e_y of the reference lane centre (m)."""
+        lane = self.road.reference_lane if self.target_lane is None else self.target_lane
+        return self.road.lane_center(lane)
+
+    def replace(self, **overrides: Any) -> ScenarioConfig:
+        """A copy with overrides; nested settings accept dicts of their fields."""
+        allowed = {f.name: f for f in dataclasses.fields(self)}
+        changes: dict[str, Any] = {}
+        for k, v in overrides.items():
+            if k not in allowed:
+                raise ValueError(f"unknown scenario option {k!r}; allowed: {sorted(allowed)}")
+            changes[k] = _coerce(k, getattr(self, k), v)
+        return dataclasses.replace(self, **changes)
+
+
+_NESTED = {"road": RoadSpec, "wind": WindSpec, "detection": DetectionNoise,
+           "reward": RewardWeights}
+
+
+def _coerce(name: str, current: Any, value: Any) -> Any:
+    if name in _NESTED and isinstance(value, dict):
+        refuse_unknown(_NESTED[name], value, f"{name} option")
+        if name == "wind" and "components" in value:
+            value = {**value, "components": tuple(value["components"])}
+        return dataclasses.replace(current, **value)
+    if name == "obstacles":
+        out = []
+        for o in value:
+            if isinstance(o, ObstacleSpec):
+                out.append(o)
+                continue
+            if not isinstance(o, dict):
+                raise ValueError(f"malformed obstacle {o!r}: expected a dict of ObstacleSpec "
+                                 "fields")
+            refuse_unknown(ObstacleSpec, o, "obstacle option")
+            if "waypoints" in o:
+                o = {**o, "waypoints": tuple(tuple(w) for w in o["waypoints"])}
+            out.append(ObstacleSpec(**o))
+        return tuple(out)
+    return value
+
+
+# --- the built-in scenarios ---------------------------------------------------------------
+
+#: Thesis 4.1: straight two-lane road, a stopped vehicle in the ego's lane.
+STATIC_OBSTACLE = ScenarioConfig(
+    name="StaticObstacle",
+    road=RoadSpec(n_lanes=2, lane_width=3.5),
+    obstacles=(ObstacleSpec(s0=90.0, e_y=0.0, s0_jitter=15.0, e_y_jitter=0.3),),
+    v_ref=20.0, v0=20.0)
+
+#: Straight road onto an exposed bridge: a sharp crosswind edge, 1-cos gusts and turbulence,
+#: forecast with bias and location error; a slower vehicle ahead in the ego's lane.
+CROSSWIND = ScenarioConfig(
+    name="Crosswind",
+    road=RoadSpec(n_lanes=2, lane_width=3.5),
+    wind=WindSpec(
+        mean=1.0,
+        components=(WindComponent("edge", s0=120.0, length=10.0, amplitude=9.0),
+                    WindComponent("gust", s0=220.0, length=40.0, amplitude=6.0),
+                    WindComponent("edge", s0=380.0, length=10.0, amplitude=-9.0)),
+        turbulence_std=1.5, turbulence_time=2.0, forecast_bias_std=0.8,
+        forecast_location_std=5.0, forecast_error_growth=0.3, random_sign=True),
+    obstacles=(ObstacleSpec(s0=200.0, e_y=0.0, v_s=10.0, s0_jitter=20.0, v_s_jitter=2.0),),
+    v_ref=25.0, v0=25.0)
+
+#: Curvature profile (left bend R = 400 m, right bend R = 300 m) with crosswind and a static
+#: obstacle in the bend.
+CURVED_ROAD = ScenarioConfig(
+    name="CurvedRoad",
+    road=RoadSpec(n_lanes=2, lane_width=3.5,
+                  curvature_s=(0.0, 50.0, 100.0, 200.0, 250.0, 300.0, 400.0, 450.0),
+                  curvature=(0.0, 0.0, 1 / 400, 1 / 400, 0.0, -1 / 300, -1 / 300, 0.0)),
+    wind=WindSpec(mean=3.0, turbulence_std=1.0, forecast_bias_std=0.5, random_sign=True),
+    obstacles=(ObstacleSpec(s0=160.0, e_y=0.0, s0_jitter=20.0, e_y_jitter=0.3),),
+    v_ref=20.0, v0=20.0)
+
+SCENARIOS: dict[str, ScenarioConfig] = {
+    "StaticObstacle": STATIC_OBSTACLE, "Crosswind": CROSSWIND, "CurvedRoad": CURVED_ROAD}
+
+#: Multi-lane highway for highway-env traffic (HighwayTraffic-v0, HighwayReplay-v0): three 4 m
+#: lanes (highway-env's network), the ego starting in the middle lane at 25 m/s among slower
+#: IDM/MOBIL traffic, and a moderate crosswind with gusts.
+HIGHWAY = ScenarioConfig(
+    name="Highway",
+    road=RoadSpec(n_lanes=3, lane_width=4.0, reference_lane=0),
+    wind=WindSpec(
+        mean=2.0,
+        components=(WindComponent("gust", s0=300.0, length=40.0, amplitude=5.0),
+                    WindComponent("zone", s0=600.0, length=150.0, amplitude=4.0)),
+        turbulence_std=1.0, turbulence_time=2.0, forecast_bias_std=0.5, random_sign=True),
+    target_lane=1, v_ref=25.0, v0=25.0, v0_jitter=0.0, e_y0_jitter=0.0)
+
+EVAL_SEEDS: tuple[int, ...] = tuple(range(10_000, 10_010))
+"""Episode seeds of every evaluation: RL training's periodic evaluation, the learning-curve
+reference lines and the default benchmark suite use these, so all face the same episodes."""

@@ -1,0 +1,230 @@
+"""Compiled glue of one control step: actuator limits -> plant -> wind -> detection ->
+observation -> reward/cost. The physics live in ``vehicle``, ``wind`` and ``obstacles``; this
+module only calls them. The same per-env kernels serve the single env and, in a parallel
+loop, the vector env, so both are one code path.
+
+Per-step random numbers come from a counter-based generator keyed by the episode's key (drawn
+from the env's ``np_random`` at reset) and the step index: one seed fixes an episode, whatever
+the process or the batch it runs in.
+"""
+
+from __future__ import annotations
+
+from math import cos, isfinite, log, pi, sqrt
+
+import numpy as np
+from numba import njit, prange
+
+from ..obstacles.ellipse import signed_distance
+from ..obstacles.streams import waypoint_positions
+from ..vehicle.dynamics import interp1, rk4_step
+from ..wind import forecast_along, mean_profile
+from .layout import (
+    DS_ROAD,
+    H_FORECAST,
+    K_OBSTACLES,
+    OBST0,
+    OBSTACLE_FIELDS,
+    R_ROAD,
+    ROAD0,
+    SENSOR_RANGE_AHEAD,
+    SENSOR_RANGE_BEHIND,
+    WIND0,
+)
+
+# --- per-env state vector ---------------------------------------------------------------
+(S_VX, S_VY, S_R, S_EPSI, S_EY, S_S, S_DELTA, S_AX, S_AY, S_T, S_TURB, S_STEP) = range(12)
+N_STATE = 12
+
+# --- per-env constants ------------------------------------------------------------------
+(C_DT, C_NSUB, C_DMAX, C_DRATE, C_AMIN, C_AMAX, C_ARATE, C_VREF, C_EREF, C_HL, C_HW,
+ C_BLO, C_BHI, C_EDGE_LO, C_EDGE_HI, C_WBASE, C_WX, C_WSIGN, C_WBIAS, C_WSHIFT, C_PHI, C_SIGU,
+ C_BIAS_STD, C_GROWTH, C_W_EY, C_W_LAT, C_W_JERK, C_W_STEER, C_CRASH, C_LANE_W, C_JIT_S,
+ C_JIT_EY, C_SIG_S, C_SIG_EY) = range(34)
+N_CFG = 34
+
+# --- per-step outputs -------------------------------------------------------------------
+(R_REWARD, R_COST, R_COLLISION, R_OFFROAD, R_CLEARANCE, R_WIND, R_DELTA, R_AX, R_REASON,
+ R_ALAT, R_JERK, R_PROGRESS, R_DRATE, R_BOUND) = range(14)
+N_OUT = 14
+
+REASONS = ("", "collision", "offroad", "spun_out", "stalled", "non_finite")
+STALL_SPEED = 0.5  # m/s: the episode ends (reason "stalled") below this speed
+
+
+@njit(cache=True)
+def _splitmix(z):
+    z = (z + np.uint64(0x9E3779B97F4A7C15))
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True)
+def hash_normal(key, step, channel):
+    """Standard normal draw fixed by (episode key, step, channel) (splitmix64 + Box-Muller)."""
+    z = _splitmix(np.uint64(key) ^ _splitmix(np.uint64(step) * np.uint64(1000003)
+                                              + np.uint64(channel)))
+    z2 = _splitmix(z)
+    u1 = (float(z >> np.uint64(11)) + 1.0) / 9007199254740993.0
+    u2 = float(z2 >> np.uint64(11)) / 9007199254740992.0
+    return sqrt(-2.0 * log(u1)) * cos(2.0 * pi * u2)
+
+
+@njit(cache=True)
+def true_lateral_wind(st, cfg, wtab):
+    """True lateral wind at the ego now (m/s)."""
+    return cfg[C_WSIGN] * mean_profile(st[S_S], cfg[C_WBASE], wtab, 0.0) + st[S_TURB]
+
+
+@njit(cache=True)
+def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_half, o_active, o_rate, det_off, key, obs,
+            lo, hi):
+    """Fill ``obs`` (layout.py) from the state and the TRUE obstacle frame; returns the true
+    clearance (m) to the nearest inflated obstacle (inf without obstacles)."""
+    for i in range(obs.shape[0]):
+        obs[i] = 0.0
+    s, ey = st[S_S], st[S_EY]
+    obs[0], obs[1], obs[2], obs[3], obs[4] = st[S_VX], st[S_VY], st[S_R], st[S_EPSI], ey
+    obs[5], obs[6] = st[S_DELTA], st[S_AX]
+    m = o_pos.shape[0]
+    clearance = np.inf
+    dist = np.full(m, np.inf)
+    det = np.empty((m, 2))
+    step = np.int64(st[S_STEP])
+    for i in range(m):
+        if not o_active[i]:
+            continue
+        a = o_half[i, 0] + cfg[C_HL]
+        b = o_half[i, 1] + cfg[C_HW]
+        clearance = min(clearance, signed_distance(s, ey, o_pos[i, 0], o_pos[i, 1], a, b))
+        det[i, 0] = o_pos[i, 0] + det_off[i, 0] + cfg[C_JIT_S] * hash_normal(key, step, 2 + 2 * i)
+        det[i, 1] = o_pos[i, 1] + det_off[i, 1] + cfg[C_JIT_EY] * hash_normal(key, step,
+                                                                              3 + 2 * i)
+        ds = det[i, 0] - s
+        if -SENSOR_RANGE_BEHIND <= ds <= SENSOR_RANGE_AHEAD:
+            dist[i] = sqrt(ds * ds + (det[i, 1] - ey) ** 2)
+    order = np.argsort(dist)
+    for k in range(min(K_OBSTACLES, m)):
+        i = order[k]
+        if not isfinite(dist[i]):
+            break
+        j = OBST0 + k * OBSTACLE_FIELDS
+        obs[j] = 1.0
+        obs[j + 1] = det[i, 0] - s
+        obs[j + 2] = det[i, 1] - ey
+        obs[j + 3], obs[j + 4] = o_vel[i, 0], o_vel[i, 1]
+        obs[j + 5] = o_half[i, 0] + cfg[C_HL]
+        obs[j + 6] = o_half[i, 1] + cfg[C_HW]
+        obs[j + 7], obs[j + 8], obs[j + 9] = cfg[C_SIG_S], cfg[C_SIG_EY], o_rate[i]
+    forecast_along(obs[WIND0:WIND0 + H_FORECAST], obs[WIND0 + H_FORECAST:ROAD0], s,
+                   st[S_VX], cfg[C_DT], cfg[C_WBASE], wtab, cfg[C_WSIGN], cfg[C_WBIAS],
+                   cfg[C_WSHIFT], st[S_TURB], cfg[C_PHI], cfg[C_SIGU], cfg[C_BIAS_STD],
+                   cfg[C_GROWTH])
+    obs[ROAD0], obs[ROAD0 + 1] = cfg[C_BLO], cfg[C_BHI]
+    obs[ROAD0 + 2], obs[ROAD0 + 3] = cfg[C_EREF], cfg[C_VREF]
+    for j in range(R_ROAD):
+        obs[ROAD0 + 4 + j] = interp1(s + j * DS_ROAD, ks, kv)
+    for i in range(obs.shape[0]):
+        obs[i] = min(max(obs[i], lo[i]), hi[i])
+    return clearance
+
+
+@njit(cache=True)
+def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_half, o_active, o_rate, det_off,
+             key, obs, lo, hi, out):
+    """One control step in place: ``st`` advances, ``obs`` and ``out`` (R_* fields) are filled.
+    ``o_*`` is the true obstacle frame at the END of the step."""
+    dt = cfg[C_DT]
+    # Actuators: normalised action -> physical command, then rate limits (thesis eq. 3.9).
+    a0 = min(max(action[0], -1.0), 1.0)
+    a1 = min(max(action[1], -1.0), 1.0)
+    d_cmd = a0 * cfg[C_DMAX]
+    ax_cmd = a1 * cfg[C_AMAX] if a1 >= 0 else -a1 * cfg[C_AMIN]
+    dd = min(max(d_cmd - st[S_DELTA], -cfg[C_DRATE] * dt), cfg[C_DRATE] * dt)
+    da = min(max(ax_cmd - st[S_AX], -cfg[C_ARATE] * dt), cfg[C_ARATE] * dt)
+    u = np.empty(2)
+    u[0], u[1] = st[S_DELTA] + dd, st[S_AX] + da
+    # Plant with the true wind, held over the step.
+    w_y = true_lateral_wind(st, cfg, wtab)
+    x = st[0:6].copy()
+    xn = rk4_step(x, u, dt, int(cfg[C_NSUB]), ks, kv, cfg[C_WX], w_y, p)
+    ay = (xn[1] - x[1]) / dt + 0.5 * (x[0] + xn[0]) * 0.5 * (x[2] + xn[2])
+    jerk = (ay - st[S_AY]) / dt if st[S_STEP] > 0 else 0.0
+    for i in range(6):
+        st[i] = xn[i]
+    st[S_DELTA], st[S_AX], st[S_AY] = u[0], u[1], ay
+    phi = cfg[C_PHI]
+    st[S_TURB] = phi * st[S_TURB] + cfg[C_SIGU] * sqrt(1.0 - phi * phi) * hash_normal(
+        key, np.int64(st[S_STEP]), 1)
+    st[S_T] += dt
+    st[S_STEP] += 1.0
+    clearance = observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_half, o_active, o_rate, det_off,
+                        key, obs, lo, hi)
+    # Scoring on the truth.
+    ey = st[S_EY]
+    collision = clearance < 0.0
+    offroad = (ey - cfg[C_HW] < cfg[C_EDGE_LO]) or (ey + cfg[C_HW] > cfg[C_EDGE_HI])
+    bound = (ey < cfg[C_BLO]) or (ey > cfg[C_BHI])
+    reason = 0
+    finite = True
+    for i in range(6):
+        finite = finite and isfinite(st[i])
+    if not finite:
+        reason = 5
+    elif collision:
+        reason = 1
+    elif offroad:
+        reason = 2
+    elif abs(st[S_EPSI]) > 0.5 * pi:
+        reason = 3
+    elif st[S_VX] < STALL_SPEED:
+        reason = 4
+    progress = (xn[5] - x[5]) / (cfg[C_VREF] * dt)
+    drate = dd / dt
+    ey_n = (ey - cfg[C_EREF]) / cfg[C_LANE_W]
+    reward = (min(progress, 1.0) - cfg[C_W_EY] * ey_n * ey_n
+              - cfg[C_W_LAT] * (ay / 3.0) ** 2 - cfg[C_W_JERK] * (jerk / 10.0) ** 2
+              - cfg[C_W_STEER] * (drate / 0.5) ** 2)
+    if reason != 0:
+        reward -= cfg[C_CRASH]
+        if not isfinite(reward):
+            reward = -cfg[C_CRASH]
+    out[R_REWARD] = reward
+    out[R_COST] = 1.0 if (collision or offroad or bound) else 0.0
+    out[R_COLLISION] = 1.0 if collision else 0.0
+    out[R_OFFROAD] = 1.0 if offroad else 0.0
+    out[R_CLEARANCE] = clearance
+    out[R_WIND] = w_y
+    out[R_DELTA], out[R_AX] = u[0], u[1]
+    out[R_REASON] = reason
+    out[R_ALAT], out[R_JERK], out[R_PROGRESS], out[R_DRATE] = ay, jerk, progress, drate
+    out[R_BOUND] = 1.0 if bound else 0.0
+    return reason
+
+
+@njit(cache=True, parallel=True)
+def vector_step(st, action, cfg, p, ks, kv, wtab, tables, n_wp, o_half, o_active, det_off,
+                keys, obs, lo, hi, out):
+    """:func:`env_step` over N envs with waypoint-scripted obstacles (``tables`` (N, M, W, 3))."""
+    n, m = st.shape[0], o_half.shape[1]
+    for e in prange(n):
+        pos = np.empty((m, 2))
+        vel = np.empty((m, 2))
+        waypoint_positions(st[e, S_T] + cfg[e, C_DT], tables[e], n_wp[e], pos, vel)
+        env_step(st[e], action[e], cfg[e], p, ks, kv, wtab, pos, vel, o_half[e], o_active[e],
+                 np.zeros(m), det_off[e], keys[e], obs[e], lo, hi, out[e])
+
+
+@njit(cache=True)
+def vector_observe_one(st, cfg, ks, kv, wtab, table, n_wp, o_half, o_active, det_off, key, obs,
+                       lo, hi):
+    """Observation of one sub-env of the vector env after a reset."""
+    m = o_half.shape[0]
+    pos = np.empty((m, 2))
+    vel = np.empty((m, 2))
+    waypoint_positions(st[S_T], table, n_wp, pos, vel)
+    return observe(st, cfg, ks, kv, wtab, pos, vel, o_half, o_active, np.zeros(m), det_off,
+                   key, obs, lo, hi)
+
+

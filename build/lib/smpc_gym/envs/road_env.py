@@ -1,0 +1,232 @@
+"""The Gymnasium environment: road-aligned nonlinear bicycle in crosswind among detected
+obstacles."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..obstacles.streams import ObstacleStream, ScriptedStream
+from ..wind import WindState
+from . import core
+from .config import ScenarioConfig
+from .layout import OBS_DIM, observation_bounds
+
+
+def constants(cfg: ScenarioConfig, wind: WindState) -> np.ndarray:
+    """The per-env constant vector of the compiled step (core.C_* order)."""
+    p, road, det, rw = cfg.params, cfg.road, cfg.detection, cfg.reward
+    c = np.zeros(core.N_CFG)
+    lo, hi = road.bounds(0.5 * p.width)
+    c[core.C_DT], c[core.C_NSUB] = cfg.dt, cfg.n_substeps
+    c[core.C_DMAX], c[core.C_DRATE] = p.delta_max, p.delta_rate_max
+    c[core.C_AMIN], c[core.C_AMAX], c[core.C_ARATE] = p.a_min, p.a_max, p.a_rate_max
+    c[core.C_VREF], c[core.C_EREF] = cfg.v_ref, cfg.e_ref
+    c[core.C_HL], c[core.C_HW] = 0.5 * p.length, 0.5 * p.width
+    c[core.C_BLO], c[core.C_BHI] = lo, hi
+    c[core.C_EDGE_LO], c[core.C_EDGE_HI] = road.right_edge, road.left_edge
+    c[core.C_WBASE], c[core.C_WX] = cfg.wind.mean, cfg.wind.longitudinal
+    c[core.C_WSIGN], c[core.C_WBIAS], c[core.C_WSHIFT] = wind.sign, wind.bias, wind.shift
+    c[core.C_PHI], c[core.C_SIGU] = wind.phi, cfg.wind.turbulence_std
+    c[core.C_BIAS_STD], c[core.C_GROWTH] = cfg.wind.forecast_bias_std, \
+        cfg.wind.forecast_error_growth
+    c[core.C_W_EY], c[core.C_W_LAT], c[core.C_W_JERK] = rw.w_ey, rw.w_lat, rw.w_jerk
+    c[core.C_W_STEER], c[core.C_CRASH] = rw.w_steer, rw.crash_penalty
+    c[core.C_LANE_W] = road.lane_width
+    c[core.C_JIT_S], c[core.C_JIT_EY] = det.jitter_std_s, det.jitter_std_ey
+    c[core.C_SIG_S], c[core.C_SIG_EY] = det.std
+    return c
+
+
+def initial_state(cfg: ScenarioConfig, rng: np.random.Generator) -> np.ndarray:
+    """Start on the reference lane centre, at v0 (jittered), aligned with the road."""
+    st = np.zeros(core.N_STATE)
+    u = rng.uniform(-1.0, 1.0, 2)
+    st[core.S_VX] = cfg.v0 + cfg.v0_jitter * u[0]
+    st[core.S_EY] = cfg.e_ref + cfg.e_y0_jitter * u[1]
+    return st
+
+
+class RoadEnv(gym.Env):
+    """
+    ## Description
+    A vehicle (nonlinear road-aligned bicycle model, thesis eq. 3.1-3.3, with aerodynamic side
+    force and yaw moment) drives along a road with a known curvature profile, in a stochastic
+    crosswind, among obstacles it detects with Gaussian position error. The task of the
+    thesis "Stochastic Model Predictive Control for Trajectory Planning" (KTH/Scania 2020):
+    follow the reference lane at the reference speed, avoid obstacles, stay on the road, drive
+    comfortably.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``: normalised [steering, acceleration]. Steering maps to
+    ``delta_f = a0 * delta_max``; acceleration to ``a1 * a_max`` for a1 >= 0 and
+    ``a1 * |a_min|`` below. Out-of-range values are clipped; NaN/inf raise ``ValueError``.
+    The actuators then apply the vehicle's steering-rate and jerk limits (eq. 3.9); the
+    applied physical input is in ``info["delta"]``, ``info["a_x"]``.
+
+    ## Observation Space
+    ``Box(float32, (161,))``, see :mod:`smpc_gym.envs.layout`: ego state and last input, the 5
+    nearest detected obstacles (relative position, velocity, inflated semi-axes, detection std),
+    the lateral-wind forecast over 40 steps (mean and std), the road bounds, reference and
+    curvature ahead. Nothing else of the simulator is exposed.
+
+    ## Transition Dynamics
+    RK4 with ``n_substeps`` sub-steps per control step ``dt`` (default 5 x 0.01 s), input and
+    wind held over the step. Wind: mean profile along s + OU turbulence (``smpc_gym.wind``).
+
+    ## Reward
+    ``min(progress, 1) - w_ey ((e_y - e_ref)/lane)^2 - w_lat (a_y/3)^2 - w_jerk (jerk/10)^2
+    - w_steer (delta_rate/0.5)^2``, minus ``crash_penalty`` on a terminal event
+    (:class:`~smpc_gym.envs.config.RewardWeights`). ``info["cost"]`` is 1 when the step violates
+    a constraint (collision, off road, or the CoG outside the e_y bounds of eq. 3.8).
+
+    ## Starting State
+    Reference lane centre (+- e_y0_jitter), speed v0 (+- v0_jitter), aligned, at rest laterally.
+    Obstacle starts, wind sign, forecast errors and detection offsets are drawn from the seed.
+
+    ## Episode End
+    Termination on collision (true clearance < 0), off road, spin-out (|e_psi| > pi/2),
+    stall (vx < 0.5 m/s) or a non-finite state; ``info["reason"]`` names it. Truncation by the
+    registered ``max_episode_steps``.
+
+    ## Arguments
+    ``gymnasium.make(id, render_mode=None, **overrides)`` with the fields of
+    :class:`~smpc_gym.envs.config.ScenarioConfig` (``vehicle``, ``road``, ``wind``,
+    ``obstacles``, ``detection``, ``dt``, ``n_substeps``, ``v_ref``, ``v0``, ...).
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
+
+    def __init__(self, scenario: ScenarioConfig | None = None, render_mode: str | None = None,
+                 obstacle_stream: ObstacleStream | None = None, **overrides: Any):
+        base = scenario if scenario is not None else ScenarioConfig()
+        self.config = base.replace(**overrides) if overrides else base
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} not supported; allowed: "
+                             f"{self.metadata['render_modes']} or None")
+        self.render_mode = render_mode
+        self.stream = obstacle_stream or ScriptedStream(self.config.obstacles)
+        lo, hi = observation_bounds()
+        self._lo, self._hi = lo, hi
+        self.observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32),
+                                            dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        cfg = self.config
+        self._p = cfg.params.as_array()
+        self._ks, self._kv = cfg.road.knots()
+        self._wtab = cfg.wind.table()
+        self._obs = np.zeros(OBS_DIM)
+        self._out = np.zeros(core.N_OUT)
+        self._act = np.zeros(2)
+        self._st = initial_state(cfg, np.random.default_rng(0))
+        self._key = 0
+        self._det_off = np.zeros((self.stream.max_obstacles, 2))
+        self._cfg = np.zeros(core.N_CFG)
+        self._wind: WindState | None = None
+        self._plan: np.ndarray | None = None
+        self._renderer = None
+        self._frame = None
+
+    # --- Gymnasium API ---------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        episode = (options or {}).get("episode")
+        if episode is not None:
+            if not hasattr(self.stream, "select"):
+                raise ValueError("options['episode'] needs a recorded obstacle stream "
+                                 "(smpc_gym/HighwayReplay-v0)")
+            self.stream.select(int(episode))
+        rng = self.np_random
+        cfg = self.config
+        child = rng.integers(0, 2**63 - 1, size=3)
+        self._wind = WindState.reset(cfg.wind, cfg.dt, np.random.default_rng(child[0]))
+        self.stream.reset(np.random.default_rng(child[1]))
+        det = cfg.detection
+        self._det_off = np.random.default_rng(child[2]).standard_normal(
+            (self.stream.max_obstacles, 2)) * (det.offset_std_s, det.offset_std_ey)
+        self._key = int(rng.integers(0, 2**63 - 1))
+        self._cfg = constants(cfg, self._wind)
+        self._st = initial_state(cfg, rng)
+        self._st[core.S_TURB] = self._wind.turbulence
+        self.stream.advance(0.0, self._st[:6])
+        self._plan = None
+        fr = self.stream.frame(0.0)
+        self._frame = fr
+        clearance = core.observe(self._st, self._cfg, self._ks, self._kv, self._wtab, fr.pos,
+                                 fr.vel, fr.half, fr.active, fr.sigma_rate, self._det_off,
+                                 self._key, self._obs, self._lo, self._hi)
+        info = {"clearance": float(clearance), "wind": float(core.true_lateral_wind(
+            self._st, self._cfg, self._wtab)), "state": self._st[:6].copy()}
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.astype(np.float32), info
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (2,):
+            raise ValueError(f"{self.spec.id if self.spec else 'RoadEnv'}: action must have "
+                             f"shape (2,), got {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{self.spec.id if self.spec else 'RoadEnv'}: action must be "
+                             f"finite, got {action!r}")
+        if self._wind is None:
+            raise RuntimeError("call reset() before step()")
+        t_next = self._st[core.S_T] + self.config.dt
+        fr = self.stream.frame(t_next)
+        self._frame = fr
+        reason = core.env_step(self._st, a, self._cfg, self._p, self._ks, self._kv, self._wtab,
+                               fr.pos, fr.vel, fr.half, fr.active, fr.sigma_rate, self._det_off,
+                               self._key, self._obs, self._lo, self._hi, self._out)
+        self.stream.advance(t_next, self._st[:6])
+        o = self._out
+        info = {
+            "cost": float(o[core.R_COST]),
+            "collision": bool(o[core.R_COLLISION]),
+            "offroad": bool(o[core.R_OFFROAD]),
+            "clearance": float(o[core.R_CLEARANCE]),
+            "wind": float(o[core.R_WIND]),
+            "delta": float(o[core.R_DELTA]),
+            "a_x": float(o[core.R_AX]),
+            "a_lat": float(o[core.R_ALAT]),
+            "jerk": float(o[core.R_JERK]),
+            "steer_rate": float(o[core.R_DRATE]),
+            "bound_violation": bool(o[core.R_BOUND]),
+            "reason": core.REASONS[reason],
+            "state": self._st[:6].copy(),
+        }
+        if self.render_mode == "human":
+            self.render()
+        return (self._obs.astype(np.float32), float(o[core.R_REWARD]), reason != 0, False, info)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; set render_mode="
+                            "'rgb_array' or 'human' in gymnasium.make")
+            return None
+        from .render import TopDownRenderer
+
+        if self._renderer is None:
+            self._renderer = TopDownRenderer(self.config, human=self.render_mode == "human")
+        return self._renderer.draw(self._st, self._frame, self._cfg, self._wtab, self._plan)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        self.stream.close()
+
+    # --- extras ----------------------------------------------------------------------------
+    def show_plan(self, plan: np.ndarray | None) -> None:
+        """Give the renderer an agent's planned trajectory: (T, >= 2) rows (s, e_y, ...)."""
+        self._plan = None if plan is None else np.asarray(plan, dtype=float).copy()
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current true plant state [vx, vy, r, e_psi, e_y, s] (for analysis, not for agents)."""
+        return self._st[:6].copy()

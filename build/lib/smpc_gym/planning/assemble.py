@@ -1,0 +1,175 @@
+"""One compiled pass per linearise-solve iteration: prediction model along the guess, Sigma
+(eq. 3.14), tightened road bounds and obstacle half-planes (eq. 3.19, 3.21-3.23), written
+straight into the QP's CSC data and bound vectors (ARCHITECTURE: fixed sparsity, values in
+place). The Python planner only calls this and OSQP's ``update`` + ``solve``.
+
+The numbers are those of :mod:`.obstacle_constraints`, :mod:`.uncertainty` and the vehicle's
+LTV/LPV models; this module only strings them together without per-step numpy temporaries.
+"""
+
+from __future__ import annotations
+
+from math import sqrt
+
+import numpy as np
+from numba import njit
+
+from ..vehicle.dynamics import interp1, lpv_matrices, ltv_matrices, wind_force_gain
+from .obstacle_constraints import obstacle_halfplanes
+from .uncertainty import propagate_covariance
+
+VX, R, EY, S = 0, 2, 4, 5
+GAP_RECOVERY = 1.0  # m/s: how fast a following gap that a cut-in closed is demanded back
+
+
+@njit(cache=True)
+def _gradient(y, ds):
+    """np.gradient(y, ds): central differences inside, one-sided at the ends."""
+    n = y.shape[0]
+    g = np.zeros(n)
+    if n < 2:
+        return g
+    g[0] = (y[1] - y[0]) / ds
+    g[n - 1] = (y[n - 1] - y[n - 2]) / ds
+    for i in range(1, n - 1):
+        g[i] = (y[i + 1] - y[i - 1]) / (2.0 * ds)
+    return g
+
+
+@njit(cache=True)
+def stage_values(ltv, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean, wind_std, curv,
+                 curv_ds, ey_min, ey_max, ey_ref, v_ref, dt, p, mu, sigma_w, Kfb, zq,
+                 theta_min, a_lat_max, sides, time_gap, order,
+                 Ax, l, u, q, a_idx, b_idx, os_idx, oe_idx, r_dyn, r_rate, r_road, r_yaw,
+                 r_obs, iu, du_max, qd, q_terminal, rd, big,
+                 Sigma, g_road, n, rhs, gam, centers):
+    """Fill the QP values for one iteration and the plan's diagnostics (Sigma, g_road, n, rhs,
+    gam, centers) in place. ``Xg`` (T+1, 6), ``Ug`` (T, 2) is the linearisation guess; the
+    QP's obstacle slot ``qj`` gets observation slot ``order[qj]`` (-1: a void row)."""
+    T = Ug.shape[0]
+    K = ob.shape[0]
+    H = wind_mean.shape[0]
+    # --- the model along the guess (vx kept >= 1 m/s: away from the slip singularity) ---
+    xs = Xg[:T].copy()
+    for k in range(T):
+        xs[k, VX] = max(xs[k, VX], 1.0)
+    w_mean = np.zeros(T)
+    w_std = np.zeros(T)
+    if wind_aware:
+        for k in range(T):
+            w_mean[k] = wind_mean[min(k, H - 1)]
+            w_std[k] = wind_std[min(k, H - 1)]
+    s_grid = np.arange(curv.shape[0]) * curv_ds
+    dcurv = _gradient(curv, curv_ds)
+    kappa = np.empty(T)
+    dkap = np.zeros(T)
+    for k in range(T):
+        kappa[k] = interp1(xs[k, S], s_grid, curv)
+        if curv.shape[0] > 1:
+            dkap[k] = interp1(xs[k, S], s_grid, dcurv)
+    if ltv:
+        A, B, c, Ew = ltv_matrices(xs, Ug, kappa, dkap, np.zeros(T), w_mean, dt, p)
+    else:
+        vx = xs[:, VX].copy()
+        A, B, E = lpv_matrices(vx, kappa, dt, p)
+        c = np.empty((T, 6))
+        Ew = np.empty((T, 6))
+        for k in range(T):
+            gk = wind_force_gain(vx[k], p)
+            for i in range(6):
+                Ew[k, i] = E[k, i] * gk
+                c[k, i] = Ew[k, i] * w_mean[k]
+    W = np.empty((T, 6, 6))
+    for k in range(T):
+        for i in range(6):
+            c[k, i] += mu[i]
+            for j in range(6):
+                W[k, i, j] = sigma_w[i, j] + w_std[k] * w_std[k] * Ew[k, i] * Ew[k, j]
+    # --- Sigma (eq. 3.14) and the tightened road bounds (eq. 3.19 on eq. 3.8) ---
+    if zq > 0:
+        propagate_covariance(A, B, Kfb, W, Sigma)
+    else:
+        Sigma[:] = 0.0
+    lb = np.empty(T)
+    ub = np.empty(T)
+    for k in range(T):
+        g_road[k] = zq * sqrt(max(Sigma[k + 1, EY, EY], 0.0))
+        lo, hi = ey_min + g_road[k], ey_max - g_road[k]
+        mid = 0.5 * (lo + hi)
+        lb[k], ub[k] = min(lo, mid), max(hi, mid)
+    # --- obstacles: predicted centres and covariances at steps 1..T, half-planes ---
+    Sig_obs = np.zeros((K, T, 2, 2))
+    active = np.zeros(K, dtype=np.bool_)
+    axes = np.empty((K, 2))
+    gaps = np.empty((K, T))
+    for j in range(K):
+        active[j] = ob[j, 0] > 0.5
+        axes[j, 0], axes[j, 1] = ob[j, 5], ob[j, 6]
+        free0 = max(ob[j, 1] - ob[j, 5], 0.0)  # free distance to a leader now (m)
+        for k in range(T):  # the time gap, opened at most at GAP_RECOVERY m/s
+            gaps[j, k] = min(time_gap * max(ob[j, 3], 0.0), free0 + GAP_RECOVERY * (k + 1) * dt)
+        for k in range(T):
+            t = (k + 1) * dt
+            centers[j, k, 0] = ob[j, 1] + ob[j, 3] * t
+            centers[j, k, 1] = x0[EY] + ob[j, 2] + ob[j, 4] * t
+            grow = (ob[j, 9] * t) ** 2
+            Sig_obs[j, k, 0, 0] = ob[j, 7] ** 2 + grow
+            Sig_obs[j, k, 1, 1] = ob[j, 8] ** 2 + grow
+    Sig_ego = np.empty((T, 2, 2))
+    pts = np.empty((T, 2))
+    for k in range(T):
+        Sig_ego[k, 0, 0] = Sigma[k + 1, S, S]
+        Sig_ego[k, 0, 1] = Sigma[k + 1, S, EY]
+        Sig_ego[k, 1, 0] = Sigma[k + 1, EY, S]
+        Sig_ego[k, 1, 1] = Sigma[k + 1, EY, EY]
+        pts[k, 0], pts[k, 1] = Xg[k + 1, S], Xg[k + 1, EY]
+    obstacle_halfplanes(form, pts, centers, axes, sides, Sig_ego, Sig_obs, zq, theta_min,
+                        active, n, rhs, gam, gaps)
+    # --- write into the QP (qp.HorizonQP's layout) ---
+    miss = 0.0  # largest model entry outside the stored structural pattern (must stay 0)
+    for k in range(T):
+        for i in range(6):
+            for j in range(6):
+                if a_idx[k, i, j] >= 0:
+                    Ax[a_idx[k, i, j]] = -A[k, i, j]
+                elif i != j:
+                    miss = max(miss, abs(A[k, i, j]))
+            for j in range(2):
+                if b_idx[k, i, j] >= 0:
+                    Ax[b_idx[k, i, j]] = -B[k, i, j]
+                else:
+                    miss = max(miss, abs(B[k, i, j]))
+    for qj in range(order.shape[0]):  # QP obstacle slot qj holds observation slot order[qj]
+        j = order[qj]
+        for k in range(T):
+            Ax[os_idx[qj, k]] = n[j, k, 0] if j >= 0 else 0.0
+            Ax[oe_idx[qj, k]] = n[j, k, 1] if j >= 0 else 0.0
+    for i in range(6):
+        l[i] = x0[i]
+        u[i] = x0[i]
+    for k in range(T):
+        for i in range(6):
+            l[r_dyn + 6 * k + i] = c[k, i]
+            u[r_dyn + 6 * k + i] = c[k, i]
+        for j in range(2):
+            base = u_prev[j] if k == 0 else 0.0
+            l[r_rate + 2 * k + j] = base - du_max[j]
+            u[r_rate + 2 * k + j] = base + du_max[j]
+        u[r_road + 2 * k] = ub[k]
+        l[r_road + 2 * k + 1] = lb[k]
+        r_max = a_lat_max / max(Xg[k + 1, VX], 1.0)
+        u[r_yaw + 2 * k] = r_max
+        l[r_yaw + 2 * k + 1] = -r_max
+    for qj in range(order.shape[0]):
+        j = order[qj]
+        for k in range(T):
+            # an exploding prediction must not break OSQP's l <= u: clip
+            l[r_obs + qj * T + k] = min(max(rhs[j, k], -big), 0.1 * big) if j >= 0 else -big
+    for k in range(T):
+        f = q_terminal if k == T - 1 else 1.0
+        for i in range(6):
+            ref = v_ref if i == VX else (ey_ref if i == EY else 0.0)
+            q[6 + 6 * k + i] = -2.0 * f * qd[i] * ref
+    for j in range(2):
+        q[iu + j] = -2.0 * rd[j] * u_prev[j]
+    return miss

@@ -1,0 +1,142 @@
+"""Obstacle half-planes for the QP (thesis eq. 3.15-3.23) and the passing-side rule.
+
+Both forms end as one half-plane ``n . (s, e_y) >= rhs`` per obstacle and horizon step,
+written into the QP's fixed pattern (n is a unit normal, so rhs - n.x is a distance in m):
+
+* ``"linear"`` (eq. 3.21-3.23 with the "linear signed distance" the thesis recommends after
+  eq. 3.22): the tangent of the ellipse at the point where the ray from its centre to the
+  linearisation point meets it. Tightening: ``gamma = Phi^{-1}(p) sqrt(n^T Sigma n)``.
+* ``"quadratic"`` (eq. 3.15-3.20 by sequential linearisation): ``G(x) = 1 - ((s-s_o)/a)^2 -
+  ((e_y-e_o)/b)^2 <= -gamma_G`` linearised at the iterate, ``gamma_G = Phi^{-1}(p)
+  sqrt(g^T Sigma g)`` with ``g = grad G`` (eq. 3.19). G is concave, so its linearisation at an
+  outside point lies further out than the tangent: this form is more conservative until the
+  iterates reach the boundary, and needs more iterations.
+
+Where the linearisation point is inside the ellipse, at its centre, or in front of / behind
+it (the thesis's first guess is the centre line, through the obstacle), the point is moved
+onto the PASSING SIDE: its polar angle in the ellipse's normalised coordinates is clamped to
+[theta_min, pi - theta_min] on that side (left: +e_y), and a point inside is pushed to the
+boundary. The half-plane is then slanted so the plan can go around, never a wall across the
+lane.
+
+Traffic (``PlannerSettings.traffic``): a moving vehicle ahead in the ego's target lane is
+FOLLOWED rather than passed (side 0): ``s <= s_o(t) - a - gap - gamma`` with the time gap
+``gap = time_gap * v_s`` (the vertical half-plane n = (-1, 0)), demanded no faster than it
+can be opened: a vehicle that cuts in closer than the gap gets ``gap_k = free_0 + 1 m/s t_k``
+(``free_0`` the present free distance), so the constraint stays feasible; a vehicle behind
+in the ego's lane (side 2) gets no constraint, as it is the follower's task to keep its
+distance.
+
+``Sigma`` here is the sum of the ego's (s, e_y) covariance at step k and the obstacle's
+position covariance (detection std, growing with lead time for a moving obstacle).
+"""
+
+from __future__ import annotations
+
+from math import atan2, cos, pi, sin, sqrt
+
+import numpy as np
+from numba import njit
+
+from .uncertainty import quadratic_form_std
+
+LINEAR, QUADRATIC = 0, 1
+
+
+@njit(cache=True)
+def obstacle_halfplanes(form, pts, centers, axes, sides, Sig_ego, Sig_obs, zq, theta_min,
+                        active, out_n, out_rhs, out_gamma, gaps):
+    """Fill normals ``out_n`` (K, T, 2), right-hand sides ``out_rhs`` (K, T) and tightenings
+    ``out_gamma`` (K, T, in m) for each obstacle slot j and step k.
+
+    ``pts`` (T, 2) linearisation points (s, e_y); ``centers`` (K, T, 2) predicted obstacle
+    centres; ``axes`` (K, 2) inflated semi-axes (a along s, b along e_y); ``sides`` (K,) +1
+    pass left / -1 pass right / 0 follow (stay ``gaps`` (K, T) m behind) / 2 ignore;
+    ``Sig_ego`` (T, 2, 2); ``Sig_obs`` (K, T, 2, 2); ``zq`` =
+    Phi^{-1}(p); inactive slots get a void row (n = 0, rhs = -1e9)."""
+    K, T = centers.shape[0], centers.shape[1]
+    S = np.empty((2, 2))
+    n = np.empty(2)
+    for j in range(K):
+        for k in range(T):
+            if not active[j] or sides[j] == 2:
+                out_n[j, k, 0] = 0.0
+                out_n[j, k, 1] = 0.0
+                out_rhs[j, k] = -1e9
+                out_gamma[j, k] = 0.0
+                continue
+            a, b = axes[j, 0], axes[j, 1]
+            so, eo = centers[j, k, 0], centers[j, k, 1]
+            if sides[j] == 0:  # follow: -s >= -(s_o - a - gap) + gamma
+                gam = zq * sqrt(max(Sig_ego[k, 0, 0] + Sig_obs[j, k, 0, 0], 0.0))
+                out_n[j, k, 0], out_n[j, k, 1] = -1.0, 0.0
+                out_rhs[j, k] = -(so - a - gaps[j, k]) + gam
+                out_gamma[j, k] = gam
+                continue
+            u = (pts[k, 0] - so) / a
+            v = (pts[k, 1] - eo) / b
+            rho = sqrt(u * u + v * v)
+            side = sides[j]
+            phi = side * atan2(v, u) if rho > 1e-9 else 0.5 * pi
+            if phi < theta_min or phi > pi - theta_min:
+                phi = theta_min if cos(phi) >= 0 else pi - theta_min
+            th = side * phi
+            ct, st = cos(th), sin(th)
+            for r in range(2):
+                for c in range(2):
+                    S[r, c] = Sig_ego[k, r, c] + Sig_obs[j, k, r, c]
+            if form == LINEAR:
+                gx, gy = ct / a, st / b
+                gn = sqrt(gx * gx + gy * gy)
+                n[0], n[1] = gx / gn, gy / gn
+                px, py = so + a * ct, eo + b * st
+                gam = zq * quadratic_form_std(n, S)
+                out_rhs[j, k] = n[0] * px + n[1] * py + gam
+            else:
+                rr = max(rho, 1.0)  # a point inside is pushed to the boundary
+                px, py = so + a * rr * ct, eo + b * rr * st
+                G0 = 1.0 - rr * rr
+                gx, gy = -2.0 * rr * ct / a, -2.0 * rr * st / b  # grad G at (px, py)
+                gn = sqrt(gx * gx + gy * gy)
+                n[0], n[1] = -gx / gn, -gy / gn
+                gam = zq * quadratic_form_std(n, S)  # = Phi^-1 sqrt(g^T S g) / |g|
+                # G0 + g.(x - p) <= -gamma_G  <=>  n.x >= n.p + (G0 + gamma_G)/|g|
+                out_rhs[j, k] = n[0] * px + n[1] * py + G0 / gn + gam
+            out_n[j, k, 0], out_n[j, k, 1] = n[0], n[1]
+            out_gamma[j, k] = gam
+
+
+def choose_side(e_o: float, b: float, ey_ego: float, ey_min: float, ey_max: float,
+                previous: int | None = None, hysteresis: float = 0.5) -> int:
+    """Passing side of an obstacle: +1 left, -1 right.
+
+    Rule: the room on each side is the free lateral width between the inflated ellipse and the
+    road bound. Keep the previous side while it still has room (>= 0); else, or for a new
+    obstacle, take the side the ego is already on if it has room, else the side with more
+    room. A side with ``hysteresis`` m more room than the kept one makes the planner switch
+    only when the kept side has none.
+    """
+    left = ey_max - (e_o + b)
+    right = (e_o - b) - ey_min
+    room = {1: left, -1: right}
+    if previous is not None and room[previous] >= 0.0:
+        return previous
+    if previous is not None and room[-previous] > room[previous] + hysteresis:
+        return -previous
+    ego_side = 1 if ey_ego >= e_o else -1
+    if abs(ey_ego - e_o) > 0.5 * b and room[ego_side] >= 0.0:
+        return ego_side
+    return 1 if left >= right else -1
+
+
+def traffic_side(ds: float, e_o: float, v_s: float, a: float, b: float, ey_ego: float,
+                 ey_ref: float) -> int | None:
+    """Traffic rule before :func:`choose_side`: 0 = follow a moving vehicle ahead that occupies
+    the target lane while the ego is behind it; 2 = ignore a vehicle behind in the ego's
+    lane; None = no rule applies (pass on a side)."""
+    overlaps_ego = abs(ey_ego - e_o) < b
+    if v_s > 1.0 and ds > 0.0 and overlaps_ego and abs(ey_ref - e_o) < b:
+        return 0
+    if ds < -0.5 * a and overlaps_ego:
+        return 2
+    return None

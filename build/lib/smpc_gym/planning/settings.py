@@ -1,0 +1,171 @@
+"""What the planner is told and what it returns: its settings (one docstring per field, as
+do-mpc's settings), the input of one control step, and the plan."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .obstacle_constraints import LINEAR, QUADRATIC
+from .qp import QPWeights
+from .uncertainty import risk_quantile
+
+FORMS = {"linear": LINEAR, "quadratic": QUADRATIC}
+REFINE_CHUNK = 20  # ADMM iterations between two checks of the violation during refinement
+MODELS = ("lpv", "ltv")
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Settings of the (S)MPC planner; one docstring per field."""
+
+    horizon: int = 80
+    """Prediction horizon T (steps of the control step dt)."""
+    p: float = 0.9
+    """Risk parameter p in [0.5, 1): chance constraints hold with probability >= p."""
+    form: str = "linear"
+    """Obstacle constraint form: "linear" (eq. 3.21-3.23) or "quadratic" (eq. 3.15-3.20)."""
+    model: str = "ltv"
+    """Prediction model: "lpv" (thesis eq. 3.6, Euler) or "ltv" (exact Jacobian, Euler)."""
+    feedback: bool = True
+    """Propagate Sigma under a stabilising LQR feedback (closed-loop prediction); False is the
+    thesis's open-loop eq. 3.14."""
+    wind_aware: bool = True
+    """Use the wind forecast (mean as known disturbance, std in Sigma); False: forecast-blind."""
+    noise_scale: float = 1.0
+    """Multiplier on the model-mismatch covariance Sigma_w (0 disables it)."""
+    sigma_w: tuple[tuple[float, ...], ...] | None = None
+    """Explicit 6x6 Sigma_w; default: the shipped estimate for the planner's vehicle and dt."""
+    bias_correction: bool = False
+    """Add the fitted mismatch mean mu to the prediction (thesis 3.1.8)."""
+    iterations: int = 1
+    """Receding horizon: linearise-and-solve iterations per control step (1 = real-time
+    iteration)."""
+    sh_max_iterations: int = 15
+    """Single horizon: maximum iterations per phase (nominal, then tightened)."""
+    sh_tolerance: float = 0.05
+    """Single horizon: stop when no planned (s, e_y) point moves more than this (m)."""
+    a_lat_max: float = 4.0
+    """Comfort bound on the planned lateral acceleration |vx r| (m/s^2), soft."""
+    theta_min_deg: float = 20.0
+    """Passing-side clamp of the linearisation angle (deg), see obstacle_constraints."""
+    weights: QPWeights = field(default_factory=QPWeights)
+    """QP cost weights."""
+    eps: float = 1e-3
+    """OSQP absolute and relative tolerance (receding horizon)."""
+    sh_eps: float = 1e-4
+    """OSQP tolerance of the single-horizon algorithm (an offline plan, or an episode's first:
+    at 1e-3 its planned clearance scattered by +-3 cm around the converged one)."""
+    max_iter: int = 4000
+    """OSQP iteration limit (single horizon)."""
+    receding_max_iter: int = 40
+    """OSQP iteration budget of a receding-horizon solve at ``eps`` (a warm-started solve
+    needs 5-20); the refinement below may add iterations."""
+    refine_tolerance: float = 0.01
+    """Largest constraint violation (m; rad, m/s for other rows) a plan may keep: beyond it
+    ADMM goes on (``refine_max_iter``). OSQP's relative tolerance at eps 1e-3 left up to 9 cm
+    on the tightened obstacle rows during an avoidance, and the closed loop then passed 0.14 m
+    from the obstacle instead of the 0.32 m of an accurately solved SMPC (Crosswind-v0)."""
+    refine_max_iter: int = 500
+    """ADMM iterations a solve may add to meet ``refine_tolerance`` (0: no refinement, the
+    real-time preset; then plans keep up to ``slack_tolerance`` of violation, "inexact")."""
+    slack_tolerance: float = 0.05
+    """Plans whose constraint slack exceeds this (m) are "soft" and trigger the fallback."""
+    fallback: tuple[str, ...] = ("lower_p", "brake")
+    """Fallback chain: "lower_p" re-solves at p = 0.5; "brake" holds the steering and brakes."""
+    traffic: bool = False
+    """Traffic rules (highway scenes): follow a moving vehicle ahead in the target lane with
+    ``time_gap`` instead of passing it, ignore vehicles behind in the ego's lane; the agent
+    then also picks the target lane (overtaking). False: the thesis's pass-on-a-side rule."""
+    time_gap: float = 1.0
+    """Traffic: following time gap behind a leader (s), on top of the inflated ellipse."""
+
+    def __post_init__(self) -> None:
+        risk_quantile(self.p)
+        if self.form not in FORMS:
+            raise ValueError(f"form must be one of {list(FORMS)}, got {self.form!r}")
+        if self.model not in MODELS:
+            raise ValueError(f"model must be one of {list(MODELS)}, got {self.model!r}")
+        if int(self.horizon) != self.horizon or not 2 <= self.horizon <= 400:
+            raise ValueError(f"horizon must be an integer in [2, 400], got {self.horizon!r}")
+        if int(self.iterations) != self.iterations or self.iterations < 1:
+            raise ValueError(f"iterations must be an integer >= 1, got {self.iterations!r}")
+        for name in ("eps", "sh_eps"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 1e-9 <= v <= 1e-1):
+                raise ValueError(f"{name} must be a tolerance in [1e-9, 0.1], got {v!r}")
+        if not (0.0 < self.refine_tolerance <= self.slack_tolerance):
+            raise ValueError(f"refine_tolerance must be in (0, slack_tolerance = "
+                             f"{self.slack_tolerance}], got {self.refine_tolerance!r}")
+        for name, least in (("max_iter", 10), ("receding_max_iter", 1), ("refine_max_iter", 0)):
+            v = getattr(self, name)
+            if int(v) != v or v < least:
+                raise ValueError(f"{name} must be an integer >= {least}, got {v!r}")
+        if not (np.isfinite(self.time_gap) and 0.0 <= self.time_gap <= 5.0):
+            raise ValueError(f"time_gap must be in [0, 5] s, got {self.time_gap!r}")
+        if not (self.noise_scale >= 0 and np.isfinite(self.noise_scale)):
+            raise ValueError(f"noise_scale must be finite and >= 0, got {self.noise_scale!r}")
+        bad = set(self.fallback) - {"lower_p", "brake"}
+        if bad:
+            raise ValueError(f"unknown fallback(s) {sorted(bad)}; allowed: lower_p, brake")
+
+
+@dataclass
+class PlannerInput:
+    """What the planner knows at one control step, in its frame (s = 0 at the ego)."""
+
+    x0: np.ndarray
+    """Measured state [vx, vy, r, e_psi, e_y, 0]."""
+    u_prev: np.ndarray
+    """Input applied last [delta_f, a_x]."""
+    obstacles: np.ndarray
+    """(K, 10) slots as in the observation layout, positions relative to the ego."""
+    wind_mean: np.ndarray
+    """(H,) forecast lateral wind at t = dt .. H dt (m/s)."""
+    wind_std: np.ndarray
+    """(H,) its std (m/s)."""
+    ey_min: float
+    ey_max: float
+    ey_ref: float
+    v_ref: float
+    curvature: np.ndarray
+    """Curvature samples ahead (1/m) at ds = 0, curvature_ds, ..."""
+    curvature_ds: float = 5.0
+
+
+@dataclass
+class Plan:
+    """Result of one planning call."""
+
+    states: np.ndarray
+    """(T+1, 6) planned nominal trajectory z_k (s relative to the ego at planning time)."""
+    inputs: np.ndarray
+    """(T, 2) planned inputs."""
+    sigma: np.ndarray
+    """(T+1, 6, 6) predicted covariance Sigma_k."""
+    gamma_road: np.ndarray
+    """(T,) tightening of the road bounds at steps 1..T (m)."""
+    gamma_obstacles: np.ndarray
+    """(K, T) tightening of each obstacle half-plane (m)."""
+    normals: np.ndarray
+    """(K, T, 2) obstacle half-plane normals on (s, e_y)."""
+    rhs: np.ndarray
+    """(K, T) half-plane right-hand sides (n.(s, e_y) >= rhs)."""
+    obstacle_centers: np.ndarray
+    """(K, T, 2) predicted obstacle centres used."""
+    active: np.ndarray
+    """(K,) slots holding an obstacle."""
+    status: str
+    """"optimal", "soft" (slack used), "lower_p", "brake"."""
+    solver_status: str
+    p_used: float
+    iterations: int
+    solve_time: float
+    """Wall time of the whole planning call (s)."""
+    max_slack: float
+    qp_iterations: int = 0
+    """OSQP iterations of the last solve."""
+    violation: float = 0.0
+    """Largest violation of the QP's constraints by the plan (m; rad, m/s on other rows)."""
+    sides: np.ndarray = field(default_factory=lambda: np.zeros(0))

@@ -1,0 +1,42 @@
+"""The thesis's studies, each one command (``smpc-gym study NAME``), deterministic given its
+seeds: a figure, a CSV and a write-up in ``docs/studies/``. Full-size configs live in
+``benchmarks/studies/<name>.yaml``; ``--quick`` runs the reduced form the tests use."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from ..options import refuse_unknown
+from . import accuracy, crosswind, forms, location, risk, uncertainty
+
+STUDIES = {"risk": (risk.run, risk.RiskConfig), "location": (location.run,
+                                                             location.LocationConfig),
+           "crosswind": (crosswind.run, crosswind.CrosswindConfig),
+           "uncertainty": (uncertainty.run, uncertainty.UncertaintyConfig),
+           "forms": (forms.run, forms.FormsConfig),
+           "accuracy": (accuracy.run, accuracy.AccuracyConfig)}
+QUICK: dict[str, dict[str, Any]] = {
+    "risk": {"ps": (0.5, 0.9, 0.99), "boundary_distances": (20.0, 40.0),
+             "boundary_scales": (1.0, 8.0), "boundary_ps": (0.5, 0.9, 0.99)},
+    "location": {"distances": (25.0, 45.0, 65.0), "offsets": (0.0,)},
+    "crosswind": {"vehicles": ("bus",), "cp_ahead": (False,), "profiles": ("gust",),
+                  "seeds": (0,), "steps": 200},
+    "uncertainty": {"scales": (0.5, 4.0), "seeds": (0, 1)},
+    "forms": {"distances": (40.0,), "offsets": (0.0,), "rh_seeds": (0,)},
+    "accuracy": {"scenarios": ("Crosswind",), "refine_budgets": (0, 500), "seeds": (10003,)},
+}
+
+
+def run_study(name: str, out: str | Path = "docs/studies", quick: bool = False,
+              config: dict[str, Any] | None = None):
+    """Run a study and write its CSV, figure and Markdown into ``out``."""
+    if name not in STUDIES:
+        raise ValueError(f"unknown study {name!r}; allowed: {sorted(STUDIES)}")
+    fn, cls = STUDIES[name]
+    overrides = dict(QUICK[name] if quick else {}) | dict(config or {})
+    refuse_unknown(cls, overrides, where=f" for study {name!r}")
+    cfg = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()})
+    res = fn(cfg, Path(out))
+    res.write(Path(out))
+    return res

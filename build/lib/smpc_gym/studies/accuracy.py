@@ -1,0 +1,113 @@
+"""Study: how accurately the QP must be solved for the SMPC to keep its margin. Receding
+horizon on the obstacle scenarios with OSQP at eps 1e-3 as it comes (``smpc_realtime``), with
+the plans refined to 1 cm under growing ADMM budgets (``refine_max_iter``), and solved to
+convergence at eps 1e-5 as the reference: closed-loop minimum clearance against step time."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from ..envs.config import EVAL_SEEDS
+from ..envs.rollout import rollout
+from .common import StudyResult, figure
+
+REFERENCE = {"eps": 1e-5, "receding_max_iter": 4000, "refine_max_iter": 0}
+
+
+@dataclass(frozen=True)
+class AccuracyConfig:
+    scenarios: tuple[str, ...] = ("StaticObstacle", "Crosswind")
+    refine_budgets: tuple[int, ...] = (0, 100, 250, 500)
+    """refine_max_iter values (0: no refinement, the real-time preset; 500: the default)."""
+    seeds: tuple[int, ...] = tuple(EVAL_SEEDS[:5])
+    p: float = 0.9
+
+
+def closed_loop_margin(scenario: str, seeds, **config) -> dict:
+    """SMPCAgent(**config) in closed loop on ``smpc_gym/<scenario>-v0`` over ``seeds``: mean and
+    smallest minimum clearance (m), collisions, receding-horizon step median / p99 (ms, the
+    episode's first, single-horizon plan left out) and the largest plan violation (m)."""
+    from ..agents import SMPCAgent
+
+    clear, times, viol, hits = [], [], [], 0
+    for seed in seeds:
+        env = gym.make(f"smpc_gym/{scenario}-v0")
+        ep = rollout(env, SMPCAgent(env, **config), seed, info_keys=("clearance",),
+                     record_plans=True)
+        env.close()
+        clear.append(float(ep.infos["clearance"].min()))
+        times.append(ep.step_times[1:] * 1e3)  # the first step is the single-horizon plan
+        viol.append(max(pl.violation for pl in ep.plans[1:]))
+        hits += ep.reason == "collision"
+    t = np.concatenate(times)
+    return {"mean_min_clearance_m": round(float(np.mean(clear)), 4),
+            "min_clearance_m": round(float(np.min(clear)), 4), "collisions": hits,
+            "step_median_ms": round(float(np.median(t)), 3),
+            "step_p99_ms": round(float(np.percentile(t, 99)), 3),
+            "max_violation_m": round(float(np.max(viol)), 4)}
+
+
+def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
+    plt = figure()
+    rows = []
+    for scenario in cfg.scenarios:
+        for budget in cfg.refine_budgets:
+            label = "eps 1e-3, no refinement" if budget == 0 else f"refined, budget {budget}"
+            margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, refine_max_iter=budget)
+            rows.append({"scenario": scenario, "planner": label, "refine_max_iter": budget,
+                         **margin})
+        margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, **REFERENCE)
+        rows.append({"scenario": scenario, "planner": "reference, eps 1e-5",
+                     "refine_max_iter": "", **margin})
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for scenario in cfg.scenarios:
+        rs = [r for r in rows if r["scenario"] == scenario]
+        ax.plot([r["step_p99_ms"] for r in rs], [r["mean_min_clearance_m"] for r in rs], "o-",
+                label=scenario)
+        for r in rs:
+            ax.annotate(r["planner"].replace("refined, budget ", "+"), (r["step_p99_ms"],
+                        r["mean_min_clearance_m"]), fontsize=7, xytext=(4, -8),
+                        textcoords="offset points")
+    ax.set_xscale("log")
+    ax.set(xlabel="receding-horizon step p99 (ms)", ylabel="mean minimum clearance (m)",
+           title=f"SMPC p = {cfg.p}: solver accuracy vs closed-loop margin")
+    ax.legend()
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "accuracy.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+    def get(scenario, planner):
+        return next(r for r in rows if r["scenario"] == scenario and r["planner"] == planner)
+
+    full = max(cfg.refine_budgets)
+    claims, parts = {}, []
+    for s in cfg.scenarios:
+        rt = get(s, "eps 1e-3, no refinement")
+        ref = get(s, "reference, eps 1e-5")
+        best = get(s, f"refined, budget {full}")
+        claims[f"{s}: the unrefined eps-1e-3 planner keeps a smaller margin than the "
+               "reference"] = rt["mean_min_clearance_m"] < ref["mean_min_clearance_m"] - 0.03
+        claims[f"{s}: refined plans come within 5 cm of the reference's margin"] = abs(
+            best["mean_min_clearance_m"] - ref["mean_min_clearance_m"]) < 0.05
+        parts.append(f"{s}: {rt['mean_min_clearance_m']:.2f} m unrefined (p99 "
+                     f"{rt['step_p99_ms']:.1f} ms, plans off by up to {rt['max_violation_m']:.2f}"
+                     f" m), {best['mean_min_clearance_m']:.2f} m refined with budget {full} "
+                     f"(p99 {best['step_p99_ms']:.1f} ms), {ref['mean_min_clearance_m']:.2f} m "
+                     f"for the reference (p99 {ref['step_p99_ms']:.0f} ms)")
+    text = ("Receding-horizon SMPC (p = {p}, T = 80) over {n} evaluation seeds per scenario. "
+            "Mean minimum clearance in closed loop: {parts}. OSQP's tolerance at eps 1e-3 is "
+            "relative to the largest row of the QP (positions of up to 100 m), so the plans it "
+            "returns can break the tightened obstacle constraints by centimetres exactly when "
+            "they matter, during an avoidance; the closed loop then keeps only part of the "
+            "margin the chance constraints were designed for. Iterating on until every "
+            "constraint holds to 1 cm (the default, `refine_tolerance`) recovers it; the "
+            "ADMM budget of that refinement trades the margin against the step time's tail. "
+            "The medians hardly move: the refinement is needed only near obstacles.").format(
+                p=cfg.p, n=len(cfg.seeds), parts="; ".join(parts))
+    return StudyResult("accuracy", rows, [path], text, claims)

@@ -1,0 +1,14 @@
+# Scenario presets: each key a name, with the registered id and gymnasium.make overrides.
+StaticObstacle:
+  id: smpc_gym/StaticObstacle-v0
+Crosswind:
+  id: smpc_gym/Crosswind-v0
+Crosswind_bus:
+  id: smpc_gym/Crosswind-v0
+  kwargs: {vehicle: bus}
+CurvedRoad:
+  id: smpc_gym/CurvedRoad-v0
+HighwayReplay:
+  id: smpc_gym/HighwayReplay-v0
+HighwayTraffic:
+  id: smpc_gym/HighwayTraffic-v0
