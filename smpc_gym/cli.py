@@ -6,35 +6,63 @@ import argparse
 import sys
 
 
+def _number(kind: type, low: float, high: float | None = None, low_open: bool = False):
+    """argparse ``type=``: a finite ``kind`` in [low, high] (``(low, ...`` with ``low_open``),
+    else a usage error naming the value and the range."""
+    import math
+
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            v = None
+        ok = v is not None and math.isfinite(v) and (v > low if low_open else v >= low) and (
+            high is None or v <= high)
+        if not ok:
+            rng = f"{'>' if low_open else '>='} {low:g}" + (f" and <= {high:g}" if high else "")
+            what = "an integer" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"must be {what} {rng}, got {text!r}")
+        return v
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+POS_INT = _number(int, 1)
+POS_FLOAT = _number(float, 0, low_open=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="smpc-gym", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
     d = sub.add_parser("demo", help="SMPC, MPC and lane keeping on two scenarios; table + plots")
     d.add_argument("--out", default="out/demo")
-    d.add_argument("--seeds", type=int, default=3, help="episodes per agent and scenario")
+    d.add_argument("--seeds", type=POS_INT, default=3, help="episodes per agent and scenario")
     n = sub.add_parser("estimate-noise", help="fit the LPV model-mismatch noise (thesis 3.1.8)")
     n.add_argument("--vehicle", default="all", help="preset name or 'all'")
-    n.add_argument("--dt", type=float, default=0.05)
-    n.add_argument("--samples", type=int, default=20000)
+    n.add_argument("--dt", type=_number(float, 0, 1.0, low_open=True), default=0.05)
+    n.add_argument("--samples", type=_number(int, 100), default=20000)
     n.add_argument("--seed", type=int, default=0)
-    n.add_argument("--out", default=None, help="folder (default: the package data folder)")
+    n.add_argument("--out", default="out/noise", help="folder (the shipped files are never "
+                   "overwritten; copy a result into smpc_gym/data by hand)")
     r = sub.add_parser("record-traffic", help="record seeded highway-env scenes for replay")
-    r.add_argument("--episodes", type=int, default=8)
+    r.add_argument("--episodes", type=POS_INT, default=8)
     r.add_argument("--seed", type=int, default=1000, help="first highway-env seed")
-    r.add_argument("--duration", type=float, default=40.0, help="seconds per episode")
-    r.add_argument("--dt", type=float, default=0.05)
+    r.add_argument("--duration", type=POS_FLOAT, default=40.0, help="seconds per episode")
+    r.add_argument("--dt", type=_number(float, 0, 1.0, low_open=True), default=0.05)
     r.add_argument("--traffic", default="{}", help="JSON of HighwayScene options")
-    r.add_argument("--ego-lane", type=int, default=1, help="our lane index (0 = rightmost)")
+    r.add_argument("--ego-lane", type=_number(int, 0), default=1,
+                   help="our lane index (0 = rightmost)")
     r.add_argument("--out", default="traffic.npz")
     t = sub.add_parser("train", help="train a stable-baselines3 baseline (PPO or SAC)")
     t.add_argument("--algo", choices=["ppo", "sac"], required=True)
     t.add_argument("--env", required=True, help="env id, e.g. smpc_gym/Crosswind-v0")
-    t.add_argument("--timesteps", type=int, default=None, help="default: the preset's")
+    t.add_argument("--timesteps", type=POS_INT, default=None, help="default: the preset's")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--seeds", default=None, help="several seeds, e.g. 0,1,2 (learning curves)")
-    t.add_argument("--n-envs", type=int, default=None)
-    t.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations")
-    t.add_argument("--workers", type=int, default=1, help="parallel runs (with --seeds)")
+    t.add_argument("--n-envs", type=POS_INT, default=None)
+    t.add_argument("--eval-freq", type=POS_INT, default=None, help="env steps between evaluations")
+    t.add_argument("--workers", type=POS_INT, default=1, help="parallel runs (with --seeds)")
     t.add_argument("--backend", choices=["process", "ray"], default="process")
     t.add_argument("--hyperparams", default=None, help="rl-zoo yaml (default agents/<algo>.yaml)")
     t.add_argument("--out", default=None)
@@ -43,11 +71,11 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("suite", nargs="?", default=None, help="suite YAML (default: built in)")
     b.add_argument("--agents", default=None, help="comma-separated agent names")
     b.add_argument("--envs", default=None, help="comma-separated scenario names")
-    b.add_argument("--episodes", type=int, default=None, help="seeds per (scenario, agent)")
-    b.add_argument("--workers", type=int, default=1)
+    b.add_argument("--episodes", type=POS_INT, default=None, help="seeds per (scenario, agent)")
+    b.add_argument("--workers", type=POS_INT, default=1)
     b.add_argument("--backend", choices=["process", "ray"], default="process")
     b.add_argument("--out", default="out/bench")
-    b.add_argument("--episode-timeout", type=float, default=None,
+    b.add_argument("--episode-timeout", type=POS_FLOAT, default=None,
                    help="seconds before a running episode is killed and recorded as failed "
                         "(default: 20x the scenario's simulated time, at least 60 s)")
     st = sub.add_parser("study", help="reproduce one of the thesis's studies")
@@ -55,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     st.add_argument("--config", default=None, help="YAML of the study's options "
                     "(default: benchmarks/studies/<name>.yaml if present)")
     st.add_argument("--quick", action="store_true", help="the reduced form the tests run")
-    st.add_argument("--out", default="docs/studies")
+    st.add_argument("--out", default="out/studies", help="folder (the committed write-ups in "
+                    "docs/studies are only replaced with --out docs/studies)")
     pl = sub.add_parser("plot", help="regenerate figures from a results folder")
     pl.add_argument("folder")
     args = ap.parse_args(argv)
@@ -91,7 +120,11 @@ def main(argv: list[str] | None = None) -> int:
                       file=sys.stderr)
                 return 2
             m = estimate_mismatch(VEHICLE_PRESETS[name], args.dt, args.samples, args.seed)
-            folder = Path(args.out) if args.out else DATA_DIR
+            folder = Path(args.out)
+            if folder.resolve() == DATA_DIR.resolve():
+                print(f"estimate-noise: refusing to overwrite the shipped files in {DATA_DIR}; "
+                      "write elsewhere and copy by hand", file=sys.stderr)
+                return 2
             folder.mkdir(parents=True, exist_ok=True)
             f = folder / f"mismatch_{name}_dt{args.dt:g}.json"
             f.write_text(m.to_json())

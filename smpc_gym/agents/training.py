@@ -80,11 +80,16 @@ class TrainingRun:
         self.algo_kwargs, n_ts, n_env, self.norm_kw = split_hyperparams(hp)
         self.policy = self.algo_kwargs.pop("policy", "MlpPolicy")
         self.algo, self.env_id, self.seed = algo, env_id, int(seed)
-        self.timesteps = int(timesteps or n_ts)
-        self.n_envs = int(n_envs or n_env)
+        for name, v in (("timesteps", timesteps), ("n_envs", n_envs), ("eval_freq", eval_freq)):
+            if v is not None and (isinstance(v, bool) or int(v) != v or v < 1):
+                raise ValueError(f"{name} must be an integer >= 1 (or None for the preset's), "
+                                 f"got {v!r}")
+        self.timesteps = int(n_ts if timesteps is None else timesteps)
+        self.n_envs = int(n_env if n_envs is None else n_envs)
         self.env_kwargs = dict(env_kwargs or {})
         self.eval_seeds = tuple(eval_seeds)
-        self.eval_freq = int(eval_freq or max(self.timesteps // 10, 1000))
+        self.eval_freq = int(eval_freq if eval_freq is not None else
+                             max(self.timesteps // 10, 1000))
         name = env_id.split("/")[-1].split("-")[0]
         self.out = Path(out or f"runs/{algo}_{name}_s{seed}")
         self.progress = progress

@@ -50,14 +50,35 @@ class MismatchNoise:
             mu, sw = np.asarray(d["mu"], float), np.asarray(d["sigma_w"], float)
             if mu.shape != (6,) or sw.shape != (6, 6):
                 raise ValueError("mu must have 6 entries and sigma_w 6x6")
+            check_sigma(mu, sw)
             return cls(d["vehicle"], float(d["dt"]), mu, sw, int(d["n_samples"]))
         except (KeyError, ValueError, TypeError) as e:
             raise ValueError(f"{source}: not a mismatch-noise file ({e})") from None
 
 
+def check_sigma(mu: np.ndarray, sigma_w: np.ndarray) -> None:
+    """Refuse a non-finite mu / Sigma_w or a Sigma_w that is not symmetric PSD."""
+    if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(sigma_w))):
+        raise ValueError("mu and sigma_w must be finite (found NaN or inf)")
+    scale = max(float(np.abs(sigma_w).max()), 1e-300)
+    if not np.allclose(sigma_w, sigma_w.T, rtol=1e-9, atol=1e-12 * scale):
+        raise ValueError("sigma_w must be symmetric")
+    low = float(np.linalg.eigvalsh(sigma_w).min())
+    if low < -1e-9 * scale:
+        raise ValueError(f"sigma_w must be positive semidefinite (smallest eigenvalue {low:.3g})")
+
+
+MIN_SAMPLES = 100
+"""Fewest (xi, u) samples :func:`estimate_mismatch` accepts (a 6x6 covariance)."""
+
+
 def estimate_mismatch(params: VehicleParams, dt: float, n_samples: int = 20000, seed: int = 0,
                       fine_substeps: int = 50) -> MismatchNoise:
     """Sample (xi, u) uniformly in :data:`OPERATING_RANGE` and fit mu, Sigma_w (eq. 3.25)."""
+    if isinstance(n_samples, bool) or int(n_samples) != n_samples or n_samples < MIN_SAMPLES:
+        raise ValueError(f"n_samples must be an integer >= {MIN_SAMPLES}, got {n_samples!r}")
+    if not (np.isfinite(dt) and 0 < dt <= 1.0):
+        raise ValueError(f"dt must be in (0, 1] s, got {dt!r}")
     rng = np.random.default_rng(seed)
     lo = np.array([v[0] for v in OPERATING_RANGE.values()])
     hi = np.array([v[1] for v in OPERATING_RANGE.values()])
