@@ -82,3 +82,113 @@ def test_mismatch_file_with_bad_sigma_is_refused_naming_it(change, message):
     with pytest.raises(ValueError, match=f"bad.json: not a mismatch-noise file.*{message}"):
         MismatchNoise.from_json(json.dumps(d), "bad.json")
     np.testing.assert_equal(len(d["mu"]), 6)
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    ({"wind": {"mean": "big"}}, "wind.mean must be a number, got 'big' \\(str\\)"),
+    ({"v_ref": "25"}, "v_ref must be a number, got '25' \\(str\\)"),
+    ({"v_ref": True}, "v_ref must be a number, got True \\(bool\\)"),
+    ({"wind": 5}, "wind must be a dict of WindSpec fields, got 5 \\(int\\)"),
+    ({"wind": {"mean": 1e6}}, "wind.mean must be in \\[-60, 60\\] m/s, got 1000000.0"),
+    ({"obstacles": 3}, "obstacles must be a list"),
+    ({"road": {"lane_width": "wide"}}, "road.lane_width must be a number"),
+])
+def test_env_values_of_the_wrong_type_or_range_are_refused_naming_the_field(kwargs, message):
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=message):
+        gym.make("smpc_gym/Crosswind-v0", **kwargs)
+
+
+def test_reset_options_are_checked():
+    import gymnasium as gym
+
+    env = gym.make("smpc_gym/HighwayReplay-v0")
+    with pytest.raises(ValueError, match="options\\['episode'\\] must be an integer episode "
+                                         "index, got '2' \\(str\\)"):
+        env.reset(options={"episode": "2"})
+    with pytest.raises(ValueError, match="unknown reset option\\(s\\) \\['epsiode'\\]; "
+                                         "allowed: \\['episode'\\]"):
+        env.reset(options={"epsiode": 1})
+    env.reset(seed=0, options={"episode": 1})
+
+
+def test_unwrapped_step_after_termination_raises_and_vector_step_needs_reset():
+    import gymnasium as gym
+
+    env = gym.make("smpc_gym/StaticObstacle-v0").unwrapped
+    env.reset(seed=0)
+    terminated = False
+    for _ in range(1000):
+        _, _, terminated, _, _ = env.step(np.array([1.0, 1.0]))  # full lock: off the road
+        if terminated:
+            break
+    assert terminated
+    with pytest.raises(RuntimeError, match="the episode has terminated; call reset"):
+        env.step(np.zeros(2))
+    env.reset(seed=1)
+    env.step(np.zeros(2))
+    venv = gym.make_vec("smpc_gym/StaticObstacle-v0", num_envs=2,
+                        vectorization_mode="vector_entry_point")
+    with pytest.raises(RuntimeError, match="RoadVectorEnv: call reset\\(\\) before step"):
+        venv.step(np.zeros((2, 2)))
+
+
+def test_agent_settings_are_validated():
+    import gymnasium as gym
+
+    from smpc_gym.agents import MPCAgent, SMPCAgent
+
+    env = gym.make("smpc_gym/StaticObstacle-v0")
+    with pytest.raises(ValueError, match="MPCAgent is the deterministic MPC \\(p = 0.5\\); got "
+                                         "p=0.99"):
+        MPCAgent(env, p=0.99)
+    MPCAgent(env, p=0.5)
+    bad_sigma = np.diag([1e-4] * 5 + [-1e-4]).tolist()
+    for kw, message in (({"a_lat_max": -1.0}, "a_lat_max must be a positive"),
+                        ({"theta_min_deg": 200}, "theta_min_deg must be in \\(0, 90\\)"),
+                        ({"sigma_w": bad_sigma}, "sigma_w: .*positive semidefinite")):
+        with pytest.raises(ValueError, match=message):
+            SMPCAgent(env, **kw)
+
+
+def test_predict_refuses_wrong_shapes_and_non_finite_observations():
+    import gymnasium as gym
+
+    from smpc_gym.agents import SMPCAgent
+
+    env = gym.make("smpc_gym/StaticObstacle-v0")
+    agent = SMPCAgent(env)
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(ValueError, match="observation must have shape \\(161,\\) or "
+                                         "\\(n, 161\\), got \\(5,\\)"):
+        agent.predict(obs[:5])
+    bad = obs.copy()
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="observation must be finite; NaN or inf at index "
+                                         "\\[3\\]"):
+        agent.predict(bad)
+
+
+def test_a_reused_smpc_agent_acts_like_a_fresh_one_without_reset():
+    import gymnasium as gym
+
+    from smpc_gym.agents import SMPCAgent
+
+    def episode(agent, env, seed):
+        obs, _ = env.reset(seed=seed)
+        acts = []
+        for _ in range(60):
+            a, _ = agent.predict(obs)
+            acts.append(a)
+            obs, _, te, tr, _ = env.step(a)
+            if te or tr:
+                break
+        return np.array(acts)
+
+    env = gym.make("smpc_gym/StaticObstacle-v0")
+    reused = SMPCAgent(env)
+    episode(reused, env, 1)
+    second = episode(reused, env, 2)  # no reset() in between
+    fresh_env = gym.make("smpc_gym/StaticObstacle-v0")
+    np.testing.assert_array_equal(second, episode(SMPCAgent(fresh_env), fresh_env, 2))

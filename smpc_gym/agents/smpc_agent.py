@@ -14,6 +14,7 @@ from ..envs.layout import (
     DS_ROAD,
     EGO,
     K_OBSTACLES,
+    OBS_DIM,
     OBSTACLE_FIELDS,
     obstacle_slots,
     road_info,
@@ -65,7 +66,33 @@ def settings_from(config: dict[str, Any]) -> PlannerSettings:
                                     for k, v in c["weights"].items()})
     if isinstance(c.get("fallback"), list):
         c["fallback"] = tuple(c["fallback"])
-    return PlannerSettings(**c)
+    settings = PlannerSettings(**c)
+    _check_limits(settings)
+    return settings
+
+
+def _check_limits(s: PlannerSettings) -> None:
+    """Checks on top of PlannerSettings' own: positive limits, angles, a PSD Sigma_w."""
+    if not (np.isfinite(s.a_lat_max) and s.a_lat_max > 0):
+        raise ValueError(f"a_lat_max must be a positive acceleration (m/s^2), got "
+                         f"{s.a_lat_max!r}")
+    if not (np.isfinite(s.theta_min_deg) and 0 < s.theta_min_deg < 90):
+        raise ValueError(f"theta_min_deg must be in (0, 90) degrees, got {s.theta_min_deg!r}")
+    if not (np.isfinite(s.sh_tolerance) and s.sh_tolerance > 0):
+        raise ValueError(f"sh_tolerance must be > 0, got {s.sh_tolerance!r}")
+    if s.sigma_w is not None:
+        from ..vehicle.noise import check_sigma
+
+        try:
+            sw = np.asarray(s.sigma_w, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"sigma_w must be a 6x6 matrix, got {s.sigma_w!r}") from None
+        if sw.shape != (6, 6):
+            raise ValueError(f"sigma_w must be a 6x6 matrix, got shape {sw.shape}")
+        try:
+            check_sigma(np.zeros(6), sw)
+        except ValueError as exc:
+            raise ValueError(f"sigma_w: {exc}") from None
 
 
 class SMPCAgent:
@@ -77,8 +104,10 @@ class SMPCAgent:
     "single": plan once per episode with the single-horizon algorithm and follow that plan).
 
     ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``
-    accepts one observation (161,) or a batch (n, 161); each batch row has its own planner and
-    warm start, reset where ``episode_start`` is True. ``last_plan`` is the latest
+    accepts one observation (161,) or a batch (n, 161), finite (else ValueError); each batch
+    row has its own planner and warm start, reset where ``episode_start`` is True, and all are
+    reset when the env the agent was built on has been reset since (so an episode never
+    depends on the last one, even without ``reset()``). ``last_plan`` is the latest
     :class:`~smpc_gym.planning.Plan` (row 0 for batches), ``plans`` one per row.
     """
 
@@ -102,6 +131,8 @@ class SMPCAgent:
         self.settings = self._settings(config)
         self.params, self.dt, self.algorithm = params, float(dt or env_dt), algorithm
         base = getattr(env, "unwrapped", None)
+        self._env_base = base if hasattr(base, "episode_count") else None
+        self._episode_seen = getattr(self._env_base, "episode_count", None)
         # the renderer draws the plan (only when the env renders: it costs a copy per step)
         self._show_plan = (getattr(base, "show_plan", None)
                            if getattr(base, "render_mode", None) is not None else None)
@@ -162,6 +193,15 @@ class SMPCAgent:
             ch.reset()
         self.plans = [None] * len(self.planners)
         self._step_in_plan = [0] * len(self.planners)
+        self._episode_seen = getattr(self._env_base, "episode_count", None)
+
+    def _reset_row(self, i: int) -> None:
+        if i < len(self.planners):
+            self.planners[i].reset()
+            if self.choosers:
+                self.choosers[i].reset()
+            self.plans[i] = None
+            self._step_in_plan[i] = 0
 
     def _act_one(self, i: int, obs: np.ndarray) -> np.ndarray:
         pl = self._planner(i)
@@ -184,16 +224,26 @@ class SMPCAgent:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3 ``PolicyPredictor`` protocol; returns (actions, state) with state passed through."""
-        obs = np.asarray(observation)
+        try:
+            obs = np.asarray(observation, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"observation must be numeric, got {type(observation).__name__}"
+                             ) from None
+        if obs.ndim not in (1, 2) or obs.shape[-1] != OBS_DIM:
+            raise ValueError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), "
+                             f"got {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            bad = np.flatnonzero(~np.isfinite(obs.reshape(-1, OBS_DIM)).all(axis=0))
+            raise ValueError(f"observation must be finite; NaN or inf at index "
+                             f"{bad[:10].tolist()} (layout: smpc_gym/envs/layout.py)")
         single = obs.ndim == 1
         batch = obs[None] if single else obs
+        if self._env_base is not None and self._env_base.episode_count != self._episode_seen:
+            self.reset()  # the env this agent was built on started a new episode
         if episode_start is not None:
             for i, start in enumerate(np.atleast_1d(episode_start)):
-                if start and i < len(self.planners):
-                    self.planners[i].reset()
-                    if self.choosers:
-                        self.choosers[i].reset()
-                    self.plans[i] = None
+                if start:
+                    self._reset_row(i)
         acts = np.stack([self._act_one(i, batch[i]) for i in range(batch.shape[0])])
         return (acts[0] if single else acts), state
 
@@ -203,6 +253,13 @@ class MPCAgent(SMPCAgent):
     inflated obstacle as detected)."""
 
     default_p = 0.5
+
+    def __init__(self, env=None, **config: Any):
+        for k, fixed in (("p", 0.5), ("noise_scale", 0.0)):
+            if k in config and config[k] != fixed:
+                raise ValueError(f"MPCAgent is the deterministic MPC ({k} = {fixed}); got "
+                                 f"{k}={config[k]!r}: use SMPCAgent({k}=...) instead")
+        super().__init__(env, **config)
 
     def _settings(self, config: dict[str, Any]) -> PlannerSettings:
         config = {**config, "p": 0.5, "noise_scale": 0.0, "wind_aware": config.get(

@@ -92,6 +92,12 @@ class ScenarioConfig:
                 raise ValueError(f"{k} must be >= 0, got {getattr(self, k)!r}")
         if self.target_lane is not None:
             self.road.lane_center(self.target_lane)  # validates
+        winds = {"wind.mean": self.wind.mean, "wind.longitudinal": self.wind.longitudinal,
+                 **{f"wind.components[{i}].amplitude": c.amplitude
+                    for i, c in enumerate(self.wind.components)}}
+        for k, v in winds.items():
+            if not abs(v) <= WIND_MAX:
+                raise ValueError(f"{k} must be in [-{WIND_MAX:g}, {WIND_MAX:g}] m/s, got {v!r}")
 
     @property
     def params(self) -> VehicleParams:
@@ -120,13 +126,46 @@ _NESTED = {"road": RoadSpec, "wind": WindSpec, "detection": DetectionNoise,
            "reward": RewardWeights}
 
 
+def _check_type(name: str, current: Any, value: Any) -> None:
+    """An override must have the kind of the field's current value: a number for a number
+    (not a bool or a string), a bool for a bool, a list for a tuple."""
+    def bad(allowed: str) -> ValueError:
+        return ValueError(f"{name} must be {allowed}, got {value!r} ({type(value).__name__})")
+
+    number = (int, float, np.integer, np.floating)
+    if isinstance(current, bool):
+        if not isinstance(value, (bool, np.bool_)):
+            raise bad("true or false")
+    elif isinstance(current, number):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, number):
+            raise bad("a number")
+        if not np.isfinite(value):
+            raise bad("finite")
+    elif isinstance(current, tuple) and not isinstance(value, (list, tuple)):
+        raise bad("a list")
+
+
+WIND_MAX = 60.0
+"""Largest mean wind or gust amplitude a scenario accepts (m/s)."""
+
+
 def _coerce(name: str, current: Any, value: Any) -> Any:
-    if name in _NESTED and isinstance(value, dict):
+    if name in _NESTED:
+        if isinstance(value, _NESTED[name]):
+            return value
+        if not isinstance(value, dict):
+            raise ValueError(f"{name} must be a dict of {_NESTED[name].__name__} fields, got "
+                             f"{value!r} ({type(value).__name__})")
         refuse_unknown(_NESTED[name], value, f"{name} option")
+        for k, v in value.items():
+            _check_type(f"{name}.{k}", getattr(current, k), v)
         if name == "wind" and "components" in value:
             value = {**value, "components": tuple(value["components"])}
         return dataclasses.replace(current, **value)
     if name == "obstacles":
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"obstacles must be a list of dicts of ObstacleSpec fields, got "
+                             f"{value!r} ({type(value).__name__})")
         out = []
         for o in value:
             if isinstance(o, ObstacleSpec):
@@ -140,6 +179,18 @@ def _coerce(name: str, current: Any, value: Any) -> Any:
                 o = {**o, "waypoints": tuple(tuple(w) for w in o["waypoints"])}
             out.append(ObstacleSpec(**o))
         return tuple(out)
+    if name == "vehicle":
+        if not isinstance(value, (str, VehicleParams)):
+            raise ValueError(f"vehicle must be a preset name or VehicleParams, got {value!r} "
+                             f"({type(value).__name__})")
+    elif name == "target_lane":
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
+            raise ValueError(f"target_lane must be a lane index (int) or None, got {value!r}")
+    elif name == "name":
+        if not isinstance(value, str):
+            raise ValueError(f"name must be a string, got {value!r}")
+    else:
+        _check_type(name, current, value)
     return value
 
 

@@ -132,15 +132,26 @@ class RoadEnv(gym.Env):
         self._plan: np.ndarray | None = None
         self._renderer = None
         self._frame = None
+        self._terminated = False
+        self.episode_count = 0
+        """Resets so far (agents built on this env use it to notice a new episode)."""
 
     # --- Gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"reset options must be a dict, got {options!r}")
+        unknown = sorted(set(options or {}) - {"episode"})
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; allowed: ['episode']")
         episode = (options or {}).get("episode")
         if episode is not None:
             if not hasattr(self.stream, "select"):
                 raise ValueError("options['episode'] needs a recorded obstacle stream "
                                  "(smpc_gym/HighwayReplay-v0)")
+            if isinstance(episode, (bool, np.bool_)) or not isinstance(episode, (int, np.integer)):
+                raise ValueError(f"options['episode'] must be an integer episode index, got "
+                                 f"{episode!r} ({type(episode).__name__})")
             self.stream.select(int(episode))
         rng = self.np_random
         cfg = self.config
@@ -156,6 +167,8 @@ class RoadEnv(gym.Env):
         self._st[core.S_TURB] = self._wind.turbulence
         self.stream.advance(0.0, self._st[:6])
         self._plan = None
+        self._terminated = False
+        self.episode_count += 1
         fr = self.stream.frame(0.0)
         self._frame = fr
         clearance = core.observe(self._st, self._cfg, self._ks, self._kv, self._wtab, fr.pos,
@@ -177,6 +190,9 @@ class RoadEnv(gym.Env):
                              f"finite, got {action!r}")
         if self._wind is None:
             raise RuntimeError("call reset() before step()")
+        if self._terminated:
+            raise RuntimeError(f"{self.spec.id if self.spec else 'RoadEnv'}: the episode has "
+                               "terminated; call reset() before step()")
         t_next = self._st[core.S_T] + self.config.dt
         fr = self.stream.frame(t_next)
         self._frame = fr
@@ -202,6 +218,7 @@ class RoadEnv(gym.Env):
         }
         if self.render_mode == "human":
             self.render()
+        self._terminated = reason != 0
         return (self._obs.astype(np.float32), float(o[core.R_REWARD]), reason != 0, False, info)
 
     def render(self):

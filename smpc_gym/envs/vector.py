@@ -67,6 +67,7 @@ class RoadVectorEnv(VectorEnv):
         self._rngs = [np.random.default_rng(i) for i in range(n)]
         self._needs_reset = np.zeros(n, dtype=bool)
         self._steps = np.zeros(n, dtype=np.int64)
+        self._was_reset = False
 
     def _reset_one(self, i: int, seed: int | None) -> None:
         if seed is not None:
@@ -96,9 +97,12 @@ class RoadVectorEnv(VectorEnv):
         for i in range(self.num_envs):
             self._reset_one(i, seeds[i])
         self._needs_reset[:] = False
+        self._was_reset = True
         return self._obs.astype(np.float32), {}
 
     def step(self, actions):
+        if not self._was_reset:
+            raise RuntimeError("RoadVectorEnv: call reset() before step()")
         a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
         if not np.all(np.isfinite(a)):
             bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1))
