@@ -67,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--hyperparams", default=None, help="rl-zoo yaml (default agents/<algo>.yaml)")
     t.add_argument("--out", default=None)
     t.add_argument("--no-progress", action="store_true")
+    t.add_argument("--extend", action="store_true",
+                   help="continue a finished or stopped run in --out to a larger --timesteps")
     b = sub.add_parser("bench", help="the SMPC-vs-RL benchmark (default suite: a few minutes)")
     b.add_argument("suite", nargs="?", default=None, help="suite YAML (default: built in)")
     b.add_argument("--agents", default=None, help="comma-separated agent names")
@@ -153,7 +155,7 @@ def _train(args: argparse.Namespace) -> int:
                        workers=args.workers, backend=args.backend, **common)
             return 0
         run = TrainingRun(args.algo, args.env, seed=args.seed, out=args.out,
-                          progress=not args.no_progress, **common)
+                          progress=not args.no_progress, extend=args.extend, **common)
         res = run.run()
     except (ValueError, FileNotFoundError, ImportError) as exc:
         print(f"train: {exc}", file=sys.stderr)

@@ -37,10 +37,10 @@ def hp_file(tmp_path):
     return path
 
 
-def _run(tmp_path, hp_file, timesteps, out="run"):
-    return TrainingRun("ppo", ENV, seed=0, timesteps=timesteps, out=tmp_path / out,
-                       eval_freq=2048, eval_seeds=(1, 2, 3), hyperparams=hp_file,
-                       env_kwargs=WINDY, progress=False)
+def _run(tmp_path, hp_file, timesteps, out="run", **kw):
+    return TrainingRun("ppo", ENV, **{"seed": 0, **kw}, timesteps=timesteps,
+                       out=tmp_path / out, eval_freq=2048, eval_seeds=(1, 2, 3),
+                       hyperparams=hp_file, env_kwargs=WINDY, progress=False)
 
 
 def test_short_training_improves_on_fixed_seeds(tmp_path, hp_file):
@@ -89,14 +89,49 @@ def test_checkpoint_for_other_env_or_layout_is_refused(tmp_path, hp_file):
 
 def test_stopped_run_resumes_from_its_checkpoint(tmp_path, hp_file):
     _run(tmp_path, hp_file, 2048).run()  # "stopped" after 2048 steps
-    run = _run(tmp_path, hp_file, 4096)
+    run = _run(tmp_path, hp_file, 4096, extend=True)
     run.run()
     steps = [int(r["timesteps"]) for r in csv_rows(tmp_path / "run" / "curve.csv")]
     assert steps[0] == 0 and steps[-1] == 4096 and steps == sorted(steps)
     assert json.loads((tmp_path / "run" / "final.json").read_text())["timesteps"] == 4096
-    with pytest.raises(ValueError, match="refusing to resume"):
+    with pytest.raises(ValueError, match="holds another run \\(env_id: "
+                                         "'smpc_gym/StaticObstacle-v0' there, "
+                                         "'smpc_gym/Crosswind-v0' here.*refusing to resume"):
         TrainingRun("ppo", "smpc_gym/Crosswind-v0", out=tmp_path / "run", hyperparams=hp_file,
                     progress=False).run()
+
+
+def test_resume_continues_only_the_same_run_and_a_finished_one_is_not_redone(tmp_path,
+                                                                           hp_file):
+    _run(tmp_path, hp_file, 2048).run()
+    curve = (tmp_path / "run" / "curve.csv").read_text()
+    final = (tmp_path / "run" / "final.json").read_text()
+    with pytest.raises(ValueError, match="another run \\(seed: 0 there, 1 here\\)"):
+        _run(tmp_path, hp_file, 2048, seed=1).run()
+    with pytest.raises(ValueError, match="budget of 2048 timesteps \\(2048 done\\); this one "
+                                         "asks for 4096: pass --extend"):
+        _run(tmp_path, hp_file, 4096).run()
+    res = _run(tmp_path, hp_file, 2048).run()  # finished: nothing re-done or appended
+    assert (tmp_path / "run" / "curve.csv").read_text() == curve
+    assert (tmp_path / "run" / "final.json").read_text() == final
+    assert res["return"] == json.loads(final)["evaluation"]["return"]
+
+
+def test_tensorboard_eval_points_are_the_curve_points(tmp_path, hp_file):
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    _run(tmp_path, hp_file, 4096).run()
+    curve = [(int(r["timesteps"]), float(r["return"]))
+             for r in csv_rows(tmp_path / "run" / "curve.csv")]
+    points = {}
+    for events in (tmp_path / "run" / "tb").rglob("events.out.tfevents.*"):
+        acc = EventAccumulator(str(events))
+        acc.Reload()
+        if "eval/return" in acc.Tags()["scalars"]:
+            points.update({e.step: e.value for e in acc.Scalars("eval/return")})
+    assert sorted(points) == [t for t, _ in curve] and curve[0][0] == 0
+    assert [round(points[t], 3) for t, _ in curve] == [round(v, 3) for _, v in curve]
 
 
 def test_evaluate_policy_runs_ppo_sac_and_smpc_alike():
@@ -210,11 +245,11 @@ def test_malicious_checkpoint_files_are_refused_and_run_nothing(tmp_path, hp_fil
     ck = tmp_path / "run" / "checkpoint"
     for name in ("vecnormalize.pkl", "replay_buffer.pkl", "model.zip"):
         (ck / name).write_bytes(payload)
-    run = _run(tmp_path, hp_file, 2048)
+    run = _run(tmp_path, hp_file, 2048, extend=True)
     run.run()
     (ck / "state.pt").write_bytes(payload)
     with pytest.raises(ValueError, match="state.pt: not a weights-only tensor file"):
-        _run(tmp_path, hp_file, 4096).run()
+        _run(tmp_path, hp_file, 4096, extend=True).run()
     assert not marker.exists()
 
 
@@ -238,5 +273,6 @@ def test_sac_resume_restores_the_replay_buffer_without_pickles(tmp_path):
         steps = json.loads((ck / "state.json").read_text())["num_timesteps"]
         assert int(z["pos"]) == steps >= 300 and z["observations"].shape[0] == steps
     r = run(600)
+    r.extend = True
     r.run()
     assert json.loads((tmp_path / "sac" / "final.json").read_text())["timesteps"] == 600

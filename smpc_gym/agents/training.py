@@ -58,7 +58,7 @@ def _callback_class():
             if self.num_timesteps >= self._next:
                 while self._next <= self.num_timesteps:
                     self._next += self.eval_freq
-                self.run.evaluate(self.model, self.logger)
+                self.run.evaluate(self.model)
                 self.run.checkpoint(self.model)
 
         def _on_step(self) -> bool:
@@ -74,7 +74,7 @@ class TrainingRun:
                  n_envs: int | None = None, out: str | Path | None = None,
                  eval_freq: int | None = None, eval_seeds: tuple[int, ...] = EVAL_SEEDS,
                  hyperparams: str | Path | None = None, env_kwargs: dict | None = None,
-                 progress: bool = True):
+                 progress: bool = True, extend: bool = False):
         require_sb3()
         hp = load_hyperparams(algo, env_id, hyperparams)
         self.algo_kwargs, n_ts, n_env, self.norm_kw = split_hyperparams(hp)
@@ -93,7 +93,9 @@ class TrainingRun:
         name = env_id.split("/")[-1].split("-")[0]
         self.out = Path(out or f"runs/{algo}_{name}_s{seed}")
         self.progress = progress
+        self.extend = bool(extend)
         self.hp = hp
+        self._writer = None
         self._t_wall = 0.0
         self._t0 = 0.0
 
@@ -116,7 +118,7 @@ class TrainingRun:
         mean, var, clip, eps, count = _obs_stats(model.get_env())
         return RLAgent(model, mean, var, clip, eps, obs_count=count)
 
-    def evaluate(self, model, logger=None) -> dict[str, float]:
+    def evaluate(self, model) -> dict[str, float]:
         res = evaluate_on_seeds(self.agent_view(model).predict, self.env_id, self.eval_seeds,
                                 self.env_kwargs)
         buf = list(getattr(model, "ep_info_buffer", []) or [])
@@ -125,10 +127,7 @@ class TrainingRun:
             if buf else float("nan")
         res["timesteps"] = int(model.num_timesteps)
         res["wall_time"] = self._t_wall + (time.perf_counter() - self._t0)
-        if logger is not None:
-            for k in ("return", "cost", "collision_rate"):
-                logger.record(f"eval/{k}", res[k])
-            logger.record("eval/train_cost", res["train_cost"])
+        self._log_tensorboard(res)
         path = self.out / "curve.csv"
         new = not path.is_file()
         with path.open("a", newline="") as f:
@@ -140,10 +139,53 @@ class TrainingRun:
             os.fsync(f.fileno())
         return res
 
+    def _log_tensorboard(self, res: dict[str, Any]) -> None:
+        """eval/* scalars at exactly the curve's timesteps (own writer under tb/eval, so they
+        are neither delayed to SB3's next dump nor missing the first and last points)."""
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError:  # tensorboard not installed: curve.csv only
+            return
+        if self._writer is None:
+            self._writer = SummaryWriter(str(self.out / "tb" / "eval"))
+        for k in ("return", "cost", "collision_rate", "train_cost"):
+            self._writer.add_scalar(f"eval/{k}", res[k], res["timesteps"])
+        self._writer.flush()
+
+    def identity(self) -> dict[str, Any]:
+        """What makes two invocations the same run (a resume must match all of it)."""
+        return {"algo": self.algo, "env_id": self.env_id, "seed": self.seed,
+                "env_kwargs": self.env_kwargs, "hyperparams": self.hp, "n_envs": self.n_envs,
+                "eval_freq": self.eval_freq, "eval_seeds": list(self.eval_seeds),
+                "layout": layout_signature()}
+
+    def previous(self) -> dict[str, Any] | None:
+        """The checkpoint's metadata if ``out`` holds this same run; refuses another run (naming
+        what differs) and another budget unless ``extend`` asks for a larger one."""
+        path = self.out / "checkpoint" / "model.json"
+        if not path.is_file():
+            return None
+        meta = json.loads(path.read_text())
+        old, new = meta.get("run") or {}, json.loads(json.dumps(self.identity()))
+        diffs = [f"{k}: {old.get(k)!r} there, {new[k]!r} here" for k in new
+                 if old.get(k) != new[k]]
+        if diffs:
+            raise ValueError(f"{self.out} holds another run ({'; '.join(diffs)}); refusing to "
+                             "resume it: use another --out")
+        budget, done = int(meta.get("budget", -1)), int(meta.get("timesteps", 0))
+        if budget != self.timesteps:
+            if not self.extend or self.timesteps < done:
+                raise ValueError(f"{self.out} is a run with a budget of {budget} timesteps "
+                                 f"({done} done); this one asks for {self.timesteps}: pass "
+                                 "--extend to continue it to a larger budget, or use another "
+                                 "--out")
+        return meta
+
     def meta(self, model) -> dict[str, Any]:
         import stable_baselines3
 
         return {"algo": self.algo, "env_id": self.env_id, "seed": self.seed,
+                "run": self.identity(), "budget": self.timesteps,
                 "timesteps": int(model.num_timesteps), "env_kwargs": self.env_kwargs,
                 "hyperparams": self.hp, "sb3": stable_baselines3.__version__,
                 "wall_time": self._t_wall + (time.perf_counter() - self._t0),
@@ -183,14 +225,8 @@ class TrainingRun:
         from .weights import load_checkpoint, load_state
 
         ck = self.out / "checkpoint"
-        if not (ck / "model.json").is_file():
+        if self.previous() is None:
             return None, venv
-        meta = json.loads((ck / "model.json").read_text())
-        if meta.get("env_id") != self.env_id or meta.get("algo") != self.algo or meta.get(
-                "layout") != layout_signature():
-            raise ValueError(f"{ck} holds a {meta.get('algo')} run on {meta.get('env_id')} "
-                             f"(layout {meta.get('layout')}); refusing to resume it as "
-                             f"{self.algo} on {self.env_id}")
         policy, meta, stats = load_checkpoint(ck / "model")
         if (stats is None) != (self.norm_kw is None):
             raise ValueError(f"{ck}: observation normalisation "
@@ -220,6 +256,16 @@ class TrainingRun:
         import torch
 
         torch.set_num_threads(1)
+        prev = self.previous()
+        final_path = self.out / "final.json"
+        if prev is not None and prev.get("timesteps", 0) >= self.timesteps and \
+                final_path.is_file():
+            done = json.loads(final_path.read_text())
+            if "evaluation" in done and done.get("timesteps", -1) >= self.timesteps:
+                print(f"{self.out}: already finished ({done['timesteps']} timesteps); nothing "
+                      "to do (pass --extend with a larger --timesteps to continue)",
+                      file=sys.stderr)
+                return dict(done["evaluation"])
         self.out.mkdir(parents=True, exist_ok=True)
         venv = self.make_env()
         model, venv = self._resume(venv)
@@ -235,11 +281,15 @@ class TrainingRun:
             model.learn(remaining, callback=cb, reset_num_timesteps=not resumed,
                         tb_log_name="run", progress_bar=self.progress)
         final = self.evaluate(model)
-        self.agent_view(model).save(self.out / "final", self.meta(model))
-        self.checkpoint(model)
         final["steps_per_s"] = model.num_timesteps / max(self._t_wall + time.perf_counter()
                                                           - self._t0, 1e-9)
+        self.agent_view(model).save(self.out / "final", {**self.meta(model),
+                                                         "evaluation": final})
+        self.checkpoint(model)
         venv.close()
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
         return final
 
 
