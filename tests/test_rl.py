@@ -229,12 +229,18 @@ def test_malicious_checkpoint_files_are_refused_and_run_nothing(tmp_path, hp_fil
         z.writestr("data", json.dumps({"policy_class": {
             ":type:": "<class 'abc.ABCMeta'>",
             ":serialized:": base64.b64encode(payload).decode()}}))
-    with pytest.raises(ValueError, match="stable-baselines3 zip: not loaded"):
-        load_rl_agent(bad)
-    # ... also when a JSON sidecar claims it is a checkpoint of ours
+    # with the JSON sidecar an SB3-era checkpoint had (no "format") ...
     meta = json.loads((tmp_path / "run" / "final.json").read_text())
-    bad.with_suffix(".json").write_text(json.dumps({**meta, "format": "sb3"}))
-    with pytest.raises(ValueError, match="format 'sb3'"):
+    bad.with_suffix(".json").write_text(json.dumps(
+        {k: v for k, v in meta.items() if k not in ("format", "policy")}))
+    with pytest.raises(ValueError, match="evil.json: format None.*not loaded: they can run"):
+        try:
+            load_rl_agent(bad)
+        finally:
+            assert not marker.exists(), "the zip's pickle ran"
+    # ... and without
+    bad.with_suffix(".json").unlink()
+    with pytest.raises(ValueError, match="stable-baselines3 zip: not loaded"):
         load_rl_agent(bad)
     # 2. a pickle in place of the weights
     final = tmp_path / "run" / "final.pt"
