@@ -4,6 +4,7 @@ smpc_gym), then run ``smpc-gym bench`` on a tiny suite and ``smpc-gym train`` fo
 steps from a folder outside the checkout (about 40 s here, so it runs in ``make test``)."""
 
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -27,8 +28,13 @@ def _run(cmd, **kw):
 
 def test_wheel_installs_and_runs_bench_and_train_outside_the_checkout(tmp_path):
     pytest.importorskip("setuptools")
+    src = tmp_path / "src"  # setuptools writes build/ and *.egg-info next to the sources
+    shutil.copytree(ROOT / "smpc_gym", src / "smpc_gym",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for f in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / f, src / f)
     _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-          "-w", str(tmp_path / "dist"), str(ROOT)])
+          "-w", str(tmp_path / "dist"), str(src)])
     wheel = next((tmp_path / "dist").glob("smpc_gym-*.whl"))
     env_dir = tmp_path / "venv"
     venv.EnvBuilder(with_pip=False).create(env_dir)
