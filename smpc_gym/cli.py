@@ -223,7 +223,7 @@ def _study(args: argparse.Namespace) -> int:
         config = yaml.safe_load(path.read_text()) or {}
     try:
         res = run_study(args.name, args.out, quick=args.quick, config=config)
-    except ValueError as exc:
+    except (ValueError, TypeError) as exc:  # TypeError: a config value of the wrong type
         print(f"study: {exc}", file=sys.stderr)
         return 2
     for k, v in res.claims.items():
@@ -247,7 +247,11 @@ def _plot(args: argparse.Namespace) -> int:
     if (folder / "episodes.csv").is_file():
         from .benchmark.report import write_report
 
-        written += write_report(folder)
+        try:
+            written += write_report(folder)
+        except ValueError as exc:  # e.g. no complete episode row yet
+            print(f"plot: {exc}", file=sys.stderr)
+            return 2
     if not written:
         print(f"plot: nothing to plot in {folder} (no */curve.csv, no episodes.csv)",
               file=sys.stderr)

@@ -206,3 +206,12 @@ def test_manifest_records_the_code_and_a_resume_with_other_code_says_so(referenc
         run_suite(reference[0], out, progress=False)
     assert json.loads((out / "manifest.json").read_text())["code_digests"] == [
         *first, "0123456789abcdef"]
+
+
+def test_plot_on_a_folder_without_complete_rows_is_one_line_not_a_traceback(tmp_path, capsys):
+    from smpc_gym.cli import main
+
+    (tmp_path / "episodes.csv").write_bytes(b"")
+    assert main(["plot", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "plot: " in err and "holds no episodes" in err and "Traceback" not in err
