@@ -157,7 +157,7 @@ def _train(args: argparse.Namespace) -> int:
         run = TrainingRun(args.algo, args.env, seed=args.seed, out=args.out,
                           progress=not args.no_progress, extend=args.extend, **common)
         res = run.run()
-    except (ValueError, FileNotFoundError, ImportError) as exc:
+    except (ValueError, FileNotFoundError, ImportError, ConnectionError) as exc:
         print(f"train: {exc}", file=sys.stderr)
         return 2
     print(f"{args.algo} on {args.env}: eval return {res['return']:.1f} +- "
