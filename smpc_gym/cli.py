@@ -6,6 +6,32 @@ import argparse
 import sys
 
 
+def _number(kind: type, low: float, high: float | None = None, low_open: bool = False):
+    """argparse ``type=``: a finite ``kind`` in [low, high] (``(low, ...`` with ``low_open``),
+    else a usage error naming the value and the range."""
+    import math
+
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            v = None
+        ok = v is not None and math.isfinite(v) and (v > low if low_open else v >= low) and (
+            high is None or v <= high)
+        if not ok:
+            rng = f"{'>' if low_open else '>='} {low:g}" + (f" and <= {high:g}" if high else "")
+            what = "an integer" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"must be {what} {rng}, got {text!r}")
+        return v
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+POS_INT = _number(int, 1)
+POS_FLOAT = _number(float, 0, low_open=True)
+
+
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
     """Defaults in every option's help; descriptions keep their line breaks."""
 
@@ -24,35 +50,42 @@ def build_parser() -> argparse.ArgumentParser:
     d = cmd("demo", "SMPC (p = 0.9), MPC and lane keeping on StaticObstacle and Crosswind: a "
             "table and one figure per scenario")
     d.add_argument("--out", default="out/demo", help="folder for demo_table.md and the figures")
-    d.add_argument("--seeds", type=int, default=3, help="episodes per agent and scenario")
+    d.add_argument("--seeds", type=POS_INT, default=3, help="episodes per agent and scenario")
     n = cmd("estimate-noise", "fit the LPV model-mismatch noise (thesis 3.1.8)")
     n.add_argument("--vehicle", default="all", help="vehicle preset name or 'all'")
-    n.add_argument("--dt", type=float, default=0.05, help="control step (s)")
-    n.add_argument("--samples", type=int, default=20000, help="state samples to fit on")
+    n.add_argument("--dt", type=_number(float, 0, 1.0, low_open=True), default=0.05,
+                   help="control step (s)")
+    n.add_argument("--samples", type=_number(int, 100), default=20000,
+                   help="state samples to fit on")
     n.add_argument("--seed", type=int, default=0, help="seed of the samples")
-    n.add_argument("--out", default=None, help="folder; None: the package data folder")
+    n.add_argument("--discretisation", choices=["exact", "euler"], default="exact",
+                   help="of the LPV model: zero-order hold, or the thesis's Euler (eq. 3.7)")
+    n.add_argument("--out", default="out/noise", help="folder (the shipped files are never "
+                   "overwritten; copy a result into smpc_gym/data by hand)")
     r = cmd("record-traffic", "record seeded highway-env scenes for replay")
-    r.add_argument("--episodes", type=int, default=8, help="scenes to record")
+    r.add_argument("--episodes", type=POS_INT, default=8, help="scenes to record")
     r.add_argument("--seed", type=int, default=1000, help="first highway-env seed")
-    r.add_argument("--duration", type=float, default=40.0, help="seconds per episode")
-    r.add_argument("--dt", type=float, default=0.05, help="recording step (s)")
+    r.add_argument("--duration", type=POS_FLOAT, default=40.0, help="seconds per episode")
+    r.add_argument("--dt", type=_number(float, 0, 1.0, low_open=True), default=0.05,
+                   help="recording step (s)")
     r.add_argument("--traffic", default="{}", help="JSON of HighwayScene options")
-    r.add_argument("--ego-lane", type=int, default=1, help="our lane index (0 = rightmost)")
+    r.add_argument("--ego-lane", type=_number(int, 0), default=1,
+                   help="our lane index (0 = rightmost)")
     r.add_argument("--out", default="traffic.npz", help="recording file")
     t = cmd("train", "train a stable-baselines3 baseline (PPO or SAC)")
     t.add_argument("--algo", choices=["ppo", "sac"], required=True, help="algorithm")
     t.add_argument("--env", required=True, help="scenario: short name or full id, any case "
                    "(Crosswind, crosswind, smpc_gym/Crosswind-v0)")
-    t.add_argument("--timesteps", type=int, default=None,
+    t.add_argument("--timesteps", type=POS_INT, default=None,
                    help="env steps to train; None: the preset's n_timesteps")
     t.add_argument("--seed", type=int, default=0, help="training seed (one run)")
     t.add_argument("--seeds", default=None,
                    help="several seeds, e.g. 0,1,2: one run each, then learning curves")
-    t.add_argument("--n-envs", type=int, default=None,
+    t.add_argument("--n-envs", type=POS_INT, default=None,
                    help="parallel envs per run; None: the preset's")
-    t.add_argument("--eval-freq", type=int, default=None,
+    t.add_argument("--eval-freq", type=POS_INT, default=None,
                    help="env steps between evaluations; None: a tenth of --timesteps")
-    t.add_argument("--workers", type=int, default=1, help="runs in parallel (with --seeds)")
+    t.add_argument("--workers", type=POS_INT, default=1, help="runs in parallel (with --seeds)")
     t.add_argument("--backend", choices=["process", "ray"], default="process",
                    help="executor for --seeds")
     t.add_argument("--hyperparams", default=None,
@@ -60,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", default=None, help="output folder; None: runs/<algo>_<env>_s<seed> "
                    "(runs/curves_<algo>_<env> with --seeds)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--extend", action="store_true",
+                   help="continue a finished or stopped run in --out to a larger --timesteps")
     b = cmd("bench", "the SMPC-vs-RL benchmark (default suite: a few minutes)")
     b.add_argument("suite", nargs="?", default=None,
                    help="suite YAML; None: the built-in default suite")
@@ -68,15 +103,19 @@ def build_parser() -> argparse.ArgumentParser:
                    "sac, ppo:<path>, package.module:factory")
     b.add_argument("--envs", default=None, help="comma-separated scenarios (short name or full "
                    "id, any case), replacing the suite's")
-    b.add_argument("--episodes", type=int, default=None,
+    b.add_argument("--episodes", type=POS_INT, default=None,
                    help="seeds per (scenario, agent), from the suite's first seed")
-    b.add_argument("--workers", type=int, default=1, help="episodes in parallel")
+    b.add_argument("--workers", type=POS_INT, default=1, help="episodes in parallel")
     b.add_argument("--backend", choices=["process", "ray"], default="process",
                    help="executor: a local process pool or a Ray cluster")
     b.add_argument("--out", default="out/bench", help="results folder (resumed if it exists)")
     b.add_argument("--fresh", action="store_true",
                    help="delete the results in --out first instead of resuming")
-    b.add_argument("--video", type=int, default=0, metavar="N",
+    b.add_argument("--episode-timeout", type=POS_FLOAT, default=None,
+                   help="seconds before a running episode is killed and recorded as failed; "
+                   "None: 20x the scenario's simulated time, at least 300 s (a worker's first "
+                   "episode compiles the kernels)")
+    b.add_argument("--video", type=_number(int, 0), default=0, metavar="N",
                    help="record the first N episodes of each (scenario, agent) as MP4 in "
                    "--out/videos (needs the video extra)")
     st = cmd("study", "reproduce one of the thesis's studies")
@@ -84,7 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--config", default=None, help="YAML of the study's options; None: "
                     "benchmarks/studies/<name>.yaml if present")
     st.add_argument("--quick", action="store_true", help="the reduced form the tests run")
-    st.add_argument("--out", default="docs/studies", help="folder for the figure, CSV and text")
+    st.add_argument("--out", default="out/studies", help="folder for the figure, CSV and text "
+                    "(the committed write-ups in docs/studies are only replaced with --out "
+                    "docs/studies)")
     pl = cmd("plot", "regenerate report and figures from a results folder")
     pl.add_argument("folder", help="a bench results folder or a train --seeds folder")
     rd = cmd("render", "render a stored bench episode to MP4 or GIF (no agent is re-run)")
@@ -126,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
 
         import numpy as np
 
-        from .vehicle.noise import DATA_DIR, estimate_mismatch
+        from .vehicle.noise import DATA_DIR, estimate_mismatch, noise_file
         from .vehicle.params import VEHICLE_PRESETS
 
         names = list(VEHICLE_PRESETS) if args.vehicle == "all" else [args.vehicle]
@@ -135,10 +176,16 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"unknown vehicle {name!r}; allowed: {sorted(VEHICLE_PRESETS)} or 'all'",
                       file=sys.stderr)
                 return 2
-            m = estimate_mismatch(VEHICLE_PRESETS[name], args.dt, args.samples, args.seed)
-            folder = Path(args.out) if args.out else DATA_DIR
+            exact = args.discretisation == "exact"
+            m = estimate_mismatch(VEHICLE_PRESETS[name], args.dt, args.samples, args.seed,
+                                  exact=exact)
+            folder = Path(args.out)
+            if folder.resolve() == DATA_DIR.resolve():
+                print(f"estimate-noise: refusing to overwrite the shipped files in {DATA_DIR}; "
+                      "write elsewhere and copy by hand", file=sys.stderr)
+                return 2
             folder.mkdir(parents=True, exist_ok=True)
-            f = folder / f"mismatch_{name}_dt{args.dt:g}.json"
+            f = folder / noise_file(name, args.dt, exact).name
             f.write_text(m.to_json())
             sd = np.sqrt(np.diag(m.sigma_w))
             print(f"{name}: std of w per step [vx vy r e_psi e_y s] = "
@@ -174,9 +221,9 @@ def _train(args: argparse.Namespace) -> int:
             return 0
         run = TrainingRun(args.algo, env_id, seed=args.seed,
                           out=args.out or f"runs/{args.algo}_{name}_s{args.seed}",
-                          progress=not args.no_progress, **common)
+                          progress=not args.no_progress, extend=args.extend, **common)
         res = run.run()
-    except (ValueError, FileNotFoundError, ImportError) as exc:
+    except (ValueError, FileNotFoundError, ImportError, ConnectionError) as exc:
         print(f"train: {exc}", file=sys.stderr)
         return 2
     print(f"{args.algo} on {name} ({env_id}): eval return {res['return']:.1f} +- "
@@ -238,8 +285,6 @@ def _bench(args: argparse.Namespace) -> int:
         from .benchmark.video import require_moviepy
 
         try:
-            if args.video < 0:
-                raise ValueError(f"--video must be >= 0, got {args.video}")
             require_moviepy()
         except (ValueError, ImportError) as exc:
             print(f"bench: {exc}", file=sys.stderr)
@@ -253,10 +298,17 @@ def _bench(args: argparse.Namespace) -> int:
     elif reused:
         print(f"{reused} of {n} episodes already in {args.out} (kept); running the other "
               f"{n - reused}; --fresh to start over", file=sys.stderr)
+    from .benchmark.runner import Interrupted
+    from .benchmark.store import FolderLocked, ResultsWriteError
+
     t0 = time.perf_counter()
     try:
-        rows = run_suite(suite, args.out, args.workers, args.backend, video=args.video)
-    except ValueError as exc:
+        rows = run_suite(suite, args.out, args.workers, args.backend,
+                         episode_timeout=args.episode_timeout, video=args.video)
+    except Interrupted as exc:
+        print(f"bench: {exc}", file=sys.stderr)
+        return 130
+    except (ValueError, FolderLocked, ResultsWriteError, ConnectionError, ImportError) as exc:
         print(f"bench: {exc}", file=sys.stderr)
         return 2
     wall = time.perf_counter() - t0
@@ -289,7 +341,7 @@ def _study(args: argparse.Namespace) -> int:
         config = yaml.safe_load(path.read_text()) or {}
     try:
         res = run_study(args.name, args.out, quick=args.quick, config=config)
-    except ValueError as exc:
+    except (ValueError, TypeError) as exc:  # TypeError: a config value of the wrong type
         print(f"study: {exc}", file=sys.stderr)
         return 2
     for k, v in res.claims.items():
@@ -313,7 +365,11 @@ def _plot(args: argparse.Namespace) -> int:
     if (folder / "episodes.csv").is_file():
         from .benchmark.report import write_report
 
-        written += write_report(folder)
+        try:
+            written += write_report(folder)
+        except ValueError as exc:  # e.g. no complete episode row yet
+            print(f"plot: {exc}", file=sys.stderr)
+            return 2
     if not written:
         print(f"plot: nothing to plot in {folder} (no */curve.csv, no episodes.csv)",
               file=sys.stderr)

@@ -37,10 +37,10 @@ def hp_file(tmp_path):
     return path
 
 
-def _run(tmp_path, hp_file, timesteps, out="run"):
-    return TrainingRun("ppo", ENV, seed=0, timesteps=timesteps, out=tmp_path / out,
-                       eval_freq=2048, eval_seeds=(1, 2, 3), hyperparams=hp_file,
-                       env_kwargs=WINDY, progress=False)
+def _run(tmp_path, hp_file, timesteps, out="run", **kw):
+    return TrainingRun("ppo", ENV, **{"seed": 0, **kw}, timesteps=timesteps,
+                       out=tmp_path / out, eval_freq=2048, eval_seeds=(1, 2, 3),
+                       hyperparams=hp_file, env_kwargs=WINDY, progress=False)
 
 
 def test_short_training_improves_on_fixed_seeds(tmp_path, hp_file):
@@ -89,14 +89,49 @@ def test_checkpoint_for_other_env_or_layout_is_refused(tmp_path, hp_file):
 
 def test_stopped_run_resumes_from_its_checkpoint(tmp_path, hp_file):
     _run(tmp_path, hp_file, 2048).run()  # "stopped" after 2048 steps
-    run = _run(tmp_path, hp_file, 4096)
+    run = _run(tmp_path, hp_file, 4096, extend=True)
     run.run()
     steps = [int(r["timesteps"]) for r in csv_rows(tmp_path / "run" / "curve.csv")]
     assert steps[0] == 0 and steps[-1] == 4096 and steps == sorted(steps)
     assert json.loads((tmp_path / "run" / "final.json").read_text())["timesteps"] == 4096
-    with pytest.raises(ValueError, match="refusing to resume"):
+    with pytest.raises(ValueError, match="holds another run \\(env_id: "
+                                         "'smpc_gym/StaticObstacle-v0' there, "
+                                         "'smpc_gym/Crosswind-v0' here.*refusing to resume"):
         TrainingRun("ppo", "smpc_gym/Crosswind-v0", out=tmp_path / "run", hyperparams=hp_file,
                     progress=False).run()
+
+
+def test_resume_continues_only_the_same_run_and_a_finished_one_is_not_redone(tmp_path,
+                                                                           hp_file):
+    _run(tmp_path, hp_file, 2048).run()
+    curve = (tmp_path / "run" / "curve.csv").read_text()
+    final = (tmp_path / "run" / "final.json").read_text()
+    with pytest.raises(ValueError, match="another run \\(seed: 0 there, 1 here\\)"):
+        _run(tmp_path, hp_file, 2048, seed=1).run()
+    with pytest.raises(ValueError, match="budget of 2048 timesteps \\(2048 done\\); this one "
+                                         "asks for 4096: pass --extend"):
+        _run(tmp_path, hp_file, 4096).run()
+    res = _run(tmp_path, hp_file, 2048).run()  # finished: nothing re-done or appended
+    assert (tmp_path / "run" / "curve.csv").read_text() == curve
+    assert (tmp_path / "run" / "final.json").read_text() == final
+    assert res["return"] == json.loads(final)["evaluation"]["return"]
+
+
+def test_tensorboard_eval_points_are_the_curve_points(tmp_path, hp_file):
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    _run(tmp_path, hp_file, 4096).run()
+    curve = [(int(r["timesteps"]), float(r["return"]))
+             for r in csv_rows(tmp_path / "run" / "curve.csv")]
+    points = {}
+    for events in (tmp_path / "run" / "tb").rglob("events.out.tfevents.*"):
+        acc = EventAccumulator(str(events))
+        acc.Reload()
+        if "eval/return" in acc.Tags()["scalars"]:
+            points.update({e.step: e.value for e in acc.Scalars("eval/return")})
+    assert sorted(points) == [t for t, _ in curve] and curve[0][0] == 0
+    assert [round(points[t], 3) for t, _ in curve] == [round(v, 3) for _, v in curve]
 
 
 def test_evaluate_policy_runs_ppo_sac_and_smpc_alike():
@@ -113,7 +148,7 @@ def test_evaluate_policy_runs_ppo_sac_and_smpc_alike():
                                   "sac_StaticObstacle", "ppo_HighwayReplay",
                                   "sac_HighwayReplay"])
 def test_shipped_checkpoints_load_and_run(name):
-    if not (CHECKPOINT_DIR / f"{name}.zip").is_file():
+    if not (CHECKPOINT_DIR / f"{name}.json").is_file():
         pytest.fail(f"shipped checkpoint {name} missing from {CHECKPOINT_DIR}")
     agent = load_rl_agent(name)
     env_id = agent.meta["env_id"]
@@ -137,3 +172,113 @@ def test_missing_rl_extra_gives_one_clear_line(tmp_path):
     assert out.returncode == 2
     assert "pip install 'smpc-gym[rl]'" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_shipped_checkpoints_give_the_actions_of_the_sb3_zips_they_replace():
+    """tests/data/shipped_rl_actions.npz: actions of the former SB3 zips (loaded with SB3's
+    ``load``) on fixed observations; the weights-only files must give the same."""
+    from pathlib import Path
+
+    ref = np.load(Path(__file__).parent / "data" / "shipped_rl_actions.npz")
+    for short in ("StaticObstacle", "Crosswind", "HighwayReplay"):
+        for algo in ("ppo", "sac"):
+            a, _ = load_rl_agent(f"{algo}_{short}").predict(ref[f"obs_{short}"])
+            np.testing.assert_array_equal(a, ref[f"{algo}_{short}"], err_msg=f"{algo} {short}")
+    assert not list(CHECKPOINT_DIR.glob("*.zip")) and not list(CHECKPOINT_DIR.glob("*.pkl"))
+
+
+@pytest.mark.expensive
+def test_bench_with_shipped_rl_agents_gives_the_rows_of_the_sb3_zips(tmp_path):
+    from pathlib import Path
+
+    from smpc_gym.benchmark import load_suite, run_suite
+
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump({
+        "name": "rlref", "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay"],
+        "agents": ["ppo", "sac"], "seeds": [10000]}))
+    rows = run_suite(load_suite(tmp_path / "s.yaml"), tmp_path / "out", workers=2,
+                     progress=False)
+    ref = json.loads((Path(__file__).parent / "data" / "shipped_rl_bench_rows.json").read_text())
+    got = {f"{r['scenario']}/{r['agent']}": {k: r[k] for k in ref["Crosswind/ppo"]}
+           for r in rows}
+    assert got == ref
+
+
+class _Boom:
+    """Unpickling this runs os.system (the payload of the malicious files below)."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_malicious_checkpoint_files_are_refused_and_run_nothing(tmp_path, hp_file):
+    import base64
+    import pickle
+    import zipfile
+
+    _run(tmp_path, hp_file, 1024).run()
+    marker = tmp_path / "pwned"
+    payload = pickle.dumps(_Boom(marker))
+    # 1. an SB3 zip whose data entry carries a :serialized: cloudpickle
+    bad = tmp_path / "evil"
+    with zipfile.ZipFile(bad.with_suffix(".zip"), "w") as z:
+        z.writestr("data", json.dumps({"policy_class": {
+            ":type:": "<class 'abc.ABCMeta'>",
+            ":serialized:": base64.b64encode(payload).decode()}}))
+    # with the JSON sidecar an SB3-era checkpoint had (no "format") ...
+    meta = json.loads((tmp_path / "run" / "final.json").read_text())
+    bad.with_suffix(".json").write_text(json.dumps(
+        {k: v for k, v in meta.items() if k not in ("format", "policy")}))
+    with pytest.raises(ValueError, match="evil.json: format None.*not loaded: they can run"):
+        try:
+            load_rl_agent(bad)
+        finally:
+            assert not marker.exists(), "the zip's pickle ran"
+    # ... and without
+    bad.with_suffix(".json").unlink()
+    with pytest.raises(ValueError, match="stable-baselines3 zip: not loaded"):
+        load_rl_agent(bad)
+    # 2. a pickle in place of the weights
+    final = tmp_path / "run" / "final.pt"
+    final.write_bytes(payload)
+    with pytest.raises(ValueError, match="final.pt: not a weights-only tensor file"):
+        load_rl_agent(tmp_path / "run" / "final")
+    # 3. a resume folder with pickles planted in it (the old vecnormalize / replay buffer)
+    ck = tmp_path / "run" / "checkpoint"
+    for name in ("vecnormalize.pkl", "replay_buffer.pkl", "model.zip"):
+        (ck / name).write_bytes(payload)
+    run = _run(tmp_path, hp_file, 2048, extend=True)
+    run.run()
+    (ck / "state.pt").write_bytes(payload)
+    with pytest.raises(ValueError, match="state.pt: not a weights-only tensor file"):
+        _run(tmp_path, hp_file, 4096, extend=True).run()
+    assert not marker.exists()
+
+
+def test_sac_resume_restores_the_replay_buffer_without_pickles(tmp_path):
+    hp = tmp_path / "sac.yaml"
+    hp.write_text(yaml.safe_dump({"default": {
+        "n_timesteps": 600, "policy": "MlpPolicy", "n_envs": 1, "buffer_size": 2000,
+        "batch_size": 64, "learning_starts": 100, "train_freq": 8, "gradient_steps": 1,
+        "normalize": "dict(norm_obs=True, norm_reward=False)",
+        "policy_kwargs": "dict(net_arch=[32, 32])"}}))
+
+    def run(ts):
+        return TrainingRun("sac", ENV, seed=0, timesteps=ts, out=tmp_path / "sac",
+                           eval_freq=300, eval_seeds=(1,), hyperparams=hp, progress=False,
+                           env_kwargs={"max_episode_steps": 50})
+
+    run(300).run()
+    ck = tmp_path / "sac" / "checkpoint"
+    assert (ck / "replay_buffer.npz").is_file() and not list(ck.glob("*.pkl"))
+    with np.load(ck / "replay_buffer.npz", allow_pickle=False) as z:
+        steps = json.loads((ck / "state.json").read_text())["num_timesteps"]
+        assert int(z["pos"]) == steps >= 300 and z["observations"].shape[0] == steps
+    r = run(600)
+    r.extend = True
+    r.run()
+    assert json.loads((tmp_path / "sac" / "final.json").read_text())["timesteps"] == 600

@@ -29,13 +29,13 @@ CURVE_FIELDS = ("timesteps", "wall_time", "return", "return_std", "cost", "colli
                 "length", "train_return", "train_cost")
 
 
-def _obs_stats(venv) -> tuple[np.ndarray | None, np.ndarray | None, float, float]:
+def _obs_stats(venv) -> tuple[np.ndarray | None, np.ndarray | None, float, float, float | None]:
     from stable_baselines3.common.vec_env import VecNormalize
 
     if isinstance(venv, VecNormalize):
         return (venv.obs_rms.mean.copy(), venv.obs_rms.var.copy(), float(venv.clip_obs),
-                float(venv.epsilon))
-    return None, None, 10.0, 1e-8
+                float(venv.epsilon), float(venv.obs_rms.count))
+    return None, None, 10.0, 1e-8, None
 
 
 def _callback_class():
@@ -58,7 +58,7 @@ def _callback_class():
             if self.num_timesteps >= self._next:
                 while self._next <= self.num_timesteps:
                     self._next += self.eval_freq
-                self.run.evaluate(self.model, self.logger)
+                self.run.evaluate(self.model)
                 self.run.checkpoint(self.model)
 
         def _on_step(self) -> bool:
@@ -74,21 +74,28 @@ class TrainingRun:
                  n_envs: int | None = None, out: str | Path | None = None,
                  eval_freq: int | None = None, eval_seeds: tuple[int, ...] = EVAL_SEEDS,
                  hyperparams: str | Path | None = None, env_kwargs: dict | None = None,
-                 progress: bool = True):
+                 progress: bool = True, extend: bool = False):
         require_sb3()
         hp = load_hyperparams(algo, env_id, hyperparams)
         self.algo_kwargs, n_ts, n_env, self.norm_kw = split_hyperparams(hp)
         self.policy = self.algo_kwargs.pop("policy", "MlpPolicy")
         self.algo, self.env_id, self.seed = algo, env_id, int(seed)
-        self.timesteps = int(timesteps or n_ts)
-        self.n_envs = int(n_envs or n_env)
+        for name, v in (("timesteps", timesteps), ("n_envs", n_envs), ("eval_freq", eval_freq)):
+            if v is not None and (isinstance(v, bool) or int(v) != v or v < 1):
+                raise ValueError(f"{name} must be an integer >= 1 (or None for the preset's), "
+                                 f"got {v!r}")
+        self.timesteps = int(n_ts if timesteps is None else timesteps)
+        self.n_envs = int(n_env if n_envs is None else n_envs)
         self.env_kwargs = dict(env_kwargs or {})
         self.eval_seeds = tuple(eval_seeds)
-        self.eval_freq = int(eval_freq or max(self.timesteps // 10, 1000))
+        self.eval_freq = int(eval_freq if eval_freq is not None else
+                             max(self.timesteps // 10, 1000))
         name = env_id.split("/")[-1].split("-")[0]
         self.out = Path(out or f"runs/{algo}_{name}_s{seed}")
         self.progress = progress
+        self.extend = bool(extend)
         self.hp = hp
+        self._writer = None
         self._t_wall = 0.0
         self._t0 = 0.0
 
@@ -108,10 +115,10 @@ class TrainingRun:
         return venv
 
     def agent_view(self, model) -> RLAgent:
-        mean, var, clip, eps = _obs_stats(model.get_env())
-        return RLAgent(model, mean, var, clip, eps)
+        mean, var, clip, eps, count = _obs_stats(model.get_env())
+        return RLAgent(model, mean, var, clip, eps, obs_count=count)
 
-    def evaluate(self, model, logger=None) -> dict[str, float]:
+    def evaluate(self, model) -> dict[str, float]:
         res = evaluate_on_seeds(self.agent_view(model).predict, self.env_id, self.eval_seeds,
                                 self.env_kwargs)
         buf = list(getattr(model, "ep_info_buffer", []) or [])
@@ -120,10 +127,7 @@ class TrainingRun:
             if buf else float("nan")
         res["timesteps"] = int(model.num_timesteps)
         res["wall_time"] = self._t_wall + (time.perf_counter() - self._t0)
-        if logger is not None:
-            for k in ("return", "cost", "collision_rate"):
-                logger.record(f"eval/{k}", res[k])
-            logger.record("eval/train_cost", res["train_cost"])
+        self._log_tensorboard(res)
         path = self.out / "curve.csv"
         new = not path.is_file()
         with path.open("a", newline="") as f:
@@ -135,10 +139,53 @@ class TrainingRun:
             os.fsync(f.fileno())
         return res
 
+    def _log_tensorboard(self, res: dict[str, Any]) -> None:
+        """eval/* scalars at exactly the curve's timesteps (own writer under tb/eval, so they
+        are neither delayed to SB3's next dump nor missing the first and last points)."""
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError:  # tensorboard not installed: curve.csv only
+            return
+        if self._writer is None:
+            self._writer = SummaryWriter(str(self.out / "tb" / "eval"))
+        for k in ("return", "cost", "collision_rate", "train_cost"):
+            self._writer.add_scalar(f"eval/{k}", res[k], res["timesteps"])
+        self._writer.flush()
+
+    def identity(self) -> dict[str, Any]:
+        """What makes two invocations the same run (a resume must match all of it)."""
+        return {"algo": self.algo, "env_id": self.env_id, "seed": self.seed,
+                "env_kwargs": self.env_kwargs, "hyperparams": self.hp, "n_envs": self.n_envs,
+                "eval_freq": self.eval_freq, "eval_seeds": list(self.eval_seeds),
+                "layout": layout_signature()}
+
+    def previous(self) -> dict[str, Any] | None:
+        """The checkpoint's metadata if ``out`` holds this same run; refuses another run (naming
+        what differs) and another budget unless ``extend`` asks for a larger one."""
+        path = self.out / "checkpoint" / "model.json"
+        if not path.is_file():
+            return None
+        meta = json.loads(path.read_text())
+        old, new = meta.get("run") or {}, json.loads(json.dumps(self.identity()))
+        diffs = [f"{k}: {old.get(k)!r} there, {new[k]!r} here" for k in new
+                 if old.get(k) != new[k]]
+        if diffs:
+            raise ValueError(f"{self.out} holds another run ({'; '.join(diffs)}); refusing to "
+                             "resume it: use another --out")
+        budget, done = int(meta.get("budget", -1)), int(meta.get("timesteps", 0))
+        if budget != self.timesteps:
+            if not self.extend or self.timesteps < done:
+                raise ValueError(f"{self.out} is a run with a budget of {budget} timesteps "
+                                 f"({done} done); this one asks for {self.timesteps}: pass "
+                                 "--extend to continue it to a larger budget, or use another "
+                                 "--out")
+        return meta
+
     def meta(self, model) -> dict[str, Any]:
         import stable_baselines3
 
         return {"algo": self.algo, "env_id": self.env_id, "seed": self.seed,
+                "run": self.identity(), "budget": self.timesteps,
                 "timesteps": int(model.num_timesteps), "env_kwargs": self.env_kwargs,
                 "hyperparams": self.hp, "sb3": stable_baselines3.__version__,
                 "wall_time": self._t_wall + (time.perf_counter() - self._t0),
@@ -147,42 +194,50 @@ class TrainingRun:
                            f"--n-envs {self.n_envs}"}
 
     def checkpoint(self, model) -> None:
-        """Resumable state in ``out/checkpoint``: written to a temporary name, then renamed."""
+        """Resumable, weights-only state in ``out/checkpoint`` (:mod:`.weights`): written to a
+        temporary folder, then renamed."""
+        from .weights import save_state
+
         tmp = self.out / "checkpoint.tmp"
+        shutil.rmtree(tmp, ignore_errors=True)
         self.agent_view(model).save(tmp / "model", self.meta(model))
-        if self.algo == "sac":
-            model.save_replay_buffer(tmp / "replay_buffer.pkl")
-        venv = model.get_env()
-        if self.norm_kw is not None:
-            venv.save(str(tmp / "vecnormalize.pkl"))
+        save_state(tmp, self.algo, model)
         final = self.out / "checkpoint"
         if final.exists():
             old = self.out / "checkpoint.old"
+            shutil.rmtree(old, ignore_errors=True)
             final.rename(old)
             tmp.rename(final)
             shutil.rmtree(old, ignore_errors=True)
         else:
             tmp.rename(final)
 
-    def _resume(self, venv):
+    def _new_model(self, venv):
         from stable_baselines3 import PPO, SAC
-        from stable_baselines3.common.vec_env import VecNormalize
+
+        cls = {"ppo": PPO, "sac": SAC}[self.algo]
+        return cls(self.policy, venv, seed=self.seed, device="cpu", verbose=0,
+                   tensorboard_log=str(self.out / "tb"), **self.algo_kwargs)
+
+    def _resume(self, venv):
+        """Rebuild the model from our hyperparameters and load the checkpoint's tensors and
+        counters into it (nothing is unpickled; a ``*.pkl`` in the folder is ignored)."""
+        from .weights import load_checkpoint, load_state
 
         ck = self.out / "checkpoint"
-        if not (ck / "model.zip").is_file():
+        if self.previous() is None:
             return None, venv
-        meta = json.loads((ck / "model.json").read_text())
-        if meta.get("env_id") != self.env_id or meta.get("algo") != self.algo or meta.get(
-                "layout") != layout_signature():
-            raise ValueError(f"{ck} holds a {meta.get('algo')} run on {meta.get('env_id')} "
-                             f"(layout {meta.get('layout')}); refusing to resume it as "
-                             f"{self.algo} on {self.env_id}")
-        if self.norm_kw is not None:
-            venv = VecNormalize.load(str(ck / "vecnormalize.pkl"), venv.venv)
-        cls = {"ppo": PPO, "sac": SAC}[self.algo]
-        model = cls.load(ck / "model.zip", env=venv, device="cpu")
-        if self.algo == "sac" and (ck / "replay_buffer.pkl").is_file():
-            model.load_replay_buffer(ck / "replay_buffer.pkl")
+        policy, meta, stats = load_checkpoint(ck / "model")
+        if (stats is None) != (self.norm_kw is None):
+            raise ValueError(f"{ck}: observation normalisation "
+                             f"{'off' if stats is None else 'on'} in the checkpoint, "
+                             f"{'off' if self.norm_kw is None else 'on'} in this run")
+        if stats is not None:
+            venv.obs_rms.mean, venv.obs_rms.var = stats["mean"], stats["var"]
+            venv.obs_rms.count = float(stats.get("count", 1e4))
+        model = self._new_model(venv)
+        model.policy.load_state_dict(policy.state_dict())
+        load_state(ck, self.algo, model)
         self._t_wall = float(meta.get("wall_time", 0.0))
         # the curve keeps only rows up to the checkpoint (later ones are re-done)
         path = self.out / "curve.csv"
@@ -199,17 +254,24 @@ class TrainingRun:
     def run(self) -> dict[str, Any]:
         """Train (resuming from ``out/checkpoint`` if present); returns the final evaluation."""
         import torch
-        from stable_baselines3 import PPO, SAC
 
         torch.set_num_threads(1)
+        prev = self.previous()
+        final_path = self.out / "final.json"
+        if prev is not None and prev.get("timesteps", 0) >= self.timesteps and \
+                final_path.is_file():
+            done = json.loads(final_path.read_text())
+            if "evaluation" in done and done.get("timesteps", -1) >= self.timesteps:
+                print(f"{self.out}: already finished ({done['timesteps']} timesteps); nothing "
+                      "to do (pass --extend with a larger --timesteps to continue)",
+                      file=sys.stderr)
+                return dict(done["evaluation"])
         self.out.mkdir(parents=True, exist_ok=True)
         venv = self.make_env()
         model, venv = self._resume(venv)
         resumed = model is not None
         if model is None:
-            cls = {"ppo": PPO, "sac": SAC}[self.algo]
-            model = cls(self.policy, venv, seed=self.seed, device="cpu", verbose=0,
-                        tensorboard_log=str(self.out / "tb"), **self.algo_kwargs)
+            model = self._new_model(venv)
         self._t0 = time.perf_counter()
         remaining = self.timesteps - model.num_timesteps
         if not resumed:
@@ -219,11 +281,15 @@ class TrainingRun:
             model.learn(remaining, callback=cb, reset_num_timesteps=not resumed,
                         tb_log_name="run", progress_bar=self.progress)
         final = self.evaluate(model)
-        self.agent_view(model).save(self.out / "final", self.meta(model))
-        self.checkpoint(model)
         final["steps_per_s"] = model.num_timesteps / max(self._t_wall + time.perf_counter()
                                                           - self._t0, 1e-9)
+        self.agent_view(model).save(self.out / "final", {**self.meta(model),
+                                                         "evaluation": final})
+        self.checkpoint(model)
         venv.close()
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
         return final
 
 

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .metrics import METRICS, aggregate, wilson_ci
+from .store import safe_name
 
 AGENT_COLORS: dict[str, str] = {
     "smpc": "#1f77b4", "smpc_p0.9": "#1f77b4", "smpc_p0.99": "#9467bd",
@@ -94,7 +95,7 @@ def _trajectories(plt, folder: Path, scen: str, agents: dict[str, list], path: P
     seed = min(min(r["seed"] for r in rs) for rs in agents.values())
     scene = None
     for a in agents:
-        f = folder / "trajectories" / f"{scen}__{a}__{seed}.npz"
+        f = folder / "trajectories" / f"{safe_name(scen, a, seed)}.npz"
         if not f.is_file():
             continue
         with np.load(f) as z:
@@ -125,7 +126,7 @@ def _step_times(plt, folder: Path, groups: dict[str, dict[str, list]], path: Pat
     for ax, scen in zip(axes[:, 0], scens, strict=True):
         for a in groups[scen]:
             times = [np.load(f)["step_time"] for f in
-                     sorted((folder / "trajectories").glob(f"{scen}__{a}__*.npz"))]
+                     sorted((folder / "trajectories").glob(f"{safe_name(scen, a)}__*.npz"))]
             if times:
                 ax.hist(1e3 * np.concatenate(times), bins=bins, histtype="step", lw=1.3,
                         color=agent_color(a), label=a)
@@ -206,9 +207,9 @@ def benchmark_figures(folder: Path, groups: dict[str, dict[str, list]]) -> list[
     plt = _pyplot()
     written = []
     for scen, agents in groups.items():
-        written.append(_metric_bars(plt, scen, agents, folder / f"metrics_{scen}.png"))
+        written.append(_metric_bars(plt, scen, agents, folder / f"metrics_{safe_name(scen)}.png"))
         written.append(_trajectories(plt, folder, scen, agents,
-                                     folder / f"trajectories_{scen}.png"))
+                                     folder / f"trajectories_{safe_name(scen)}.png"))
     written.append(_step_times(plt, folder, groups, folder / "step_times.png"))
     v = _violation_vs_p(plt, groups, folder / "violation_vs_p.png")
     if v is not None:

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from .store import safe_name
+
 VIDEO_DIR = "videos"
 
 
@@ -67,8 +69,8 @@ def record_env(env: Any, folder: Path, name: str) -> Any:
 
 
 def video_name(scenario: str, agent: str, seed: int) -> str:
-    """Base name of an episode's video (and of its trajectory file)."""
-    return f"{scenario}__{agent}__{seed}"
+    """Base name of an episode's video (and of its trajectory file; sanitised)."""
+    return safe_name(scenario, agent, seed)
 
 
 def write_frames(frames: list[np.ndarray], path: Path, fps: float) -> Path:

@@ -72,6 +72,7 @@ class RoadVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(n, dtype=bool)
         self._steps = np.zeros(n, dtype=np.int64)
         self._clearance0 = np.zeros(n)
+        self._was_reset = False
 
     def _reset_one(self, i: int, seed: int | None) -> None:
         if seed is not None:
@@ -102,6 +103,7 @@ class RoadVectorEnv(VectorEnv):
         for i in range(self.num_envs):
             self._reset_one(i, seeds[i])
         self._needs_reset[:] = False
+        self._was_reset = True
         wind = np.array([core.true_lateral_wind(self._st[i], self._cfg[i], self._wtab)
                          for i in range(self.num_envs)])
         infos = {"clearance": self._clearance0.copy(), "wind": wind, "state": self.states,
@@ -109,6 +111,8 @@ class RoadVectorEnv(VectorEnv):
         return self._obs.astype(np.float32), infos
 
     def step(self, actions):
+        if not self._was_reset:
+            raise RuntimeError("RoadVectorEnv: call reset() before step()")
         a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
         if not np.all(np.isfinite(a)):
             bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1))
