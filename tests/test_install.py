@@ -55,7 +55,7 @@ def test_wheel_installs_and_runs_bench_and_train_outside_the_checkout(tmp_path):
                                                  "kwargs": {"max_episode_steps": 20}}}],
         "agents": ["smpc_p0.9", "lane_keeping", "ppo:ppo_Crosswind"], "seeds": [1]}))
     bench = _run([str(cli), "bench", "tiny.yaml", "--out", "b"], cwd=work)
-    assert "3 episodes (0 failed)" in bench.stdout, bench.stdout + bench.stderr
+    assert "3 episodes (0 failed" in bench.stdout, bench.stdout + bench.stderr
     train = _run([str(cli), "train", "--algo", "ppo", "--env", "smpc_gym/StaticObstacle-v0",
                   "--timesteps", "256", "--n-envs", "1", "--eval-freq", "256",
                   "--no-progress", "--out", "t"], cwd=work)

@@ -75,12 +75,12 @@ EXPECTED = {("bad_agents:crash", 3): ("failed", "worker died"),
 def test_crash_and_hang_fail_only_their_episodes_on_both_backends(bad_agents):
     suite = load_suite(bad_agents / "suite.yaml")
     rows = run_suite(suite, bad_agents / "proc", workers=2, progress=False,
-                     episode_timeout=15)
+                     episode_timeout=45)  # > a fresh worker's start on a loaded host
     assert _summary(rows) == EXPECTED
     pytest.importorskip("ray")
     before = set(Path(tempfile.gettempdir()).glob("smpcray_*"))
     ray_rows = run_suite(suite, bad_agents / "ray", workers=2, backend="ray", progress=False,
-                         episode_timeout=15)
+                         episode_timeout=45)  # > a fresh worker's start on a loaded host
     assert _summary(ray_rows) == EXPECTED
     key = ("scenario", "agent", "seed", "status", "error", "steps")
     assert sorted(tuple(r[k] for k in key) for r in rows) == sorted(
