@@ -52,7 +52,8 @@ class QPWeights:
 
 @dataclass
 class QPResult:
-    """What a solve returns: primal / dual solution, OSQP's status and effort."""
+    """What a solve returns: primal / dual solution, status (OSQP's codes, whichever backend
+    solved) and effort."""
 
     x: np.ndarray
     y: np.ndarray
@@ -63,6 +64,9 @@ class QPResult:
     prim_res: float
     """Largest constraint violation of x, ||A x - proj_[l, u](A x)||_inf, in the constraints'
     own units (m, m/s, rad)."""
+    exact_iter: int = 0
+    """Interior-point iterations (PIQP, :mod:`.solvers`) spent on this solve; ``iter`` counts
+    OSQP's ADMM iterations."""
 
 
 @njit(cache=True)

@@ -9,6 +9,7 @@ import numpy as np
 
 from .obstacle_constraints import LINEAR, QUADRATIC
 from .qp import QPWeights
+from .solvers import SOLVERS
 from .uncertainty import risk_quantile
 
 FORMS = {"linear": LINEAR, "quadratic": QUADRATIC}
@@ -66,6 +67,15 @@ class PlannerSettings:
     """Passing-side clamp of the linearisation angle (deg), see obstacle_constraints."""
     weights: QPWeights = field(default_factory=QPWeights)
     """QP cost weights."""
+    solver: str = "osqp"
+    """QP solver: "osqp" (ADMM at ``eps``, warm-started, refined by more ADMM iterations to
+    ``refine_tolerance``), "piqp" (PIQP's sparse interior point on the same QP, exact to
+    ~1e-8; no warm start) or "hybrid" (OSQP within its ADMM budget, then PIQP only on
+    solves where a constraint is off by more than ``refine_tolerance``, instead of the ADMM
+    refinement). Every solver gives the same Plan, statuses and fallback chain; "piqp" and
+    "hybrid" need the ``exact`` extra (``pip install piqp``)."""
+    exact_eps: float = 1e-8
+    """PIQP's absolute tolerance (its relative one is a tenth of it)."""
     eps: float = 1e-3
     """OSQP absolute and relative tolerance (receding horizon)."""
     sh_eps: float = 1e-4
@@ -83,7 +93,8 @@ class PlannerSettings:
     from the obstacle instead of the 0.32 m of an accurately solved SMPC (Crosswind-v0)."""
     refine_max_iter: int = 500
     """ADMM iterations a solve may add to meet ``refine_tolerance`` (0: no refinement, the
-    real-time preset; then plans keep up to ``slack_tolerance`` of violation, "inexact")."""
+    real-time preset; then plans keep up to ``slack_tolerance`` of violation, "inexact").
+    Solver "osqp" only: "hybrid" refines by one PIQP solve instead."""
     slack_tolerance: float = 0.05
     """Plans whose constraint slack exceeds this (m) are "soft" and trigger the fallback."""
     fallback: tuple[str, ...] = ("lower_p", "brake")
@@ -105,7 +116,9 @@ class PlannerSettings:
             raise ValueError(f"horizon must be an integer in [2, 400], got {self.horizon!r}")
         if int(self.iterations) != self.iterations or self.iterations < 1:
             raise ValueError(f"iterations must be an integer >= 1, got {self.iterations!r}")
-        for name in ("eps", "sh_eps"):
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {list(SOLVERS)}, got {self.solver!r}")
+        for name in ("eps", "sh_eps", "exact_eps"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 1e-9 <= v <= 1e-1):
                 raise ValueError(f"{name} must be a tolerance in [1e-9, 0.1], got {v!r}")
@@ -190,7 +203,9 @@ class Plan:
     """Wall time of the whole planning call (s)."""
     max_slack: float
     qp_iterations: int = 0
-    """OSQP iterations of the last solve."""
+    """OSQP (ADMM) iterations of the last solve."""
+    exact_iterations: int = 0
+    """PIQP (interior-point) iterations of the last solve (solvers "piqp", "hybrid")."""
     violation: float = 0.0
     """Largest violation of the QP's constraints by the plan (m; rad, m/s on other rows)."""
     sides: np.ndarray = field(default_factory=lambda: np.zeros(0))

@@ -27,6 +27,7 @@ from .assemble import stage_values
 from .obstacle_constraints import choose_side, traffic_side
 from .qp import BIG, HorizonQP, QPResult
 from .settings import FORMS, REFINE_CHUNK, Plan, PlannerInput, PlannerSettings
+from .solvers import PIQPBackend
 from .uncertainty import lqr_gain, risk_quantile
 
 __all__ = ["Plan", "PlannerInput", "PlannerSettings", "SMPCPlanner"]
@@ -47,6 +48,7 @@ class SMPCPlanner:
         """Exact (zero-order hold) discretisation of the prediction model, else Euler."""
         self._pattern = structural_pattern(self._p)
         self._qps: dict[int, HorizonQP] = {}
+        self._exact: dict[int, PIQPBackend] = {}  # solvers "piqp" / "hybrid", per QP size
         for k in range(self.K, 0, -1):  # all sizes up front: no setup inside a control loop
             self.qp = self._qp_for(k)
         self.u_min, self.u_max = u_min, u_max
@@ -70,8 +72,9 @@ class SMPCPlanner:
         self.counts: Counter[str] = Counter()
         """Plan statuses ("optimal", "soft", "lower_p", "brake"), one per planning call."""
         self.solver_counts: Counter[str] = Counter()
-        """Solver events: "refined" (a solve refined to refine_tolerance), "inexact" (a plan
-        used with a violation above it), "pattern_miss" (a model entry outside the pattern)."""
+        """Solver events: "refined" (a solve refined to refine_tolerance by ADMM), "exact" (a
+        PIQP solve after OSQP, solver "hybrid"), "inexact" (a plan used with a violation above
+        refine_tolerance), "pattern_miss" (a model entry outside the pattern)."""
         self.reset()
 
     def reset(self) -> None:
@@ -81,6 +84,8 @@ class SMPCPlanner:
         self._prev_y: tuple[np.ndarray, int, np.ndarray] | None = None  # (y, K, order)
         for qp in self._qps.values():  # cold start: an episode must not depend on the last
             qp.reset()
+        for ex in self._exact.values():  # PIQP's preconditioner: set up from the next QP
+            ex.reset()
         self._sides: list[tuple[float, float, int]] = []
 
     # --- pieces ---------------------------------------------------------------------------
@@ -92,6 +97,8 @@ class SMPCPlanner:
             self._qps[k_obs] = HorizonQP(self.T, k_obs, s.weights, *self._box, eps=s.eps,
                                          max_iter=s.max_iter, a_pattern=self._pattern[0],
                                          b_pattern=self._pattern[1])
+            if s.solver != "osqp":
+                self._exact[k_obs] = PIQPBackend(self._qps[k_obs], eps=s.exact_eps)
         return self._qps[k_obs]
 
     def feedback_gain(self, vx: float) -> np.ndarray:
@@ -165,7 +172,8 @@ class SMPCPlanner:
                 warnings.warn(f"model entry {miss:g} outside the QP's stored sparsity pattern; "
                               "the plan uses the truncated model", RuntimeWarning, stacklevel=2)
             self.solver_counts["pattern_miss"] += 1
-        qp.push()
+        if cfg.solver != "piqp":  # PIQP alone reads the values at its solve
+            qp.push()
         res = self._solve(qp, warm, warm_y, admm_iter)
         return res, dict(sigma=Sigma, gamma_road=g_road, gamma_obstacles=gam, normals=n,
                          rhs=rhs, obstacle_centers=centers, obstacle_axes=axes,
@@ -177,13 +185,21 @@ class SMPCPlanner:
         return np.asarray(inp.forecast_error, dtype=float)
 
     def _solve(self, qp: HorizonQP, warm, warm_y, admm_iter: int | None) -> QPResult:
-        """OSQP at ``eps`` (at most ``admm_iter`` iterations), then, while some constraint is
-        violated by more than ``refine_tolerance``, more ADMM iterations in chunks (at most
-        ``refine_max_iter`` in all): OSQP's relative tolerance alone lets plans break the
-        tightened constraints by centimetres, which cost the SMPC over half its closed-loop
-        margin. A solve still too far from feasible goes on at ``eps`` up to ``max_iter``."""
+        """Solve the pushed QP with the configured ``solver``.
+
+        "osqp": OSQP at ``eps`` (at most ``admm_iter`` iterations), then, while some
+        constraint is violated by more than ``refine_tolerance``, more ADMM iterations in
+        chunks (at most ``refine_max_iter`` in all): OSQP's relative tolerance alone lets
+        plans break the tightened constraints by centimetres, which cost the SMPC over half
+        its closed-loop margin. A solve still too far from feasible goes on at ``eps`` up to
+        ``max_iter``. "piqp": PIQP alone. "hybrid": OSQP as above without the refinement;
+        PIQP where that leaves a constraint off by more than ``refine_tolerance``."""
         cfg = self.cfg
+        if cfg.solver == "piqp":
+            return self._exact[qp.K].solve()
         res = qp.solve(warm, warm_y, admm_iter, eps=self._eps)
+        if cfg.solver == "hybrid":
+            return self._hybrid(qp, res, admm_iter is not None)
         spent = res.iter
         if (cfg.refine_max_iter and res.status_val in (1, 2, 7)
                 and res.prim_res > cfg.refine_tolerance):
@@ -201,6 +217,20 @@ class SMPCPlanner:
             res = qp.solve(max_iter=max(cfg.max_iter - spent, 10), eps=self._eps)  # go on
             spent += res.iter
         res.iter = spent
+        return res
+
+    def _hybrid(self, qp: HorizonQP, res: QPResult, budget: bool) -> QPResult:
+        """OSQP's solve ``res`` if it meets every constraint to ``refine_tolerance`` (and, on a
+        solve without an ADMM ``budget``, i.e. single horizon, converged to ``eps``), else
+        PIQP's; OSQP's if PIQP fails and OSQP's is usable (the fallback chain otherwise)."""
+        ok = res.status_val in (1, 2) or (budget and res.status_val == 7)
+        if ok and res.prim_res <= self.cfg.refine_tolerance and np.isfinite(res.x).all():
+            return res
+        self.solver_counts["exact"] += 1
+        ex = self._exact[qp.K].solve()
+        ex.iter = res.iter
+        if self._usable(ex) or not self._usable(res):
+            return ex
         return res
 
     def _initial_guess(self, inp: PlannerInput) -> tuple[np.ndarray, np.ndarray]:
@@ -235,7 +265,8 @@ class SMPCPlanner:
         return Plan(states=X.copy(), inputs=U.copy(), status=status,
                     solver_status=res.status, p_used=p, iterations=iters,
                     solve_time=time.perf_counter() - t0, max_slack=slack, sides=sides,
-                    qp_iterations=res.iter, violation=float(res.prim_res), **extra)
+                    qp_iterations=res.iter, exact_iterations=res.exact_iter,
+                    violation=float(res.prim_res), **extra)
 
     def _run(self, inp: PlannerInput, Xg, Ug, p: float, sides, warm, max_iter: int,
              tol: float | None, t0: float, warm_y: np.ndarray | None = None,
@@ -367,7 +398,7 @@ class SMPCPlanner:
         Xg[0] = inp.x0
         Ug = warm[qp.iu:qp.ier].reshape(self.T, NU).copy()
         warm_y = None
-        if self._prev_y is not None:
+        if self._prev_y is not None and self.cfg.solver != "piqp":  # OSQP's dual warm start
             y, k_prev, order_prev = self._prev_y
             order = self._order(inp)
             warm_y = self._qp_for(order.size).shifted_dual(
