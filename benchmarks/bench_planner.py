@@ -1,14 +1,16 @@
 """Receding-horizon step time of the SMPC agent (decode, linearise, Sigma, tighten, update,
-solve), and the ratio against rebuilding the same QP every step with scipy.sparse and a fresh
-OSQP setup: from the per-step model blocks (block_diag / kron / vstack, as a step-by-step
-implementation does; checked to give the identical matrix) and, as a lower bound, from
-precomputed triplets.
+solve) per QP solver (``PlannerSettings.solver``) with its plans' accuracy, the growth of the
+step time with T (log-log slope over T = 20 .. 160), and the ratio against rebuilding the
+same QP every step with scipy.sparse and a fresh OSQP setup: from the per-step model blocks
+(block_diag / kron / vstack, as a step-by-step implementation does; checked to give the
+identical matrix) and, as a lower bound, from precomputed triplets.
 
-    python benchmarks/bench_planner.py [--rounds 3] [--steps 200]
+    python benchmarks/bench_planner.py [--rounds 3] [--steps 200] [--configs osqp,piqp,...]
+        [--no-margin]
 
-Every configuration runs once per round, rounds interleaved (this shared host drifts by up
-to 2x within minutes); tables pool all rounds. A fixed OSQP workload is timed per round as a
-host reference.
+Every configuration runs the same closed-loop stream once per round, rounds interleaved
+(this shared host drifts by up to 2x within minutes); tables pool all rounds. A fixed OSQP
+workload is timed per round as a host reference.
 """
 
 from __future__ import annotations
@@ -115,22 +117,27 @@ def block_rebuild_cost(qp) -> float:
     return time.perf_counter() - t
 
 
-CONFIGS = {"default": {}, "realtime": {"refine_max_iter": 0}}
-"""SMPCAgent's defaults (refined to 1 cm) and the real-time preset (agents/smpc.yaml)."""
+CONFIGS = {"osqp": {"solver": "osqp"}, "osqp_realtime": {"solver": "osqp", "refine_max_iter": 0},
+           "piqp": {"solver": "piqp"}, "hybrid": {"solver": "hybrid"}}
+"""OSQP refined to 1 cm by ADMM, OSQP as it comes (the ``smpc_realtime`` preset), PIQP alone,
+and OSQP then PIQP where a constraint is off by more than 1 cm."""
+HORIZONS, SLOPE_HORIZONS = (20, 40, 80), (20, 40, 80, 160)
 
 
 def run(T: int, obstacles, steps: int = 200, rebuild: bool = False, **config):
-    """Step times (ms) of one episode-stream of ``steps`` control steps, ADMM iterations and
-    plan statuses; with ``rebuild``, also the rebuild costs of every 4th step's QP."""
+    """Step times (ms) of one episode-stream of ``steps`` control steps, per-step (ADMM,
+    interior-point) iterations and plan violations (m), plan statuses and solver events; with
+    ``rebuild``, also the rebuild costs of every 4th step's QP."""
     env = gym.make("smpc_gym/Crosswind-v0", obstacles=obstacles)
     ag = SMPCAgent(env, p=0.9, horizon=T, **config)
     obs, _ = env.reset(seed=0)
-    times, rebuild_times, iters = [], [], []
+    times, rebuild_times, iters, viol = [], [], [], []
     for k in range(steps):
         t = time.perf_counter()
         a, _ = ag.predict(obs)
         times.append(time.perf_counter() - t)
-        iters.append(ag.last_plan.qp_iterations)
+        iters.append((ag.last_plan.qp_iterations, ag.last_plan.exact_iterations))
+        viol.append(ag.last_plan.violation if ag.last_plan.status != "brake" else 0.0)
         if rebuild and k % 4 == 0:
             qp = ag.planners[0].qp
             rebuild_times.append((rebuild_cost(qp), block_rebuild_cost(qp)))
@@ -139,8 +146,8 @@ def run(T: int, obstacles, steps: int = 200, rebuild: bool = False, **config):
             obs, _ = env.reset(seed=k)
             ag.reset()
     ms = np.asarray(times[5:]) * 1e3
-    return ms, np.asarray(rebuild_times).reshape(-1, 2) * 1e3, iters[5:], {**ag.status_counts,
-                                                                        **ag.solver_counts}
+    return (ms, np.asarray(rebuild_times).reshape(-1, 2) * 1e3, iters[5:], viol[5:],
+            {**ag.status_counts, **ag.solver_counts})
 
 
 def host_reference() -> float:
@@ -162,6 +169,11 @@ def host_reference() -> float:
     return float(np.median(ts) * 1e3)
 
 
+def _slope(Ts, ys) -> float:
+    """Least-squares slope of log(y) against log(T)."""
+    return float(np.polyfit(np.log(Ts), np.log(ys), 1)[0])
+
+
 def main() -> None:
     import argparse
 
@@ -171,11 +183,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
     ap.add_argument("--steps", type=int, default=200, help="control steps per run")
+    ap.add_argument("--configs", default=",".join(CONFIGS), help="comma-separated CONFIGS keys")
+    ap.add_argument("--no-margin", action="store_true", help="skip the closed-loop margin table")
+    ap.add_argument("--no-rebuild", action="store_true", help="skip the rebuild comparison")
     args = ap.parse_args()
-    configs = [(c, T, name, obst) for c in CONFIGS for T in (20, 40, 80)
+    names = args.configs.split(",")
+    configs = [(c, T, name, obst) for c in names for T in SLOPE_HORIZONS
                for name, obst in (("1", OBST1), ("5", OBST5))]
     samples = {k[:3]: [] for k in configs}
     its = {k[:3]: [] for k in configs}
+    viols = {k[:3]: [] for k in configs}
     counts = {k[:3]: {} for k in configs}
     rb = {"1": [], "5": []}
     # rounds interleave every configuration, so the host's drift hits all of them alike
@@ -183,48 +200,72 @@ def main() -> None:
         ref = host_reference()
         med = {}
         for c, T, name, obst in configs:
-            ms, _, it, st = run(T, obst, args.steps, **CONFIGS[c])
+            ms, _, it, vi, st = run(T, obst, args.steps, **CONFIGS[c])
             samples[c, T, name].append(ms)
             its[c, T, name] += it
+            viols[c, T, name] += vi
             for k, v in st.items():
                 counts[c, T, name][k] = counts[c, T, name].get(k, 0) + v
             med[c, T, name] = float(np.median(ms))
-            if T == 40 and c == "default":  # rebuilds in a separate pass, off the clock
-                _, rbt, _, _ = run(T, obst, args.steps, rebuild=True)
+            if T == 40 and c == names[0] and not args.no_rebuild:  # off the clock
+                _, rbt, _, _, _ = run(T, obst, args.steps, rebuild=True, **CONFIGS[c])
                 rb[name].append(rbt)
-        print(f"round {r + 1}: host reference {ref:.2f} ms; T=40 medians default "
-              f"{med['default', 40, '1']:.2f} / {med['default', 40, '5']:.2f} ms, realtime "
-              f"{med['realtime', 40, '1']:.2f} / {med['realtime', 40, '5']:.2f} ms "
-              f"(1 / 5 obstacles)", flush=True)
+        meds = ", ".join(f"{c} {med[c, 40, '1']:.2f} / {med[c, 40, '5']:.2f}" for c in names)
+        print(f"round {r + 1}: host reference {ref:.2f} ms; T=40 medians (1 / 5 obstacles) "
+              f"{meds} ms", flush=True)
     print()
-    print("| planner | T | obstacles | median ms | p95 ms | p99 ms | max ms | ADMM iterations "
-          "median / p95 | refined / inexact | second solve (lower p) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| solver | T | obstacles | median ms | p95 ms | p99 ms | max ms | max violation m | "
+          "plans > 1 cm | ADMM / IP iterations median (p95) | refined / exact / lower p |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for key in samples:
         c, T, name = key
+        if T not in HORIZONS:
+            continue
         ms = np.concatenate(samples[key])
-        n = sum(v for k, v in counts[key].items() if k not in ("inexact", "refined"))
+        v = np.asarray(viols[key])
+        it = np.asarray(its[key]).reshape(-1, 2)
+        n = sum(v for k, v in counts[key].items() if k in ("optimal", "soft", "lower_p",
+                                                           "brake"))
+        ev = " / ".join(f"{counts[key].get(k, 0) / n:.0%}" for k in ("refined", "exact"))
         print(f"| {c} | {T} | {name} | {np.median(ms):.2f} | {np.percentile(ms, 95):.2f} | "
-              f"{np.percentile(ms, 99):.2f} | {ms.max():.2f} | {np.median(its[key]):.0f} / "
-              f"{np.percentile(its[key], 95):.0f} | {counts[key].get('refined', 0) / n:.0%} / "
-              f"{counts[key].get('inexact', 0) / n:.0%} | "
+              f"{np.percentile(ms, 99):.2f} | {ms.max():.2f} | {v.max():.3f} | "
+              f"{np.mean(v > 0.01):.1%} | {np.median(it[:, 0]):.0f} "
+              f"({np.percentile(it[:, 0], 95):.0f}) / {np.median(it[:, 1]):.0f} "
+              f"({np.percentile(it[:, 1], 95):.0f}) | {ev} / "
               f"{counts[key].get('lower_p', 0) / n:.1%} |")
+    print("\nstep time against T (log-log least-squares slope of the median and the p99; "
+          f"T = {', '.join(map(str, SLOPE_HORIZONS))}; and from T = 40 to 160):\n")
+    print("| solver | obstacles | median ms at T = " + " / ".join(map(str, SLOPE_HORIZONS))
+          + " | slope median (40-160) | slope p99 (40-160) |")
+    print("|---|---|---|---|---|")
+    for c in names:
+        for name in ("1", "5"):
+            pooled = [np.concatenate(samples[c, T, name]) for T in SLOPE_HORIZONS]
+            m50 = [float(np.median(x)) for x in pooled]
+            m99 = [float(np.percentile(x, 99)) for x in pooled]
+            Ts, hi = SLOPE_HORIZONS, slice(1, None)
+            print(f"| {c} | {name} | {' / '.join(f'{x:.2f}' for x in m50)} | "
+                  f"{_slope(Ts, m50):.2f} ({_slope(Ts[hi], m50[hi]):.2f}) | "
+                  f"{_slope(Ts, m99):.2f} ({_slope(Ts[hi], m99[hi]):.2f}) |")
     print()
-    for name in ("1", "5"):
-        step = float(np.median(np.concatenate(samples["default", 40, name])))
+    for name in rb:
+        if not rb[name]:
+            continue
+        step = float(np.median(np.concatenate(samples[names[0], 40, name])))
         r = np.concatenate(rb[name])
         trip, block = float(np.median(r[:, 0])), float(np.median(r[:, 1]))
-        print(f"T=40, {name} obstacle(s): in-place step {step:.2f} ms (everything, default) vs "
+        print(f"T=40, {name} obstacle(s): in-place step {step:.2f} ms (everything, {names[0]}) vs "
               f"rebuilding the same QP each step, QP only: from blocks with scipy.sparse "
               f"{block:.2f} ms ({block / step:.1f}x), from precomputed triplets {trip:.2f} ms "
               f"({trip / step:.1f}x)")
+    if args.no_margin:
+        return
     print("\nsolver accuracy against closed-loop margin, Crosswind-v0, p = 0.9, T = 80, "
           f"seeds {EVAL_SEEDS[0]}..{EVAL_SEEDS[4]}:\n")
     print("| planner | mean min clearance m | collisions | step median ms | step p99 ms |")
     print("|---|---|---|---|---|")
-    for label, cfg in (("realtime (eps 1e-3, no refinement)", CONFIGS["realtime"]),
-                       ("default (refined to 1 cm)", CONFIGS["default"]),
-                       ("reference (eps 1e-5, to convergence)", REFERENCE)):
+    for label, cfg in [*((c, CONFIGS[c]) for c in names),
+                       ("reference (OSQP eps 1e-5, to convergence)", REFERENCE)]:
         r = closed_loop_margin("Crosswind", EVAL_SEEDS[:5], p=0.9, **cfg)
         print(f"| {label} | {r['mean_min_clearance_m']:.3f} | {r['collisions']}/5 | "
               f"{r['step_median_ms']:.2f} | {r['step_p99_ms']:.2f} |", flush=True)
