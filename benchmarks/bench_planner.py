@@ -10,7 +10,9 @@ identical matrix) and, as a lower bound, from precomputed triplets.
 
 Every configuration runs the same closed-loop stream once per round, rounds interleaved
 (this shared host drifts by up to 2x within minutes); tables pool all rounds. A fixed OSQP
-workload is timed per round as a host reference.
+workload is timed per round as a host reference. Step times are wall clock and, beside
+them, the thread's CPU time (``time.thread_time``: what the step costs when the planner is
+not waiting for a core other processes hold).
 """
 
 from __future__ import annotations
@@ -133,9 +135,9 @@ def run(T: int, obstacles, steps: int = 200, rebuild: bool = False, **config):
     obs, _ = env.reset(seed=0)
     times, rebuild_times, iters, viol = [], [], [], []
     for k in range(steps):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         a, _ = ag.predict(obs)
-        times.append(time.perf_counter() - t)
+        times.append((time.perf_counter() - t, time.thread_time() - c))
         iters.append((ag.last_plan.qp_iterations, ag.last_plan.exact_iterations))
         viol.append(ag.last_plan.violation if ag.last_plan.status != "brake" else 0.0)
         if rebuild and k % 4 == 0:
@@ -145,7 +147,7 @@ def run(T: int, obstacles, steps: int = 200, rebuild: bool = False, **config):
         if te or tr:
             obs, _ = env.reset(seed=k)
             ag.reset()
-    ms = np.asarray(times[5:]) * 1e3
+    ms = np.asarray(times[5:]) * 1e3  # (steps, 2): wall and this thread's CPU time
     return (ms, np.asarray(rebuild_times).reshape(-1, 2) * 1e3, iters[5:], viol[5:],
             {**ag.status_counts, **ag.solver_counts})
 
@@ -206,41 +208,44 @@ def main() -> None:
             viols[c, T, name] += vi
             for k, v in st.items():
                 counts[c, T, name][k] = counts[c, T, name].get(k, 0) + v
-            med[c, T, name] = float(np.median(ms))
+            med[c, T, name] = np.median(ms, axis=0)
             if T == 40 and c == names[0] and not args.no_rebuild:  # off the clock
                 _, rbt, _, _, _ = run(T, obst, args.steps, rebuild=True, **CONFIGS[c])
                 rb[name].append(rbt)
-        meds = ", ".join(f"{c} {med[c, 40, '1']:.2f} / {med[c, 40, '5']:.2f}" for c in names)
+        meds = ", ".join(f"{c} {med[c, 40, '1'][0]:.2f} / {med[c, 40, '5'][0]:.2f}"
+                         for c in names)
         print(f"round {r + 1}: host reference {ref:.2f} ms; T=40 medians (1 / 5 obstacles) "
               f"{meds} ms", flush=True)
     print()
-    print("| solver | T | obstacles | median ms | p95 ms | p99 ms | max ms | max violation m | "
-          "plans > 1 cm | ADMM / IP iterations median (p95) | refined / exact / lower p |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| solver | T | obstacles | median ms | p95 ms | p99 ms | max ms | CPU median / p99 ms "
+          "| max violation m | plans > 1 cm | ADMM / IP iterations median (p95) | "
+          "refined / exact / lower p |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for key in samples:
         c, T, name = key
         if T not in HORIZONS:
             continue
-        ms = np.concatenate(samples[key])
+        ms, cpu = np.concatenate(samples[key]).T
         v = np.asarray(viols[key])
         it = np.asarray(its[key]).reshape(-1, 2)
         n = sum(v for k, v in counts[key].items() if k in ("optimal", "soft", "lower_p",
                                                            "brake"))
         ev = " / ".join(f"{counts[key].get(k, 0) / n:.0%}" for k in ("refined", "exact"))
         print(f"| {c} | {T} | {name} | {np.median(ms):.2f} | {np.percentile(ms, 95):.2f} | "
-              f"{np.percentile(ms, 99):.2f} | {ms.max():.2f} | {v.max():.3f} | "
+              f"{np.percentile(ms, 99):.2f} | {ms.max():.2f} | {np.median(cpu):.2f} / "
+              f"{np.percentile(cpu, 99):.2f} | {v.max():.3f} | "
               f"{np.mean(v > 0.01):.1%} | {np.median(it[:, 0]):.0f} "
               f"({np.percentile(it[:, 0], 95):.0f}) / {np.median(it[:, 1]):.0f} "
               f"({np.percentile(it[:, 1], 95):.0f}) | {ev} / "
               f"{counts[key].get('lower_p', 0) / n:.1%} |")
-    print("\nstep time against T (log-log least-squares slope of the median and the p99; "
-          f"T = {', '.join(map(str, SLOPE_HORIZONS))}; and from T = 40 to 160):\n")
-    print("| solver | obstacles | median ms at T = " + " / ".join(map(str, SLOPE_HORIZONS))
+    print("\nstep time against T (log-log least-squares slope of the median and the p99 of the "
+          f"CPU time; T = {', '.join(map(str, SLOPE_HORIZONS))}; and from T = 40 to 160):\n")
+    print("| solver | obstacles | CPU median ms at T = " + " / ".join(map(str, SLOPE_HORIZONS))
           + " | slope median (40-160) | slope p99 (40-160) |")
     print("|---|---|---|---|---|")
     for c in names:
         for name in ("1", "5"):
-            pooled = [np.concatenate(samples[c, T, name]) for T in SLOPE_HORIZONS]
+            pooled = [np.concatenate(samples[c, T, name])[:, 1] for T in SLOPE_HORIZONS]
             m50 = [float(np.median(x)) for x in pooled]
             m99 = [float(np.percentile(x, 99)) for x in pooled]
             Ts, hi = SLOPE_HORIZONS, slice(1, None)
@@ -251,7 +256,7 @@ def main() -> None:
     for name in rb:
         if not rb[name]:
             continue
-        step = float(np.median(np.concatenate(samples[names[0], 40, name])))
+        step = float(np.median(np.concatenate(samples[names[0], 40, name])[:, 0]))
         r = np.concatenate(rb[name])
         trip, block = float(np.median(r[:, 0])), float(np.median(r[:, 1]))
         print(f"T=40, {name} obstacle(s): in-place step {step:.2f} ms (everything, {names[0]}) vs "

@@ -1,7 +1,8 @@
 """Study: how accurately the QP must be solved for the SMPC to keep its margin. Receding
 horizon on the obstacle scenarios with OSQP at eps 1e-3 as it comes (``smpc_realtime``), with
-the plans refined to 1 cm under growing ADMM budgets (``refine_max_iter``), and solved to
-convergence at eps 1e-5 as the reference: closed-loop minimum clearance against step time."""
+the plans refined to 1 cm under growing ADMM budgets (``refine_max_iter``), by the exact QP
+solvers (``solver`` "piqp", "hybrid"), and solved to convergence at eps 1e-5 as the reference:
+closed-loop minimum clearance against step time."""
 
 from __future__ import annotations
 
@@ -23,6 +24,8 @@ class AccuracyConfig:
     scenarios: tuple[str, ...] = ("StaticObstacle", "Crosswind")
     refine_budgets: tuple[int, ...] = (0, 100, 250, 500)
     """refine_max_iter values (0: no refinement, the real-time preset; 500: the default)."""
+    solvers: tuple[str, ...] = ("piqp", "hybrid")
+    """Exact QP paths run beside OSQP (PlannerSettings.solver), each with its defaults."""
     seeds: tuple[int, ...] = tuple(EVAL_SEEDS[:5])
     p: float = 0.9
 
@@ -60,6 +63,10 @@ def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
             margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, refine_max_iter=budget)
             rows.append({"scenario": scenario, "planner": label, "refine_max_iter": budget,
                          **margin})
+        for solver in cfg.solvers:
+            margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, solver=solver)
+            rows.append({"scenario": scenario, "planner": f"solver {solver}",
+                         "refine_max_iter": "", **margin})
         margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, **REFERENCE)
         rows.append({"scenario": scenario, "planner": "reference, eps 1e-5",
                      "refine_max_iter": "", **margin})
@@ -69,7 +76,8 @@ def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
         ax.plot([r["step_p99_ms"] for r in rs], [r["mean_min_clearance_m"] for r in rs], "o-",
                 label=scenario)
         for r in rs:
-            ax.annotate(r["planner"].replace("refined, budget ", "+"), (r["step_p99_ms"],
+            ax.annotate(r["planner"].replace("refined, budget ", "+").replace("solver ", ""),
+                        (r["step_p99_ms"],
                         r["mean_min_clearance_m"]), fontsize=7, xytext=(4, -8),
                         textcoords="offset points")
     ax.set_xscale("log")
@@ -95,11 +103,20 @@ def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
                "reference"] = rt["mean_min_clearance_m"] < ref["mean_min_clearance_m"] - 0.03
         claims[f"{s}: refined plans come within 5 cm of the reference's margin"] = abs(
             best["mean_min_clearance_m"] - ref["mean_min_clearance_m"]) < 0.05
+        exact = [get(s, f"solver {v}") for v in cfg.solvers]
+        for v, r in zip(cfg.solvers, exact, strict=True):
+            claims[f"{s}: solver {v} keeps every plan within 1 cm and comes within 5 cm of "
+                   "the reference's margin"] = (r["max_violation_m"] <= 0.0101 and abs(
+                       r["mean_min_clearance_m"] - ref["mean_min_clearance_m"]) < 0.05)
         parts.append(f"{s}: {rt['mean_min_clearance_m']:.2f} m unrefined (p99 "
                      f"{rt['step_p99_ms']:.1f} ms, plans off by up to {rt['max_violation_m']:.2f}"
                      f" m), {best['mean_min_clearance_m']:.2f} m refined with budget {full} "
                      f"(p99 {best['step_p99_ms']:.1f} ms), {ref['mean_min_clearance_m']:.2f} m "
-                     f"for the reference (p99 {ref['step_p99_ms']:.0f} ms)")
+                     f"for the reference (p99 {ref['step_p99_ms']:.0f} ms)"
+                     + "".join(f", {r['mean_min_clearance_m']:.2f} m with solver {v} (p99 "
+                               f"{r['step_p99_ms']:.1f} ms, plans off by up to "
+                               f"{r['max_violation_m']:.3f} m)"
+                               for v, r in zip(cfg.solvers, exact, strict=True)))
     text = ("Receding-horizon SMPC (p = {p}, T = 80) over {n} evaluation seeds per scenario. "
             "Mean minimum clearance in closed loop: {parts}. OSQP's tolerance at eps 1e-3 is "
             "relative to the largest row of the QP (positions of up to 100 m), so the plans it "
@@ -107,7 +124,9 @@ def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
             "they matter, during an avoidance; the closed loop then keeps only part of the "
             "margin the chance constraints were designed for. Iterating on until every "
             "constraint holds to 1 cm (the default, `refine_tolerance`) recovers it; the "
-            "ADMM budget of that refinement trades the margin against the step time's tail. "
+            "ADMM budget of that refinement trades the margin against the step time's tail; "
+            "the exact paths (PIQP's interior point alone, or only where OSQP's answer is off "
+            "by more than 1 cm) bound that tail instead. "
             "The medians hardly move: the refinement is needed only near obstacles.").format(
                 p=cfg.p, n=len(cfg.seeds), parts="; ".join(parts))
     return StudyResult("accuracy", rows, [path], text, claims)
