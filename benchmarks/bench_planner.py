@@ -119,10 +119,11 @@ def block_rebuild_cost(qp) -> float:
     return time.perf_counter() - t
 
 
-CONFIGS = {"osqp": {"solver": "osqp"}, "osqp_realtime": {"solver": "osqp", "refine_max_iter": 0},
-           "piqp": {"solver": "piqp"}, "hybrid": {"solver": "hybrid"}}
-"""OSQP refined to 1 cm by ADMM, OSQP as it comes (the ``smpc_realtime`` preset), PIQP alone,
-and OSQP then PIQP where a constraint is off by more than 1 cm."""
+CONFIGS = {"hybrid": {"solver": "hybrid"}, "osqp": {"solver": "osqp"},
+           "osqp_realtime": {"solver": "osqp", "refine_max_iter": 0}, "piqp": {"solver": "piqp"}}
+"""The default (OSQP, then PIQP where a constraint is off by more than 1 cm), OSQP refined to
+1 cm by ADMM, OSQP as it comes (the ``smpc_realtime`` preset) and PIQP alone. The first one
+given is also the one compared against rebuilding the QP."""
 HORIZONS, SLOPE_HORIZONS = (20, 40, 80), (20, 40, 80, 160)
 
 

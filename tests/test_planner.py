@@ -214,7 +214,7 @@ def test_shifted_primal_dual_warm_start_cuts_admm_iterations():
     """Receding steps warm-started from the shifted previous primal AND dual solution need far
     fewer ADMM iterations than cold starts (zero iterates, initial rho) of the same QPs."""
     env = gym.make("smpc_gym/Crosswind-v0", obstacles=[{"s0": 70.0}])
-    ag = SMPCAgent(env, p=0.9, horizon=40, refine_max_iter=0)  # OSQP's own stop, both ways
+    ag = SMPCAgent(env, p=0.9, horizon=40, solver="osqp", refine_max_iter=0)  # OSQP's own stop
     obs, _ = env.reset(seed=0)
     warm = cold = 0
     for k in range(60):
@@ -233,7 +233,8 @@ def test_admm_budget_gives_inexact_plans_never_an_exception():
     """A tiny receding-horizon iteration budget: unfinished solves are used only when every
     constraint holds to within slack_tolerance, the others go down the fallback chain."""
     env = gym.make("smpc_gym/Crosswind-v0", obstacles=[{"s0": 60.0}])
-    ag = SMPCAgent(env, p=0.9, horizon=40, receding_max_iter=3, refine_max_iter=0)
+    ag = SMPCAgent(env, p=0.9, horizon=40, solver="osqp", receding_max_iter=3,
+                   refine_max_iter=0)
     acts = _drive(ag, env, 0, 120)
     assert len(acts) == 120 and np.all(np.isfinite(acts))
     counts = ag.solver_counts
@@ -283,7 +284,8 @@ def test_refinement_keeps_the_margin_of_an_accurately_solved_smpc():
     """OSQP at eps 1e-3 leaves centimetres of violation on the tightened obstacle rows during
     an avoidance, and the closed loop loses much of the SMPC's margin; refining the plans to
     1 cm recovers part of it (measured on the bodies: realtime 0.46 m, refined 0.51 m,
-    converged 0.64 m on this seed; the rest is for an exact QP path, issue 16)."""
+    converged 0.64 m on this seed); the exact hybrid path (OSQP, then PIQP where a row is
+    off by more than 1 cm) keeps the converged margin with every plan within 1 cm."""
     from smpc_gym.envs.rollout import rollout
 
     def run(**kw):
@@ -292,9 +294,13 @@ def test_refinement_keeps_the_margin_of_an_accurately_solved_smpc():
         ep = rollout(env, ag, 10003, info_keys=("clearance",), record_plans=True)
         return float(ep.infos["clearance"].min()), ep.plans, ag.solver_counts
 
-    reference, _, _ = run(eps=1e-5, receding_max_iter=4000, refine_max_iter=0)
-    refined, plans, counts = run()
-    realtime, rt_plans, _ = run(refine_max_iter=0)
+    reference, _, _ = run(solver="osqp", eps=1e-5, receding_max_iter=4000, refine_max_iter=0)
+    refined, plans, counts = run(solver="osqp")
+    realtime, rt_plans, _ = run(solver="osqp", refine_max_iter=0)
+    exact, ex_plans, ex_counts = run(solver="hybrid")
+    assert abs(exact - reference) < 0.03 and exact > refined + 0.03
+    assert max(pl.violation for pl in ex_plans if pl.status != "brake") <= 0.0101
+    assert ex_counts.get("exact", 0) > 0
     assert realtime < refined - 0.03 and refined < reference + 0.02
     assert reference - refined < 0.16
     assert counts.get("refined", 0) > 0

@@ -14,7 +14,6 @@ from smpc_gym.planning.qp import BIG
 from smpc_gym.planning.solvers import PIQPBackend
 from smpc_gym.vehicle import VEHICLE_PRESETS
 
-pytest.importorskip("piqp")
 SOLVERS = ("osqp", "piqp", "hybrid")
 
 

@@ -67,13 +67,13 @@ class PlannerSettings:
     """Passing-side clamp of the linearisation angle (deg), see obstacle_constraints."""
     weights: QPWeights = field(default_factory=QPWeights)
     """QP cost weights."""
-    solver: str = "osqp"
-    """QP solver: "osqp" (ADMM at ``eps``, warm-started, refined by more ADMM iterations to
-    ``refine_tolerance``), "piqp" (PIQP's sparse interior point on the same QP, exact to
-    ~1e-8; no warm start) or "hybrid" (OSQP within its ADMM budget, then PIQP only on
-    solves where a constraint is off by more than ``refine_tolerance``, instead of the ADMM
-    refinement). Every solver gives the same Plan, statuses and fallback chain; "piqp" and
-    "hybrid" need the ``exact`` extra (``pip install piqp``)."""
+    solver: str = "hybrid"
+    """QP solver: "hybrid" (OSQP within its ADMM budget ``receding_max_iter``, then PIQP only
+    on solves where a constraint is off by more than ``refine_tolerance``: every plan within
+    1 cm at a bounded step time), "osqp" (ADMM at ``eps``, refined by more ADMM iterations,
+    ``refine_max_iter``) or "piqp" (PIQP's sparse interior point alone on the same QP, exact
+    to ~1e-8; PIQP has no warm start). Every solver gives the same Plan, statuses and
+    fallback chain (README, "Measured here", for the choice of the default)."""
     exact_eps: float = 1e-8
     """PIQP's absolute tolerance (its relative one is a tenth of it)."""
     eps: float = 1e-3
@@ -92,9 +92,9 @@ class PlannerSettings:
     on the tightened obstacle rows during an avoidance, and the closed loop then passed 0.14 m
     from the obstacle instead of the 0.32 m of an accurately solved SMPC (Crosswind-v0)."""
     refine_max_iter: int = 500
-    """ADMM iterations a solve may add to meet ``refine_tolerance`` (0: no refinement, the
-    real-time preset; then plans keep up to ``slack_tolerance`` of violation, "inexact").
-    Solver "osqp" only: "hybrid" refines by one PIQP solve instead."""
+    """Solver "osqp": ADMM iterations a solve may add to meet ``refine_tolerance`` (0: no
+    refinement, the real-time preset; then plans keep up to ``slack_tolerance`` of
+    violation, "inexact"). "hybrid" refines by one PIQP solve instead."""
     slack_tolerance: float = 0.05
     """Plans whose constraint slack exceeds this (m) are "soft" and trigger the fallback."""
     fallback: tuple[str, ...] = ("lower_p", "brake")

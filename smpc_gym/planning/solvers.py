@@ -39,8 +39,8 @@ def require_piqp():
     try:
         import piqp
     except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError("solver 'piqp' / 'hybrid' needs PIQP: pip install 'smpc-gym[exact]' "
-                          "(or pip install piqp)") from e
+        raise ImportError("solver 'piqp' / 'hybrid' needs PIQP (a dependency of smpc-gym): "
+                          "pip install piqp") from e
     return piqp
 
 

@@ -16,7 +16,7 @@ from ..envs.config import EVAL_SEEDS
 from ..envs.rollout import rollout
 from .common import StudyResult, figure
 
-REFERENCE = {"eps": 1e-5, "receding_max_iter": 4000, "refine_max_iter": 0}
+REFERENCE = {"solver": "osqp", "eps": 1e-5, "receding_max_iter": 4000, "refine_max_iter": 0}
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,8 @@ def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
     for scenario in cfg.scenarios:
         for budget in cfg.refine_budgets:
             label = "eps 1e-3, no refinement" if budget == 0 else f"refined, budget {budget}"
-            margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, refine_max_iter=budget)
+            margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, solver="osqp",
+                                        refine_max_iter=budget)
             rows.append({"scenario": scenario, "planner": label, "refine_max_iter": budget,
                          **margin})
         for solver in cfg.solvers:
