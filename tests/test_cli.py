@@ -122,5 +122,5 @@ def test_demo_uses_p_0_9_and_prints_its_table_once(tmp_path, capsys):
     assert main(["demo", "--seeds", "1", "--out", str(tmp_path)]) == 0
     text = capsys.readouterr().out
     assert text.count("| scenario | agent |") == 1
-    assert text.count("| StaticObstacle | smpc_p0.9 |") == 1 and "0.95" not in text
+    assert text.count("| StaticObstacle | smpc_p0.9 |") == 1 and "p0.95" not in text
     assert (tmp_path / "demo_Crosswind.png").stat().st_size > 5000

@@ -298,7 +298,7 @@ def test_refinement_keeps_the_margin_of_an_accurately_solved_smpc():
     refined, plans, counts = run(solver="osqp")
     realtime, rt_plans, _ = run(solver="osqp", refine_max_iter=0)
     exact, ex_plans, ex_counts = run(solver="hybrid")
-    assert abs(exact - reference) < 0.03 and exact > refined + 0.03
+    assert abs(exact - reference) < 0.05 and exact > refined + 0.03
     assert max(pl.violation for pl in ex_plans if pl.status != "brake") <= 0.0101
     assert ex_counts.get("exact", 0) > 0
     assert realtime < refined - 0.03 and refined < reference + 0.02

@@ -96,7 +96,10 @@ def _active_step(agent, env, seed, max_steps=400):
 def open_loop(scenario: str, vehicle: str, p: float, seed: int, n: int) -> dict | None:
     """One open-loop Monte Carlo of an active plan (module docstring, part a)."""
     env = gym.make(f"smpc_gym/{scenario}-v0", vehicle=vehicle)
-    agent = SMPCAgent(env, p=p)
+    # the exact solver: the plan's nominal must follow its inputs through the model to well
+    # under its planned std along the normal (about 1 mm here); a plan OSQP left within 1 cm
+    # of its dynamics rows is off by several of those
+    agent = SMPCAgent(env, p=p, solver="piqp")
     found = _active_step(agent, env, seed)
     if found is None:
         return None
