@@ -123,11 +123,12 @@ def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
             "relative to the largest row of the QP (positions of up to 100 m), so the plans it "
             "returns can break the tightened obstacle constraints by centimetres exactly when "
             "they matter, during an avoidance; the closed loop then keeps only part of the "
-            "margin the chance constraints were designed for. Iterating on until every "
-            "constraint holds to 1 cm (the default, `refine_tolerance`) recovers it; the "
-            "ADMM budget of that refinement trades the margin against the step time's tail; "
-            "the exact paths (PIQP's interior point alone, or only where OSQP's answer is off "
-            "by more than 1 cm) bound that tail instead. "
-            "The medians hardly move: the refinement is needed only near obstacles.").format(
+            "margin the chance constraints were designed for. Iterating ADMM on until every "
+            "constraint holds to 1 cm (solver osqp, `refine_tolerance`) recovers part of it, "
+            "its budget trading the margin against the step time's tail; the exact paths "
+            "(PIQP's interior point alone, or the default hybrid: PIQP only where OSQP's "
+            "answer is off by more than 1 cm) keep the reference's margin with every plan "
+            "within 1 cm. The medians hardly move except PIQP's (no warm start): the extra "
+            "work is needed only near obstacles.").format(
                 p=cfg.p, n=len(cfg.seeds), parts="; ".join(parts))
     return StudyResult("accuracy", rows, [path], text, claims)
