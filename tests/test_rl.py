@@ -175,7 +175,7 @@ def test_missing_rl_extra_gives_one_clear_line(tmp_path):
 
 
 def test_shipped_checkpoints_give_the_actions_of_the_sb3_zips_they_replace():
-    """tests/data/shipped_rl_actions.npz: actions of the former SB3 zips (loaded with SB3's
+    """tests/data/shipped_rl_actions.npz: actions of the shipped checkpoints' SB3 zips (loaded with SB3's
     ``load``) on fixed observations; the weights-only files must give the same."""
     from pathlib import Path
 
