@@ -149,6 +149,12 @@ class ObstacleStream(ABC):
     def advance(self, t: float, ego_state: np.ndarray) -> None:  # noqa: B027 - optional hook
         """Called after each control step with the ego's new state (reactive streams)."""
 
+    @property
+    def traffic_collisions(self) -> int:
+        """Collisions that began among the obstacles themselves (not the ego) at the last
+        frame; 0 for streams whose obstacles cannot collide."""
+        return 0
+
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release resources."""
 

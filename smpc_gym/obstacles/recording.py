@@ -1,0 +1,155 @@
+"""Recorded highway-env traffic: seeded scenes with a stand-in ego, stored per step.
+
+:func:`record_traffic` runs seeded scenes (the same spawn layout as the live scene,
+:func:`~smpc_gym.obstacles.highway_scene.populate`) with a stand-in ego (an IDM vehicle at the
+scene's ego speed that keeps its lane) and stores the other vehicles' states in our road
+frame; :class:`~smpc_gym.obstacles.replay.ReplayStream` plays them back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .highway_scene import HighwayScene, _require_highway_env, _Scene, from_highway
+
+RECORDING_FORMAT = 1
+"""Version of the recording file layout; files of another version are refused."""
+
+_RECORDING_KEYS = ("format_version", "meta", "seeds", "n_steps", "pos", "vel", "half",
+                   "active")
+
+
+@dataclass
+class TrafficRecording:
+    """Per-step states of the other vehicles of N seeded scenes, in OUR road frame."""
+
+    meta: dict[str, Any]
+    """dt (s), n_lanes, lane_width (m), reference_lane, ego_lane, scene options."""
+    seeds: np.ndarray
+    """(N,) highway-env seeds."""
+    n_steps: np.ndarray
+    """(N,) recorded steps per episode (states at t = 0, dt, ..., n_steps dt)."""
+    pos: np.ndarray
+    """(N, T+1, M, 2) float32 (s, e_y) (m)."""
+    vel: np.ndarray
+    """(N, T+1, M, 2) float32 (v_s, v_ey) (m/s)."""
+    half: np.ndarray
+    """(N, M, 2) float32 half length and width (m)."""
+    active: np.ndarray
+    """(N, T+1, M) bool."""
+
+    @property
+    def n_episodes(self) -> int:
+        return int(self.seeds.size)
+
+    def save(self, path: str | Path) -> Path:
+        """Write a compressed ``.npz`` (format :data:`RECORDING_FORMAT`)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, format_version=np.int64(RECORDING_FORMAT),
+                            meta=np.array(json.dumps(self.meta)), seeds=self.seeds,
+                            n_steps=self.n_steps, pos=self.pos, vel=self.vel, half=self.half,
+                            active=self.active)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> TrafficRecording:
+        """Load and validate; a corrupt, truncated or foreign file raises ``ValueError``."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"traffic recording {path} does not exist")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                missing = [k for k in _RECORDING_KEYS if k not in z.files]
+                if missing:
+                    raise ValueError(f"traffic recording {path}: missing arrays {missing}")
+                version = int(z["format_version"])
+                if version != RECORDING_FORMAT:
+                    raise ValueError(f"traffic recording {path} has format version {version}; "
+                                     f"this smpc-gym reads version {RECORDING_FORMAT}")
+                data = {k: z[k] for k in _RECORDING_KEYS[2:]}
+                meta = json.loads(str(z["meta"]))
+        except (zipfile.BadZipFile, OSError, EOFError, json.JSONDecodeError) as exc:
+            raise ValueError(f"traffic recording {path} is corrupt or truncated: {exc}") from exc
+        rec = cls(meta=meta, **data)
+        rec.validate(str(path))
+        return rec
+
+    def validate(self, name: str = "recording") -> None:
+        """Check shapes and values; raise ``ValueError`` naming what is wrong."""
+        n = self.seeds.shape[0]
+        if n == 0:
+            raise ValueError(f"traffic recording {name} holds no episodes")
+        t1 = self.pos.shape[1] if self.pos.ndim == 4 else -1
+        m = self.pos.shape[2] if self.pos.ndim == 4 else -1
+        expect = {"pos": (n, t1, m, 2), "vel": (n, t1, m, 2), "half": (n, m, 2),
+                  "active": (n, t1, m), "n_steps": (n,)}
+        for k, shape in expect.items():
+            if getattr(self, k).shape != shape:
+                raise ValueError(f"traffic recording {name}: {k} has shape "
+                                 f"{getattr(self, k).shape}, expected {shape}")
+        if np.any(self.n_steps < 1) or np.any(self.n_steps > t1 - 1):
+            raise ValueError(f"traffic recording {name}: n_steps out of range [1, {t1 - 1}]")
+        if not (np.all(np.isfinite(self.pos)) and np.all(np.isfinite(self.vel))):
+            raise ValueError(f"traffic recording {name}: non-finite vehicle states")
+        for k in ("dt", "n_lanes", "lane_width", "reference_lane"):
+            if k not in self.meta:
+                raise ValueError(f"traffic recording {name}: meta lacks {k!r}")
+
+
+def record_traffic(scene: HighwayScene, seeds: list[int] | np.ndarray, duration: float,
+                   dt: float = 0.05, ego_lane: int = 1, reference_lane: int = 0,
+                   progress: bool = False) -> TrafficRecording:
+    """Run seeded highway-env scenes for ``duration`` s and record the other vehicles.
+
+    The ego's spot holds a stand-in: an IDM vehicle at ``scene.ego_speed`` that keeps its lane,
+    so the recorded traffic behaves as around a calm driver; it is not recorded.
+    """
+    _require_highway_env()
+    from highway_env.vehicle.behavior import IDMVehicle
+
+    seeds = np.asarray(list(seeds), dtype=np.int64)
+    n_steps = int(round(duration / dt))
+    sim = _Scene(scene, ego_lane, reference_lane)
+    m = max(1, scene.vehicles_count)
+    n = seeds.size
+    pos = np.zeros((n, n_steps + 1, m, 2), np.float32)
+    vel = np.zeros_like(pos)
+    half = np.zeros((n, m, 2), np.float32)
+    active = np.zeros((n, n_steps + 1, m), bool)
+    it = range(n)
+    if progress:
+        from tqdm import tqdm
+        it = tqdm(it, desc="record-traffic", unit="episode")
+    for e in it:
+        sim.reset(int(seeds[e]))
+        ego = sim.ego
+        stand_in = IDMVehicle(sim.road, ego.position.copy(), ego.heading, ego.speed,
+                              target_speed=scene.ego_speed, enable_lane_change=False)
+        sim.road.vehicles[sim.road.vehicles.index(ego)] = stand_in
+        sim.ego = stand_in
+        others = sim.others()[:m]
+        for k in range(n_steps + 1):
+            if k:
+                sim.step(dt)
+            for i, v in enumerate(others):
+                s, e_y, _ = from_highway(v.position[0], v.position[1], 0.0, sim.x0, sim.y_ref)
+                pos[e, k, i] = s, e_y
+                vel[e, k, i] = v.velocity[0], -v.velocity[1]
+                active[e, k, i] = v in sim.road.vehicles
+        for i, v in enumerate(others):
+            half[e, i] = 0.5 * v.LENGTH, 0.5 * v.WIDTH
+    sim.close()
+    meta = {"dt": dt, "n_lanes": scene.lanes_count, "lane_width": scene.lane_width,
+            "reference_lane": reference_lane, "ego_lane": ego_lane,
+            "scene": dataclasses.asdict(scene), "duration": duration}
+    return TrafficRecording(meta, seeds, np.full(n, n_steps, np.int64), pos, vel, half, active)
+
+
