@@ -12,6 +12,7 @@ from gymnasium import spaces
 from ..obstacles.streams import ObstacleStream, ScriptedStream
 from ..wind import WindState
 from . import core
+from .attribution import collision_at_fault
 from .config import ScenarioConfig
 from .layout import OBS_DIM, observation_bounds
 
@@ -134,6 +135,9 @@ class RoadEnv(gym.Env):
         self._plan: np.ndarray | None = None
         self._renderer = None
         self._frame = None
+        road = cfg.road
+        self._centres = np.array([road.lane_center(i) for i in range(road.n_lanes)])
+        self._ego_size = (float(cfg.params.length), float(cfg.params.width))
 
     # --- Gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -190,9 +194,14 @@ class RoadEnv(gym.Env):
                                self._out, self._rtab)
         self.stream.advance(t_next, self._st[:6])
         o = self._out
+        truth = fr.truth()
+        collided = bool(o[core.R_COLLISION])
         info = {
             "cost": float(o[core.R_COST]),
-            "collision": bool(o[core.R_COLLISION]),
+            "collision": collided,
+            "collision_at_fault": collided and collision_at_fault(
+                self._st, self._ego_size, truth, self._centres, self._rtab),
+            "traffic_collisions": int(self.stream.traffic_collisions),
             "offroad": bool(o[core.R_OFFROAD]),
             "clearance": float(o[core.R_CLEARANCE]),
             "wind": float(o[core.R_WIND]),
@@ -204,7 +213,7 @@ class RoadEnv(gym.Env):
             "bound_violation": bool(o[core.R_BOUND]),
             "reason": core.REASONS[reason],
             "state": self._st[:6].copy(),
-            "obstacles": fr.truth(),
+            "obstacles": truth,
         }
         if self.render_mode == "human":
             self.render()

@@ -13,6 +13,7 @@ from gymnasium.vector.utils import batch_space
 from ..obstacles.streams import ScriptedStream
 from ..wind import WindState
 from . import core
+from .attribution import collision_at_fault
 from .config import ScenarioConfig
 from .layout import OBS_DIM, observation_bounds
 from .road_env import constants, initial_state
@@ -23,6 +24,7 @@ class RoadVectorEnv(VectorEnv):
     after an episode ends returns the reset observation with reward 0.
 
     ``infos`` has the keys of :class:`RoadEnv`'s ``info`` (step: ``cost``, ``collision``,
+    ``collision_at_fault``, ``traffic_collisions`` (0: scripted obstacles never collide),
     ``offroad``, ``clearance``, ``wind``, ``delta``, ``a_x``, ``a_lat``, ``jerk``,
     ``steer_rate``, ``bound_violation``, ``reason``, ``state``; reset: ``clearance``, ``wind``,
     ``state``), each an array over the sub-envs of the single env's type (float64, bool,
@@ -57,6 +59,8 @@ class RoadVectorEnv(VectorEnv):
         self._ks, self._kv = cfg.road.knots()
         self._wtab = cfg.wind.table()
         self._rtab = cfg.road.world_table()
+        self._centres = np.array([cfg.road.lane_center(i) for i in range(cfg.road.n_lanes)])
+        self._ego_size = (float(cfg.params.length), float(cfg.params.width))
         self._st = np.zeros((n, core.N_STATE))
         self._cfg = np.zeros((n, core.N_CFG))
         self._tables = np.zeros((n, m, w, 3))
@@ -129,8 +133,16 @@ class RoadVectorEnv(VectorEnv):
         terminated[resetting] = False
         truncated[resetting] = False
         self._needs_reset = terminated | truncated
+        truth = self.obstacle_truth()
+        collided = o[:, core.R_COLLISION] > 0
+        at_fault = np.zeros(self.num_envs, dtype=bool)
+        for i in np.flatnonzero(collided):  # rare: attribution in Python
+            at_fault[i] = collision_at_fault(self._st[i], self._ego_size, truth[i],
+                                             self._centres, self._rtab)
         infos = {
-            "cost": o[:, core.R_COST].copy(), "collision": o[:, core.R_COLLISION] > 0,
+            "cost": o[:, core.R_COST].copy(), "collision": collided,
+            "collision_at_fault": at_fault,
+            "traffic_collisions": np.zeros(self.num_envs, dtype=np.int64),
             "offroad": o[:, core.R_OFFROAD] > 0, "clearance": o[:, core.R_CLEARANCE].copy(),
             "wind": o[:, core.R_WIND].copy(), "delta": o[:, core.R_DELTA].copy(),
             "a_x": o[:, core.R_AX].copy(), "a_lat": o[:, core.R_ALAT].copy(),
@@ -138,7 +150,7 @@ class RoadVectorEnv(VectorEnv):
             "bound_violation": o[:, core.R_BOUND] > 0,
             "reason": np.asarray(core.REASONS)[o[:, core.R_REASON].astype(np.int64)],
             "state": self.states,
-            "obstacles": self.obstacle_truth(),
+            "obstacles": truth,
         }
         return self._obs.astype(np.float32), rewards, terminated, truncated, infos
 

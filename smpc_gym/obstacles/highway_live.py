@@ -4,7 +4,8 @@
 ego every control step, advances highway-env's traffic by the same ``dt``, and reads the other
 vehicles back. No agent reads highway-env's future: the stream only hands the env the current
 states. Collisions among the other vehicles (their true body rectangles overlapping) are
-counted at their onset (:attr:`HighwayLiveStream.traffic_collisions`); they are the traffic's,
+counted once per pair and episode, at their first contact
+(:attr:`HighwayLiveStream.traffic_collisions`); they are the traffic's,
 never the ego's. Frames and the spawn layout: :mod:`smpc_gym.obstacles.highway_scene`.
 highway_env is imported lazily (the ``highway`` extra).
 """
@@ -70,7 +71,7 @@ class HighwayLiveStream(ObstacleStream):
         self._t = 0.0
         self._ego = np.zeros(6)
         self._pairs = np.zeros((4 * m, 2), np.int64)
-        self._touching: set[tuple[int, int]] = set()
+        self._touching: set[tuple[int, int]] = set()  # pairs that have touched this episode
         self._new_collisions = 0
         self.traffic_collisions_total = 0
         """Collisions among the other vehicles since the reset."""
@@ -119,10 +120,10 @@ class HighwayLiveStream(ObstacleStream):
             stepped = True
         self._read()
         if stepped:
-            now = self._overlaps()
-            self._new_collisions = len(now - self._touching)
+            new = self._overlaps() - self._touching
+            self._new_collisions = len(new)
             self.traffic_collisions_total += self._new_collisions
-            self._touching = now
+            self._touching |= new
         return ObstacleFrame(self._pos, self._vel, self._half, self._active, self._rate,
                              self._head)
 

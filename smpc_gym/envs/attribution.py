@@ -1,0 +1,73 @@
+"""Who caused a collision: at-fault attribution of the ego's collisions (info key
+``collision_at_fault``).
+
+Rule, on the true bodies at the step the collision is detected (each obstacle whose body
+rectangle overlaps the ego's):
+
+* The struck part of the ego is where the other body's centre lies in the ego's body frame,
+  scaled by the two bodies' summed half sizes, ``u = dx / (hl_e + hl_o)``, ``v = dy / (hw_e +
+  hw_o)``: the FRONT if ``u >= |v|``, the REAR if ``-u >= |v|``, else a SIDE.
+* The ego is IN A LANE CHANGE when its lateral speed across the road exceeds
+  :data:`LANE_CHANGE_SPEED` or its centre is more than :data:`LANE_CHANGE_OFFSET` from every
+  lane centre.
+* At fault: the ego's front strikes, or the ego is in a lane change (its side or rear is
+  struck while it moves into a lane). Not at fault: struck from behind or from the side while
+  keeping its lane (rear-ended; a vehicle cutting into it).
+
+Collisions among the other vehicles are not the ego's (``info["traffic_collisions"]``).
+"""
+
+from __future__ import annotations
+
+from math import cos, sin
+
+import numpy as np
+
+from ..obstacles.geometry import rectangles_signed_distance
+from ..road import WORLD_DS, road_to_world
+
+LANE_CHANGE_SPEED = 0.5
+"""Lateral speed (m/s, across the road) above which the ego counts as changing lanes."""
+LANE_CHANGE_OFFSET = 1.0
+"""Distance of the ego's centre from the nearest lane centre (m) beyond which it counts as
+changing lanes."""
+
+
+def in_lane_change(state: np.ndarray, lane_centres: np.ndarray) -> bool:
+    """Whether the ego (state [vx, vy, r, e_psi, e_y, s]) is changing lanes (module rule)."""
+    vx, vy, _, e_psi, e_y = state[:5]
+    v_lat = vx * sin(e_psi) + vy * cos(e_psi)
+    return bool(abs(v_lat) > LANE_CHANGE_SPEED
+                or np.min(np.abs(np.asarray(lane_centres) - e_y)) > LANE_CHANGE_OFFSET)
+
+
+def struck_part(state: np.ndarray, ego_size: tuple[float, float], other: np.ndarray,
+                rtab: np.ndarray) -> str:
+    """"front", "rear" or "side": the ego's part an obstacle (s, e_y, heading, length, width)
+    strikes (module rule), in the world frame of ``rtab`` (road.world_table)."""
+    xe, ye, he = road_to_world(state[5], state[4], state[3], rtab, WORLD_DS)
+    xo, yo, _ = road_to_world(other[0], other[1], other[2], rtab, WORLD_DS)
+    c, s = cos(he), sin(he)
+    dx, dy = c * (xo - xe) + s * (yo - ye), -s * (xo - xe) + c * (yo - ye)
+    u = dx / (0.5 * (ego_size[0] + other[3]))
+    v = dy / (0.5 * (ego_size[1] + other[4]))
+    if u >= abs(v):
+        return "front"
+    return "rear" if -u >= abs(v) else "side"
+
+
+def collision_at_fault(state: np.ndarray, ego_size: tuple[float, float],
+                       obstacles: np.ndarray, lane_centres: np.ndarray,
+                       rtab: np.ndarray) -> bool:
+    """Whether the ego is at fault for its collision with the obstacles (M, 5) (true s, e_y,
+    heading, length, width) whose bodies overlap its own (module rule); False without one."""
+    xe, ye, he = road_to_world(state[5], state[4], state[3], rtab, WORLD_DS)
+    changing = in_lane_change(state, lane_centres)
+    for o in np.asarray(obstacles, float).reshape(-1, 5):
+        xo, yo, ho = road_to_world(o[0], o[1], o[2], rtab, WORLD_DS)
+        if rectangles_signed_distance(xe, ye, he, ego_size[0], ego_size[1], xo, yo, ho,
+                                      o[3], o[4]) >= 0.0:
+            continue
+        if changing or struck_part(state, ego_size, o, rtab) == "front":
+            return True
+    return False
