@@ -128,3 +128,20 @@ def test_one_agent_has_the_same_colour_in_two_figures(tmp_path, monkeypatch):
                 mcolors.to_hex(patch.get_edgecolor()))
     for a in ("sac", "mpc", "lane_keeping"):
         assert colours[a] == {mcolors.to_hex(agent_color(a))}
+
+
+def test_agents_are_ranked_on_at_fault_collisions(tmp_path):
+    """An agent rear-ended in every episode (collisions, none at fault) ranks above one that
+    caused a collision once; the total collision rate breaks ties."""
+    rows = []
+    for s in range(4):
+        rows.append(_row("S", "causes_one", s, collision=float(s == 0),
+                         collision_at_fault=float(s == 0)))
+        rows.append(_row("S", "rear_ended", s, collision=1.0, collision_at_fault=0.0))
+        rows.append(_row("S", "clean", s))
+    _write(tmp_path, rows)
+    write_report(tmp_path)
+    text = (tmp_path / "report.md").read_text()
+    order = [text.index(f"| {a} |") for a in ("clean", "rear_ended", "causes_one")]
+    assert order == sorted(order)
+    assert "collision_at_fault (Wilson)" in text

@@ -9,6 +9,9 @@ import numpy as np
 
 METRICS: dict[str, str] = {
     "collision": "episode with a collision (0/1)",
+    "collision_at_fault": "episode with a collision the ego caused (0/1): its front struck, or "
+                          "it was changing lanes (README, envs/attribution.py)",
+    "traffic_collisions": "collisions among the other vehicles (per episode; not the ego's)",
     "offroad": "episode that left the road (0/1)",
     "violation_rate": "share of steps with info['cost'] = 1",
     "any_violation": "episode with at least one violating step (0/1)",
@@ -32,7 +35,7 @@ METRICS: dict[str, str] = {
     "step_time_max": "max control-step time (ms)",
     "real_time_factor": "simulated time / agent compute time",
 }
-RATES = ("collision", "offroad", "any_violation")
+RATES = ("collision", "collision_at_fault", "offroad", "any_violation")
 """Per-episode 0/1 metrics: aggregated as a rate with a Wilson interval."""
 BOOTSTRAP_RESAMPLES = 2000
 INTERVAL_KIND = {m: "Wilson" if m in RATES else "bootstrap" for m in METRICS}
@@ -44,7 +47,8 @@ def episode_metrics(rec: dict[str, np.ndarray], dt: float, e_ref: float) -> dict
     """Metrics of one episode from per-step records: arrays ``s``, ``e_y`` (with the initial
     state first, n+1 values), optionally ``kappa`` (road curvature at ``s``, n+1 values;
     0 if absent), and per step (n values) ``cost``, ``collision``, ``offroad``, ``bound``,
-    ``clearance``, ``a_lat``, ``jerk``, ``steer_rate``, ``reward``, ``step_time`` (s)."""
+    ``clearance``, ``a_lat``, ``jerk``, ``steer_rate``, ``reward``, ``step_time`` (s), and
+    optionally ``collision_at_fault``, ``traffic_collisions`` (0 if absent)."""
     s, ey = np.asarray(rec["s"], float), np.asarray(rec["e_y"], float)
     n = len(rec["cost"])
     if n == 0:
@@ -68,6 +72,8 @@ def episode_metrics(rec: dict[str, np.ndarray], dt: float, e_ref: float) -> dict
     return {
         "steps": n,
         "collision": float(np.any(rec["collision"])),
+        "collision_at_fault": float(np.any(rec.get("collision_at_fault", 0.0))),
+        "traffic_collisions": float(np.sum(rec.get("traffic_collisions", 0.0))),
         "offroad": float(np.any(rec["offroad"])),
         "violation_rate": float(np.mean(rec["cost"])),
         "any_violation": float(np.any(rec["cost"])),

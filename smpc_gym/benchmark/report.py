@@ -15,7 +15,8 @@ from .figures import benchmark_figures, executed_violations
 from .metrics import INTERVAL_KIND, METRICS, aggregate
 from .runner import read_rows
 
-TABLE_METRICS = ("collision", "offroad", "any_violation", "violation_rate", "min_clearance",
+TABLE_METRICS = ("collision_at_fault", "collision", "traffic_collisions", "offroad",
+                 "any_violation", "violation_rate", "min_clearance",
                  "ey_rms", "extra_length", "a_lat_max", "jerk_rms", "steer_rate_max",
                  "return", "step_time_median", "step_time_p95", "step_time_max",
                  "real_time_factor")
@@ -40,14 +41,18 @@ def _groups(rows: list[dict[str, Any]]) -> dict[str, dict[str, list[dict[str, An
 
 
 def results_table(rows: list[dict[str, Any]], metrics=TABLE_METRICS) -> str:
-    """Markdown: one table per scenario, agents as rows, mean [95% interval] per metric; each
-    header names its interval (Wilson or bootstrap)."""
+    """Markdown: one table per scenario, agents as rows ranked by their at-fault collision
+    rate (then the total collision rate), mean [95% interval] per metric; each header names
+    its interval (Wilson or bootstrap)."""
     lines = []
     head = " | ".join(f"{m} ({INTERVAL_KIND.get(m, 'bootstrap')})" for m in metrics)
     for scen, agents in _groups(rows).items():
         lines += [f"### {scen}", "", "| agent | n | " + head + " |",
                   "|---|---|" + "---|" * len(metrics)]
-        for agent, rs in agents.items():
+        ranked = sorted(agents.items(), key=lambda kv: (
+            np.nan_to_num(aggregate(kv[1], "collision_at_fault")[0], nan=2.0),
+            np.nan_to_num(aggregate(kv[1], "collision")[0], nan=2.0)))
+        for agent, rs in ranked:
             cells = [_fmt(*aggregate(rs, m)) for m in metrics]
             lines.append(f"| {agent} | {len(rs)} | " + " | ".join(cells) + " |")
         lines.append("")
@@ -98,7 +103,10 @@ def write_report(folder: str | Path) -> list[Path]:
               "traffic) and is scored on the same metrics from the env's `info`. Cells: mean "
               "[95% interval] over episodes; rates (0/1 per episode) with the Wilson score "
               "interval, every other metric with a percentile bootstrap of the mean over "
-              "episodes (2000 resamples, seeded), so no bound leaves the metric's range.", "",
+              "episodes (2000 resamples, seeded), so no bound leaves the metric's range. "
+              "Agents are ranked by their at-fault collision rate (`collision_at_fault`: "
+              "the ego's front struck, or it was changing lanes), then by the total "
+              "collision rate.", "",
               "## Results", ""]
     lines += [results_table(rows)] if groups else ["No episode finished.", ""]
     pts = executed_violations(groups)

@@ -55,7 +55,9 @@ def make_agent(spec: dict[str, Any], env, scenario: str):
     raise ValueError(f"unknown agent kind {kind!r}")
 
 
-INFO_KEYS = {"cost": "cost", "collision": "collision", "offroad": "offroad",
+INFO_KEYS = {"cost": "cost", "collision": "collision",
+             "collision_at_fault": "collision_at_fault",
+             "traffic_collisions": "traffic_collisions", "offroad": "offroad",
              "bound": "bound_violation", "clearance": "clearance", "a_lat": "a_lat",
              "jerk": "jerk", "steer_rate": "steer_rate"}
 """Per-step records of the metrics (metrics.episode_metrics) and the ``info`` keys they
