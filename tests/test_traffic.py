@@ -184,3 +184,26 @@ def test_collisions_among_highway_vehicles_are_counted_apart(crashes):
     if crashes:
         assert a.crashed and b.crashed  # highway-env's own physics took over
     env.close()
+
+
+def test_lane_choice_keeps_mobil_safe_gap_to_the_new_follower():
+    """MOBIL's safe-deceleration criterion on the observation: a follower in the next lane at
+    the ego's speed is safe 45 m behind, not 25 m; one 5 m/s faster is unsafe even at 45 m
+    (the follower would have to brake harder than 4 m/s^2)."""
+    from smpc_gym.agents.lane_choice import LaneChoiceSettings, LaneChooser
+    from smpc_gym.envs.layout import O_A, O_B, O_DEY, O_DS, O_PRESENT, O_VS, OBSTACLE_FIELDS
+
+    chooser = LaneChooser(np.array([0.0, 4.0, 8.0]), home=1, lane_width=4.0, dt=0.05)
+
+    def left_lane_ok(ds, v_f, vx=25.0):
+        o = np.zeros((1, OBSTACLE_FIELDS))
+        o[0, O_PRESENT], o[0, O_DS], o[0, O_DEY], o[0, O_VS] = 1.0, ds, 4.0, v_f
+        o[0, O_A], o[0, O_B] = 4.85, 1.9
+        _, ok = chooser.lane_stats(o, 4.0, vx, 25.0)
+        return bool(ok[2])
+
+    assert left_lane_ok(-45.0, 25.0) and not left_lane_ok(-25.0, 25.0)
+    assert not left_lane_ok(-45.0, 30.0)
+    assert left_lane_ok(-25.0, 18.0)  # a slower follower falls back
+    c = LaneChoiceSettings()
+    assert c.follower_accel(40.15, 25.0, 25.0) == pytest.approx(-3.0 * (42.5 / 40.15) ** 2)

@@ -6,8 +6,12 @@ needs to decide WHICH lane to track. Rule (MOBIL-like, on the observation only):
 * each lane's expected speed is ``v_ref``, or the leader's speed when a leader is within
   ``lookahead`` m ahead in that lane;
 * a lane other than the ego's current one is admissible when its front gap exceeds
-  ``front_gap`` + 0.5 s of closing speed and its rear gap exceeds ``rear_gap`` + 3 s of the
-  follower's closing speed;
+  ``front_gap`` + 0.5 s of closing speed and its rear gap is SAFE for the new follower by
+  MOBIL's safe-deceleration criterion: with the ego as its new leader, the follower's IDM
+  acceleration ``a_f = -idm_accel (s*/s)^2`` (its free-road term taken as 0, i.e. the
+  follower at its desired speed, the cautious case) must stay above ``-safe_decel``, where
+  ``s`` is the bumper gap (``-ds - a`` from the observation) and ``s* = jam_gap + v_f
+  time_gap + v_f (v_f - v_ego) / (2 sqrt(idm_accel idm_decel))``; and ``s >= rear_gap``;
 * the ego moves to an adjacent admissible lane whose expected speed beats the current one by
   ``gain`` m/s, returns to the home lane (the scenario's target lane) when that costs less
   than ``gain`` / 4, and holds each decision for at least ``hold`` s.
@@ -36,6 +40,28 @@ class LaneChoiceSettings:
     """Expected-speed gain that justifies a lane change (m/s)."""
     hold: float = 3.0
     """Minimum time between two decisions (s)."""
+    safe_decel: float = 4.0
+    """MOBIL's b_safe: the most braking a lane change may impose on the new follower (m/s^2;
+    Kesting et al. 2007; highway-env's own vehicles use 2)."""
+    idm_accel: float = 3.0
+    """The follower's assumed IDM maximum acceleration (m/s^2; highway-env's IDM)."""
+    idm_decel: float = 5.0
+    """The follower's assumed IDM comfortable deceleration (m/s^2; highway-env's IDM)."""
+    time_gap: float = 1.5
+    """The follower's assumed IDM time gap (s; highway-env's IDM)."""
+    jam_gap: float = 5.0
+    """The follower's assumed IDM jam distance, bumper to bumper (m; highway-env's IDM)."""
+
+    def follower_accel(self, gap: float, v_f: float, v_ego: float) -> float:
+        """IDM acceleration (m/s^2) of a follower at speed ``v_f`` (m/s) behind the ego at
+        ``v_ego`` with bumper gap ``gap`` (m), its free-road term taken as 0."""
+        s_star = self.jam_gap + max(v_f, 0.0) * self.time_gap + v_f * (v_f - v_ego) / (
+            2.0 * np.sqrt(self.idm_accel * self.idm_decel))
+        return -self.idm_accel * (max(s_star, 0.0) / max(gap, 0.1)) ** 2
+
+    def rear_safe(self, gap: float, v_f: float, v_ego: float) -> bool:
+        """MOBIL's safe-deceleration criterion for the new follower (and ``gap >= rear_gap``)."""
+        return gap >= self.rear_gap and self.follower_accel(gap, v_f, v_ego) >= -self.safe_decel
 
 
 class LaneChooser:
@@ -74,7 +100,7 @@ class LaneChooser:
                     speed[lane] = min(speed[lane], v_o)
                 if ds - a < c.front_gap + 0.5 * max(vx - v_o, 0.0):
                     ok[lane] = False
-            elif -ds - a < c.rear_gap + 3.0 * max(v_o - vx, 0.0):
+            elif not c.rear_safe(-ds - a, v_o, vx):
                 ok[lane] = False
         return speed, ok
 
