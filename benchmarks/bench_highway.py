@@ -1,19 +1,28 @@
-"""highway-env traffic: step rates in one run, and the calibration of obstacle predictions.
+"""highway-env traffic: step rates, how the traffic surrounds and reacts to the ego, and the
+calibration of obstacle predictions.
 
-    python benchmarks/bench_highway.py      # needs the highway extra
+    python benchmarks/bench_highway.py [--seeds 10] [--quick]   # needs the highway extra
 
-1. Step rate of highway-env's own env for the same scene (its ``step`` with a continuous
-   action at one simulation frame per 0.05 s step, its default Kinematics observation), of
-   its bare traffic update (``road.act(); road.step(dt)``, the floor of any co-simulation),
-   of our live co-simulation (``HighwayTraffic-v0``: traffic + our RK4 plant + conversion +
-   observation) and of the replay (``HighwayReplay-v0``). Medians of 3 repeats.
-2. Calibration: over recorded scenes, the error of the constant-velocity prediction of every
+1. Step rate of highway-env's own env for the same scene (the same spawn layout, its ``step``
+   with a continuous action at one simulation frame per 0.05 s step, its default Kinematics
+   observation), of its bare traffic update (``road.act(); road.step(dt)``, the floor of any
+   co-simulation), of our live co-simulation (``HighwayTraffic-v0``: traffic + our RK4 plant
+   + conversion + observation) and of the replay (``HighwayReplay-v0``). Rounds interleaved,
+   medians of 3.
+2. Surround: the SMPC (p = 0.9) on the evaluation seeds of the live scene: the share of time
+   with a vehicle within 50 m behind the ego in its lane, the nearest follower's IDM
+   acceleration (min, and the share of follower steps below -4 m/s^2, MOBIL's b_safe), the
+   ego's collisions (total, at fault) and the collisions among the other vehicles.
+3. Reactivity check: per seed, the ego cruising vs braking hard for 3 s (lane keeping
+   steers), the nearest follower's speed difference at the end (target >= 2 m/s).
+4. Calibration: over recorded scenes, the error of the constant-velocity prediction of every
    other vehicle at 1 s and 3 s lead (RMS and p95, per axis), skipping the first 3 s after
    reset, and the ``sigma_rate`` a linear-in-lead-time std fits at 3 s.
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import gymnasium as gym
@@ -21,16 +30,16 @@ import highway_env  # noqa: F401
 import numpy as np
 
 import smpc_gym  # noqa: F401
-from smpc_gym.obstacles.highway import HighwayScene, record_traffic
+from smpc_gym.envs.config import EVAL_SEEDS
+from smpc_gym.envs.traffic_checks import FOLLOW_RANGE, follower_distance, reactivity_check
+from smpc_gym.obstacles.highway import HighwayScene, make_highway_env, record_traffic
 
 DT = 0.05
 N_STEPS = 300
 
 
 def highway_own(n: int = N_STEPS) -> tuple[float, float]:
-    sc = HighwayScene()
-    cfg = sc.highway_config(1) | {"simulation_frequency": 20, "policy_frequency": 20}
-    env = gym.make("highway-fast-v0", config=cfg)
+    env = make_highway_env(HighwayScene(), 1, simulation_frequency=20, policy_frequency=20)
     env.reset(seed=0)
     a = np.zeros(2, np.float32)
     t = time.perf_counter()
@@ -77,16 +86,52 @@ def calibration(n_episodes: int = 12, duration: float = 30.0) -> dict[str, float
     return out
 
 
-def main(repeats: int = 3) -> None:
+def surround(seeds, agent: str = "smpc") -> dict[str, float]:
+    """The agent in the live scene over ``seeds``: follower presence, follower braking,
+    collisions (module docstring, item 2)."""
+    from smpc_gym.agents import MPCAgent, SMPCAgent
+
+    env = gym.make("smpc_gym/HighwayTraffic-v0")
+    ag = SMPCAgent(env) if agent == "smpc" else MPCAgent(env)
+    steps = near = hard = follower_steps = coll = fault = traffic = 0
+    a_min = np.inf
+    for seed in seeds:
+        obs, _ = env.reset(seed=int(seed))
+        ag.reset()
+        stream = env.unwrapped.stream
+        while True:
+            a, _ = ag.predict(obs)
+            obs, _, te, tr, info = env.step(a)
+            steps += 1
+            near += follower_distance(info) <= FOLLOW_RANGE
+            _, rear = stream.road.neighbour_vehicles(stream.ego_vehicle)
+            if rear is not None and stream.ego_vehicle.position[0] - rear.position[0] < \
+                    FOLLOW_RANGE:
+                acc = float(rear.action.get("acceleration", 0.0))
+                a_min = min(a_min, acc)
+                hard += acc < -4.0
+                follower_steps += 1
+            traffic += info["traffic_collisions"]
+            if te or tr:
+                coll += info["collision"]
+                fault += info["collision_at_fault"]
+                break
+    env.close()
+    return {"share": near / steps, "a_min": a_min, "hard": hard / max(follower_steps, 1),
+            "collisions": coll, "at_fault": fault, "traffic": traffic, "n": len(seeds)}
+
+
+def main(repeats: int = 3, n_seeds: int = 10, quick: bool = False) -> None:
     own, floor, live, replay = [], [], [], []
-    for _ in range(repeats):
+    for _ in range(repeats):  # interleaved rounds
         o, f = highway_own()
         own.append(o)
         floor.append(f)
         live.append(ours("smpc_gym/HighwayTraffic-v0", N_STEPS))
         replay.append(ours("smpc_gym/HighwayReplay-v0", 20000))
     o = float(np.median(own))
-    print(f"| step (same scene: 3 lanes, 20 vehicles, dt {DT} s) | steps/s (median of "
+    print(f"| step (same scene: 3 lanes, 20 vehicles around the ego, dt {DT} s) | steps/s "
+          f"(median of "
           f"{repeats}) |")
     print("|---|---|")
     print(f"| highway-env's own env.step (continuous action, 1 frame/step) | {o:,.0f} |")
@@ -94,6 +139,21 @@ def main(repeats: int = 3) -> None:
     print(f"| ours, HighwayTraffic-v0 (live) | {np.median(live):,.0f} "
           f"({np.median(live) / o:.2f}x highway-env) |")
     print(f"| ours, HighwayReplay-v0 | {np.median(replay):,.0f} |")
+    seeds = EVAL_SEEDS[:n_seeds]
+    react = [reactivity_check(s) for s in seeds]
+    dv = np.array([r["dv"] for r in react])
+    print(f"\nreactivity check ({len(seeds)} evaluation seeds; cruise vs 3 s hard braking after "
+          f"1 s): follower speed difference median {np.median(dv):.2f} m/s, min {dv.min():.2f}, "
+          f"initial gap median {np.median([r['gap'] for r in react]):.1f} m")
+    if not quick:
+        for agent in ("smpc", "mpc"):
+            r = surround(seeds, agent)
+            print(f"{agent} in the live scene ({r['n']} seeds): a vehicle within "
+                  f"{FOLLOW_RANGE:g} m behind in the ego's lane {100 * r['share']:.0f}% of the "
+                  f"time; nearest follower's IDM acceleration min {r['a_min']:.2f} m/s^2, below "
+                  f"-4 m/s^2 in {100 * r['hard']:.1f}% of follower steps; ego collisions "
+                  f"{r['collisions']} (at fault {r['at_fault']}); collisions among the others "
+                  f"{r['traffic']}")
     cal = calibration()
     print("\nconstant-velocity prediction error of other vehicles (after the first 3 s):")
     for lead in ("1", "3"):
@@ -104,4 +164,9 @@ def main(repeats: int = 3) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=10, help="evaluation seeds (surround, "
+                    "reactivity)")
+    ap.add_argument("--quick", action="store_true", help="skip the agents' episodes")
+    args = ap.parse_args()
+    main(n_seeds=args.seeds, quick=args.quick)
