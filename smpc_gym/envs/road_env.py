@@ -91,8 +91,10 @@ class RoadEnv(gym.Env):
 
     ## Episode End
     Termination on collision (true clearance < 0), off road, spin-out (|e_psi| > pi/2),
-    stall (vx < 0.5 m/s) or a non-finite state; ``info["reason"]`` names it. Truncation by the
-    registered ``max_episode_steps``.
+    stall (vx < 0.5 m/s) or a non-finite state; ``info["reason"]`` names it. A collision is
+    attributed in ``info["collision_at_fault"]`` (:mod:`smpc_gym.envs.attribution`);
+    collisions among the obstacles themselves (``info["traffic_collisions"]``) end nothing.
+    Truncation by the registered ``max_episode_steps``.
 
     ## Arguments
     ``gymnasium.make(id, render_mode=None, **overrides)`` with the fields of
