@@ -30,6 +30,7 @@ import highway_env  # noqa: F401
 import numpy as np
 
 import smpc_gym  # noqa: F401
+from smpc_gym.envs.attribution import in_lane_change
 from smpc_gym.envs.config import EVAL_SEEDS
 from smpc_gym.envs.traffic_checks import FOLLOW_RANGE, follower_distance, reactivity_check
 from smpc_gym.obstacles.highway import HighwayScene, make_highway_env, record_traffic
@@ -94,7 +95,9 @@ def surround(seeds, agent: str = "smpc") -> dict[str, float]:
     env = gym.make("smpc_gym/HighwayTraffic-v0")
     ag = SMPCAgent(env) if agent == "smpc" else MPCAgent(env)
     steps = near = hard = follower_steps = coll = fault = traffic = 0
+    hard_lc = hard_brake = 0
     a_min = np.inf
+    centres = np.array([env.unwrapped.config.road.lane_center(i) for i in range(3)])
     for seed in seeds:
         obs, _ = env.reset(seed=int(seed))
         ag.reset()
@@ -109,7 +112,10 @@ def surround(seeds, agent: str = "smpc") -> dict[str, float]:
                     FOLLOW_RANGE:
                 acc = float(rear.action.get("acceleration", 0.0))
                 a_min = min(a_min, acc)
-                hard += acc < -4.0
+                if acc < -4.0:  # what the ego was doing: changing lanes, braking
+                    hard += 1
+                    hard_lc += in_lane_change(info["state"], centres)
+                    hard_brake += info["a_x"] < -2.0
                 follower_steps += 1
             traffic += info["traffic_collisions"]
             if te or tr:
@@ -118,6 +124,7 @@ def surround(seeds, agent: str = "smpc") -> dict[str, float]:
                 break
     env.close()
     return {"share": near / steps, "a_min": a_min, "hard": hard / max(follower_steps, 1),
+            "hard_lc": hard_lc / max(hard, 1), "hard_brake": hard_brake / max(hard, 1),
             "collisions": coll, "at_fault": fault, "traffic": traffic, "n": len(seeds)}
 
 
@@ -151,7 +158,9 @@ def main(repeats: int = 3, n_seeds: int = 10, quick: bool = False) -> None:
             print(f"{agent} in the live scene ({r['n']} seeds): a vehicle within "
                   f"{FOLLOW_RANGE:g} m behind in the ego's lane {100 * r['share']:.0f}% of the "
                   f"time; nearest follower's IDM acceleration min {r['a_min']:.2f} m/s^2, below "
-                  f"-4 m/s^2 in {100 * r['hard']:.1f}% of follower steps; ego collisions "
+                  f"-4 m/s^2 in {100 * r['hard']:.1f}% of follower steps (of these, the ego "
+                  f"was changing lanes in {100 * r['hard_lc']:.0f}%, braking harder than 2 "
+                  f"m/s^2 in {100 * r['hard_brake']:.0f}%); ego collisions "
                   f"{r['collisions']} (at fault {r['at_fault']}); collisions among the others "
                   f"{r['traffic']}")
     cal = calibration()
