@@ -95,17 +95,19 @@ def surround(seeds, agent: str = "smpc") -> dict[str, float]:
     env = gym.make("smpc_gym/HighwayTraffic-v0")
     ag = SMPCAgent(env) if agent == "smpc" else MPCAgent(env)
     steps = near = hard = follower_steps = coll = fault = traffic = 0
-    hard_lc = hard_brake = 0
+    hard_lc = hard_brake = hard_settling = 0
     a_min = np.inf
     centres = np.array([env.unwrapped.config.road.lane_center(i) for i in range(3)])
     for seed in seeds:
         obs, _ = env.reset(seed=int(seed))
         ag.reset()
         stream = env.unwrapped.stream
+        k = 0
         while True:
             a, _ = ag.predict(obs)
             obs, _, te, tr, info = env.step(a)
             steps += 1
+            k += 1
             near += follower_distance(info) <= FOLLOW_RANGE
             _, rear = stream.road.neighbour_vehicles(stream.ego_vehicle)
             if rear is not None and stream.ego_vehicle.position[0] - rear.position[0] < \
@@ -116,6 +118,7 @@ def surround(seeds, agent: str = "smpc") -> dict[str, float]:
                     hard += 1
                     hard_lc += in_lane_change(info["state"], centres)
                     hard_brake += info["a_x"] < -2.0
+                    hard_settling += k * DT <= 3.0  # the spawn's speeds settling
                 follower_steps += 1
             traffic += info["traffic_collisions"]
             if te or tr:
@@ -125,6 +128,7 @@ def surround(seeds, agent: str = "smpc") -> dict[str, float]:
     env.close()
     return {"share": near / steps, "a_min": a_min, "hard": hard / max(follower_steps, 1),
             "hard_lc": hard_lc / max(hard, 1), "hard_brake": hard_brake / max(hard, 1),
+            "hard_settling": hard_settling / max(hard, 1),
             "collisions": coll, "at_fault": fault, "traffic": traffic, "n": len(seeds)}
 
 
@@ -160,7 +164,8 @@ def main(repeats: int = 3, n_seeds: int = 10, quick: bool = False) -> None:
                   f"time; nearest follower's IDM acceleration min {r['a_min']:.2f} m/s^2, below "
                   f"-4 m/s^2 in {100 * r['hard']:.1f}% of follower steps (of these, the ego "
                   f"was changing lanes in {100 * r['hard_lc']:.0f}%, braking harder than 2 "
-                  f"m/s^2 in {100 * r['hard_brake']:.0f}%); ego collisions "
+                  f"m/s^2 in {100 * r['hard_brake']:.0f}%; in the first 3 s after the spawn "
+                  f"{100 * r['hard_settling']:.0f}%); ego collisions "
                   f"{r['collisions']} (at fault {r['at_fault']}); collisions among the others "
                   f"{r['traffic']}")
     cal = calibration()
@@ -177,5 +182,9 @@ if __name__ == "__main__":
     ap.add_argument("--seeds", type=int, default=10, help="evaluation seeds (surround, "
                     "reactivity)")
     ap.add_argument("--quick", action="store_true", help="skip the agents' episodes")
+    ap.add_argument("--surround", action="store_true", help="only the agents' episodes")
     args = ap.parse_args()
-    main(n_seeds=args.seeds, quick=args.quick)
+    if args.surround:
+        print(surround(EVAL_SEEDS[:args.seeds]))
+    else:
+        main(n_seeds=args.seeds, quick=args.quick)
