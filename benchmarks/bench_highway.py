@@ -1,7 +1,7 @@
 """highway-env traffic: step rates, how the traffic surrounds and reacts to the ego, and the
 calibration of obstacle predictions.
 
-    python benchmarks/bench_highway.py [--seeds 10] [--quick]   # needs the highway extra
+    python benchmarks/bench_highway.py [--seeds 10] [--quick | --surround]  # highway extra
 
 1. Step rate of highway-env's own env for the same scene (the same spawn layout, its ``step``
    with a continuous action at one simulation frame per 0.05 s step, its default Kinematics
