@@ -175,8 +175,8 @@ def test_missing_rl_extra_gives_one_clear_line(tmp_path):
 
 
 def test_shipped_checkpoints_give_the_actions_of_the_sb3_zips_they_replace():
-    """tests/data/shipped_rl_actions.npz: actions of the shipped checkpoints' SB3 zips (loaded with SB3's
-    ``load``) on fixed observations; the weights-only files must give the same."""
+    """tests/data/shipped_rl_actions.npz: actions of the shipped checkpoints' SB3 zips (loaded
+    with SB3's ``load``) on fixed observations; the weights-only files must give the same."""
     from pathlib import Path
 
     ref = np.load(Path(__file__).parent / "data" / "shipped_rl_actions.npz")
