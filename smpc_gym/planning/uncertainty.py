@@ -26,27 +26,40 @@ def risk_quantile(p: float) -> float:
 
 
 @njit(cache=True)
+def _closed_loop_matrix(A, B, K, k, Acl):
+    """Acl = A_k + B_k K in place (explicit loops: numba's @ calls BLAS, slow for 6 x 6)."""
+    n, nu = A.shape[1], B.shape[2]
+    for i in range(n):
+        for j in range(n):
+            v = A[k, i, j]
+            for r in range(nu):
+                v += B[k, i, r] * K[r, j]
+            Acl[i, j] = v
+
+
+@njit(cache=True)
+def _product(X, Y, out):
+    """out = X @ Y for small dense matrices (explicit loops)."""
+    for i in range(X.shape[0]):
+        for j in range(Y.shape[1]):
+            v = 0.0
+            for r in range(X.shape[1]):
+                v += X[i, r] * Y[r, j]
+            out[i, j] = v
+
+
+@njit(cache=True)
 def propagate_covariance(A, B, K, W, Sigma):
     """Fill ``Sigma`` (T+1, 6, 6) with eq. 3.14: Sigma_0 = 0, Sigma_{k+1} = Acl Sigma_k Acl^T
     + W_k, Acl = A_k + B_k K (pass K = 0 for the open-loop propagation of the thesis).
     ``W`` (T, 6, 6) is the per-step disturbance covariance."""
-    T, n, nu = A.shape[0], A.shape[1], B.shape[2]
+    T, n = A.shape[0], A.shape[1]
     Sigma[0] = 0.0
     Acl = np.empty((n, n))
     M = np.empty((n, n))
-    for k in range(T):  # explicit loops: numba's @ calls BLAS, slow for 6 x 6
-        for i in range(n):
-            for j in range(n):
-                v = A[k, i, j]
-                for r in range(nu):
-                    v += B[k, i, r] * K[r, j]
-                Acl[i, j] = v
-        for i in range(n):
-            for j in range(n):
-                v = 0.0
-                for r in range(n):
-                    v += Acl[i, r] * Sigma[k, r, j]
-                M[i, j] = v
+    for k in range(T):
+        _closed_loop_matrix(A, B, K, k, Acl)
+        _product(Acl, Sigma[k], M)
         for i in range(n):
             for j in range(i, n):
                 v = W[k, i, j]
@@ -86,7 +99,7 @@ def propagate_covariance_forecast(A, B, K, Sigma_w, Ew, dt, err, c_loc, Sigma):
     and the joint covariance is propagated blockwise (P_xx is ``Sigma``, P_xa its cross
     covariance with a), so Sigma carries the errors' correlation across steps instead of an
     independent term per step. ``Ew`` (T, 6) is the state response to 1 m/s of wind."""
-    T, n, nu = A.shape[0], A.shape[1], B.shape[2]
+    T, n = A.shape[0], A.shape[1]
     Sigma[0] = 0.0
     Pxa = np.zeros((n, 4))
     Paa = np.zeros((4, 4))
@@ -100,12 +113,7 @@ def propagate_covariance_forecast(A, B, K, Sigma_w, Ew, dt, err, c_loc, Sigma):
     h = np.empty(4)
     Ph = np.empty(4)
     for k in range(T):
-        for i in range(n):
-            for j in range(n):
-                v = A[k, i, j]
-                for r in range(nu):
-                    v += B[k, i, r] * K[r, j]
-                Acl[i, j] = v
+        _closed_loop_matrix(A, B, K, k, Acl)
         h[0], h[1], h[2], h[3] = 1.0, k * dt, 1.0, c_loc[k]
         for i in range(4):
             v = 0.0
@@ -113,18 +121,8 @@ def propagate_covariance_forecast(A, B, K, Sigma_w, Ew, dt, err, c_loc, Sigma):
                 v += Paa[i, j] * h[j]
             Ph[i] = v
         hPh = h[0] * Ph[0] + h[1] * Ph[1] + h[2] * Ph[2] + h[3] * Ph[3]
-        for i in range(n):  # AP = Acl Pxa, and the cross term Acl Pxa h
-            for j in range(4):
-                v = 0.0
-                for r in range(n):
-                    v += Acl[i, r] * Pxa[r, j]
-                AP[i, j] = v
-        for i in range(n):
-            for j in range(n):
-                v = 0.0
-                for r in range(n):
-                    v += Acl[i, r] * Sigma[k, r, j]
-                M[i, j] = v
+        _product(Acl, Pxa, AP)  # and the cross term Acl Pxa h below
+        _product(Acl, Sigma[k], M)
         for i in range(n):
             ci = AP[i, 0] * h[0] + AP[i, 1] * h[1] + AP[i, 2] * h[2] + AP[i, 3] * h[3]
             for j in range(i, n):
