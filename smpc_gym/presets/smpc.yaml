@@ -21,4 +21,5 @@ mpc:
 # half the closed-loop margin (see README, "solver accuracy")
 smpc_realtime:
   p: 0.9
+  solver: osqp
   refine_max_iter: 0
