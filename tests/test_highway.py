@@ -170,6 +170,11 @@ def test_bad_input_is_refused_with_names(tmp_path):
     trunc.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
     with pytest.raises(ValueError, match="trunc.npz.*corrupt or truncated"):
         TrafficRecording.load(trunc)
+    pickled = tmp_path / "pickled.npz"  # an .npy with pickled data, not an archive
+    np.save(pickled, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    (tmp_path / "pickled.npz.npy").rename(pickled)
+    with pytest.raises(ValueError, match="pickled.npz is not an .npz archive"):
+        TrafficRecording.load(pickled)
     rec = TrafficRecording.load(good)
     old = tmp_path / "old.npz"
     rec.save(old)

@@ -65,6 +65,11 @@ class TrafficRecording:
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"traffic recording {path} does not exist")
+        with path.open("rb") as f:
+            magic = f.read(4)
+        if magic != b"PK\x03\x04":  # an .npz is a zip archive
+            raise ValueError(f"traffic recording {path} is not an .npz archive (it starts with "
+                             f"{magic!r}); record one with `smpc-gym record-traffic`")
         try:
             with np.load(path, allow_pickle=False) as z:
                 missing = [k for k in _RECORDING_KEYS if k not in z.files]
