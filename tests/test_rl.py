@@ -188,7 +188,7 @@ def test_shipped_checkpoints_give_the_actions_of_the_sb3_zips_they_replace():
 
 
 @pytest.mark.expensive
-def test_bench_with_shipped_rl_agents_gives_the_rows_of_the_sb3_zips(tmp_path):
+def test_bench_with_shipped_rl_agents_gives_their_recorded_rows(tmp_path):
     from pathlib import Path
 
     from smpc_gym.benchmark import load_suite, run_suite
