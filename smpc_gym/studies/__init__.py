@@ -33,9 +33,10 @@ QUICK: dict[str, dict[str, Any]] = {
 }
 
 
-def run_study(name: str, out: str | Path = "docs/studies", quick: bool = False,
+def run_study(name: str, out: str | Path = "out/studies", quick: bool = False,
               config: dict[str, Any] | None = None):
-    """Run a study and write its CSV, figure and Markdown into ``out``."""
+    """Run a study and write its CSV, figure and Markdown into ``out`` (the committed write-ups
+    are in docs/studies: replace them only with ``out="docs/studies"``)."""
     if name not in STUDIES:
         raise ValueError(f"unknown study {name!r}; allowed: {sorted(STUDIES)}")
     fn, cls = STUDIES[name]
