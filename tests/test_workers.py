@@ -131,7 +131,7 @@ def test_ctrl_c_stops_cleanly_ends_the_workers_and_leaves_the_folder_resumable(b
     proc, worker = _start_hanging_bench(bad_agents)
     proc.send_signal(signal.SIGINT)
     try:
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=180)  # generous: a loaded host was seen at > 60 s
     finally:
         proc.kill()
         if not _gone(worker):
@@ -146,7 +146,7 @@ def test_ctrl_c_stops_cleanly_ends_the_workers_and_leaves_the_folder_resumable(b
 def test_workers_die_with_their_parent(bad_agents):
     proc, worker = _start_hanging_bench(bad_agents)
     proc.kill()
-    proc.communicate(timeout=60)
+    proc.communicate(timeout=180)
     try:
         assert _gone(worker)
     finally:
