@@ -104,7 +104,10 @@ def _start_hanging_bench(bad_agents):
     proc = subprocess.Popen([sys.executable, "-c", code, "bench", str(bad_agents / "suite.yaml"),
                              "--agents", "bad_agents:hang", "--episodes", "1", "--out",
                              str(bad_agents / "out")], env=env, stderr=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, text=True,
+                            # a shell starts background jobs with SIGINT ignored, and a child
+                            # inherits that: the bench under test gets Ctrl-C's default back
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     for _ in range(600):  # until the episode hangs in its worker
         if marker.is_file() and marker.read_text():
             return proc, int(marker.read_text())
