@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from test_planner import _drive  # one episode-driving helper for both files
 
 import smpc_gym  # noqa: F401
 from smpc_gym.agents import SMPCAgent, decode_observation
@@ -150,18 +151,6 @@ def test_a_piqp_failure_is_a_status_not_an_exception(solver, monkeypatch):
         obs, *_ = env.step(a)
     assert ag.status_counts.get("brake", 0) > 0
     assert "injected" in ag.last_plan.solver_status or solver == "hybrid"
-
-
-def _drive(ag, env, seed, steps):
-    obs, _ = env.reset(seed=seed)
-    acts = []
-    for _ in range(steps):
-        a, _ = ag.predict(obs)
-        acts.append(a)
-        obs, r, te, tr, info = env.step(a)
-        if te or tr:
-            break
-    return np.array(acts)
 
 
 @pytest.mark.parametrize("solver", SOLVERS)

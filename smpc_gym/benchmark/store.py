@@ -53,11 +53,18 @@ def fsync_dir(path: Path) -> None:
 
 def atomic_write(path: Path, data: bytes | str) -> None:
     """Write ``path`` via a temporary file in the same folder, fsync, ``os.replace``."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=TMP_PREFIX, suffix=path.suffix)
+    _replace_atomic(Path(path), lambda f: f.write(data.encode() if isinstance(data, str)
+                                                  else data))
+
+
+def _replace_atomic(path: Path, write, suffix: str | None = None) -> None:
+    """``write(file)`` into a temporary file beside ``path``, fsync, rename over ``path``
+    (the temporary file is removed on any failure)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=TMP_PREFIX,
+                               suffix=path.suffix if suffix is None else suffix)
     try:
         with os.fdopen(fd, "wb") as f:
-            f.write(data.encode() if isinstance(data, str) else data)
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -71,17 +78,7 @@ def save_npz_atomic(path: Path, **arrays: Any) -> None:
     """``np.savez_compressed`` to a temporary file, then rename (no partial ``.npz``)."""
     import numpy as np
 
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=TMP_PREFIX, suffix=".npz")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    _replace_atomic(Path(path), lambda f: np.savez_compressed(f, **arrays), ".npz")
 
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._=+-]+")
