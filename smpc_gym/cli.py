@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
 
@@ -95,6 +96,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--extend", action="store_true",
                    help="continue a finished or stopped run in --out to a larger --timesteps")
+    tu = cmd("tune", "a small Optuna search of PPO / SAC hyperparameters (validation seeds)")
+    tu.add_argument("--algo", choices=["ppo", "sac"], required=True, help="algorithm")
+    tu.add_argument("--env", required=True, help="scenario: short name or full id, any case")
+    tu.add_argument("--trials", type=POS_INT, default=8,
+                    help="trials in the study (counted over every process sharing --out)")
+    tu.add_argument("--timesteps", type=POS_INT, default=100_000, help="env steps per trial")
+    tu.add_argument("--out", default=None, help="study folder; None: runs/tune_<algo>_<env>")
     b = cmd("bench", "the SMPC-vs-RL benchmark (default suite: a few minutes)")
     b.add_argument("suite", nargs="?", default=None,
                    help="suite YAML; None: the built-in default suite")
@@ -145,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.cmd == "train":
         return _train(args)
+    if args.cmd == "tune":
+        return _tune(args)
     if args.cmd == "bench":
         return _bench(args)
     if args.cmd == "study":
@@ -229,6 +239,31 @@ def _train(args: argparse.Namespace) -> int:
     print(f"{args.algo} on {name} ({env_id}): eval return {res['return']:.1f} +- "
           f"{res['return_std']:.1f}, cost {res['cost']:.1f}, collision rate "
           f"{res['collision_rate']:.2f}, {res['steps_per_s']:.0f} env steps/s -> {run.out}")
+    return 0
+
+
+def _tune(args: argparse.Namespace) -> int:
+    import smpc_gym  # noqa: F401
+
+    from .benchmark.suite import resolve_scenario, scenario_presets
+
+    try:
+        presets = scenario_presets()
+        name = resolve_scenario(args.env, presets)
+        import optuna  # noqa: F401
+
+        from .agents.tuning import tune
+    except ValueError as exc:
+        print(f"tune: --env: {exc}", file=sys.stderr)
+        return 2
+    except ImportError as exc:
+        print(f"tune needs optuna and the rl extra: pip install 'smpc-gym[rl]' ({exc})",
+              file=sys.stderr)
+        return 2
+    res = tune(args.algo, presets[name]["id"], args.trials, args.timesteps,
+               args.out or f"runs/tune_{args.algo}_{name}",
+               env_kwargs=dict(presets[name].get("kwargs") or {}))
+    print(json.dumps({k: v for k, v in res.items() if k != "entry"}, indent=1))
     return 0
 
 

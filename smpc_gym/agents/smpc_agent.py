@@ -214,13 +214,19 @@ class SMPCAgent:
             self.plans[i] = None
             self._step_in_plan[i] = 0
 
-    def _act_one(self, i: int, obs: np.ndarray) -> np.ndarray:
-        pl = self._planner(i)
+    def _planner_input(self, i: int, obs: np.ndarray) -> PlannerInput:
+        """Row ``i``'s planner input: the decoded observation, the forecast's error model and
+        (with traffic rules) the lane chosen for it."""
         inp = decode_observation(obs)
         inp.forecast_error = self.forecast_error
         if self.choosers:
             lane = self.choosers[i](inp.obstacles, inp.x0[4], inp.x0[0], inp.v_ref)
             inp.ey_ref = float(self.choosers[i].centres[lane])
+        return inp
+
+    def _act_one(self, i: int, obs: np.ndarray) -> np.ndarray:
+        pl = self._planner(i)
+        inp = self._planner_input(i, obs)
         if self.algorithm == "single":
             if self.plans[i] is None:
                 self.plans[i] = pl.plan_single_horizon(inp)

@@ -123,6 +123,12 @@ class HorizonQP:
             self.Ax, self.l, self.u = tpl["Ax"].copy(), tpl["l"].copy(), tpl["u"].copy()
         self.q = np.zeros(self.nz)
         self.q[self.ier:] = weights.slack_linear
+        self._p_data = self.P.data.copy()  # P's values now (the first-input term may change u_0's)
+        self._p_version, self._p_pushed = 0, 0
+        self._u0_diag = np.array([self.P.indptr[c] + int(np.flatnonzero(
+            self.P.indices[self.P.indptr[c]:self.P.indptr[c + 1]] == c)[0])
+            for c in (self.iu, self.iu + 1)])  # where P's u_0 diagonal sits in its data
+        self._first: tuple[np.ndarray | None, np.ndarray | None] = (None, None)  # pin, q term
         # OSQP gets the problem pre-scaled by our own Ruiz equilibration (scaling.py), computed
         # once per episode: its own scaling would be recomputed on every update of A
         self._row_of = self.A.indices.astype(np.int64)
@@ -284,8 +290,56 @@ class HorizonQP:
         D, E, c = ruiz_equilibration(self.P, self._A_now, self.q)
         self._scaling = (D, E, c)
         self._a_scale = E[self._row_of] * D[self._col_of]
-        Px = c * D[self._prow_of] * D[self._pcol_of] * self.P.data
-        self._update_mat(Px, self.Ax * self._a_scale)
+        self._update_mat(self._scaled_P(), self.Ax * self._a_scale)
+        self._p_pushed = self._p_version
+
+    def _scaled_P(self) -> np.ndarray:
+        D, _, c = self._scaling
+        return c * D[self._prow_of] * D[self._pcol_of] * self._p_data
+
+    @property
+    def P_now(self) -> sp.csc_matrix:
+        """P with its present values (differs from the template ``P`` only while a first-input
+        term is set, :meth:`set_first_input`)."""
+        return sp.csc_matrix((self._p_data, self.P.indices, self.P.indptr), shape=self.P.shape)
+
+    @property
+    def p_version(self) -> int:
+        """Incremented whenever P's values change (backends re-read P when it moved)."""
+        return self._p_version
+
+    # --- the first input (the safety filter, smpc_gym/agents/safety_filter.py) -------------
+    def set_first_input(self, pin: np.ndarray | None = None, target: np.ndarray | None = None,
+                        weight: np.ndarray | None = None) -> None:
+        """Constrain or re-weight u_0 = (delta_f [rad], a_x [m/s^2]) from the next write on.
+
+        ``pin``: u_0 fixed to this value (its box rows become equalities). ``target`` with
+        ``weight`` (2,): u_0's input weight R is replaced by ``weight`` on the distance
+        ``||u_0 - target||^2``. Neither: the planner's own QP (the default)."""
+        lo, hi = self.r_box, self.r_box + NU
+        if pin is not None:
+            self.l[lo:hi] = self.u[lo:hi] = np.clip(np.asarray(pin, float), self.u_min,
+                                                   self.u_max)
+        else:
+            self.l[lo:hi], self.u[lo:hi] = self.u_min, self.u_max
+        base = self.P.data[self._u0_diag]
+        diag = base.copy()
+        lin = None
+        if target is not None:
+            w = np.asarray(weight, float)
+            diag = base - 2.0 * np.asarray(self.w.r, float) + 2.0 * w
+            lin = -2.0 * w * np.asarray(target, float)
+        if not np.array_equal(diag, self._p_data[self._u0_diag]):
+            self._p_data[self._u0_diag] = diag
+            self._p_version += 1
+        self._first = (None if pin is None else self.l[lo:hi].copy(), lin)
+
+    def apply_first_input(self) -> None:
+        """Add the first-input term's linear part to ``q`` (call after each write of the stage
+        values, which rewrite u_0's entries of ``q``)."""
+        lin = self._first[1]
+        if lin is not None:
+            self.q[self.iu:self.iu + NU] += lin
 
     def _update_mat(self, Px: np.ndarray | None, Ax: np.ndarray) -> None:
         if self._core is None:
@@ -302,8 +356,10 @@ class HorizonQP:
         matrix = self._pushed_Ax is None or not np.array_equal(self.Ax, self._pushed_Ax)
         if self._scaling is None:
             self._calibrate()
-        elif matrix:
-            self._update_mat(None, self.Ax * self._a_scale)
+        elif matrix or self._p_pushed != self._p_version:
+            Px = self._scaled_P() if self._p_pushed != self._p_version else None
+            self._update_mat(Px, self.Ax * self._a_scale)
+            self._p_pushed = self._p_version
         if matrix:
             self._pushed_Ax = self.Ax.copy()
         D, E, c = self._scaling

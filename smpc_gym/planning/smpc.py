@@ -88,6 +88,25 @@ class SMPCPlanner:
             ex.reset()
         self._sides: list[tuple[float, float, int]] = []
 
+    def set_first_input(self, pin: np.ndarray | None = None, target: np.ndarray | None = None,
+                        weight: np.ndarray | None = None) -> None:
+        """From the next plan on: u_0 pinned to ``pin``, or u_0's input weight replaced by
+        ``weight`` (2,) on ``||u_0 - target||^2`` (physical units: rad, m/s^2), or (no
+        argument) the planner's own problem. Used by the predictive safety filter."""
+        for qp in self._qps.values():
+            qp.set_first_input(pin, target, weight)
+
+    def warm_state(self) -> tuple:
+        """What the next receding-horizon step starts from (previous plan, its primal / dual
+        solution, the remembered passing sides): :meth:`restore_warm_state` undoes a trial
+        step, so that another problem can be solved from the same start."""
+        return (self._prev, self._prev_z, self._prev_y, list(self._sides))
+
+    def restore_warm_state(self, state: tuple) -> None:
+        """Go back to a :meth:`warm_state` (the QP solvers keep their adaptive step size)."""
+        self._prev, self._prev_z, self._prev_y, sides = state
+        self._sides = list(sides)
+
     # --- pieces ---------------------------------------------------------------------------
     def _qp_for(self, k_obs: int) -> HorizonQP:
         """The QP with ``k_obs`` obstacle slots (one per count, built with the planner):
@@ -172,6 +191,7 @@ class SMPCPlanner:
                 warnings.warn(f"model entry {miss:g} outside the QP's stored sparsity pattern; "
                               "the plan uses the truncated model", RuntimeWarning, stacklevel=2)
             self.solver_counts["pattern_miss"] += 1
+        qp.apply_first_input()
         if cfg.solver != "piqp":  # PIQP alone reads the values at its solve
             qp.push()
         res = self._solve(qp, warm, warm_y, admm_iter)

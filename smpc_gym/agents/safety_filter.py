@@ -1,0 +1,137 @@
+"""The SMPC as a predictive safety filter around any policy (PPO, SAC, the lane keeper, ...).
+
+At every step the wrapped policy proposes an action. The filter maps it to the input the plant
+will apply (the env's clipping and rate limits, eq. 3.9) and asks the chance-constrained
+planner whether the SMPC problem stays feasible with that first input fixed:
+
+1. **pass**: the problem with u_0 pinned to the proposed input has a plan meeting every
+   tightened constraint (status ``"optimal"``, no slack): the proposed action is returned
+   unchanged, bit for bit;
+2. **filtered**: otherwise the same QP with u_0 free and its input weight R replaced by the
+   weighted distance ``||u_0 - u_proposed||^2_W`` (the rest of the horizon keeps the
+   planner's cost) gives the closest input whose plan is feasible; its u_0 is applied;
+3. **fallback**: if that plan still needs slack (no safe input exists near the proposal, or
+   the distance term outweighed the exact slack penalty), the planner's own plan (no
+   first-input term) is applied: the plain SMPC's action, its fallback chain included.
+
+Each attempt starts from the same warm start (:meth:`SMPCPlanner.warm_state`); the planner
+keeps the applied attempt's plan for the next step. Statistics: :attr:`SafetyFilterAgent.stats`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from ..envs.layout import EGO
+from ..vehicle.params import VehicleParams
+from .smpc_agent import SMPCAgent, physical_to_action
+
+DEFAULT_FILTER_WEIGHT = (100.0, 100.0)
+"""Weight W on the normalised action distance (delta_f / delta_max, a_x / a_range)^2: 100
+makes the distance dominate the first input's own weight R (50 rad^-2 on delta_f) while the
+exact slack penalty (1e3 per metre) still prevails over it for moves of a few hundredths."""
+
+
+def action_to_physical(action: np.ndarray, u_prev: np.ndarray, params: VehicleParams,
+                       dt: float) -> np.ndarray:
+    """The input (delta_f [rad], a_x [m/s^2]) the env applies for a normalised ``action`` after
+    the previous input ``u_prev``: clipped to [-1, 1], scaled, then rate-limited (eq. 3.9), as in
+    :func:`smpc_gym.envs.core.env_step`."""
+    a0 = min(max(float(action[0]), -1.0), 1.0)
+    a1 = min(max(float(action[1]), -1.0), 1.0)
+    cmd = np.array([a0 * params.delta_max, a1 * params.a_max if a1 >= 0 else -a1 * params.a_min])
+    rate = np.array([params.delta_rate_max, params.a_rate_max]) * dt
+    return u_prev + np.clip(cmd - u_prev, -rate, rate)
+
+
+class SafetyFilterAgent(SMPCAgent):
+    """``SafetyFilterAgent(policy, env, filter_weight=(100, 100), **planner_settings)``.
+
+    ``policy``: anything with ``predict(obs, state=None, episode_start=None,
+    deterministic=True) -> (action, state)`` (an SB3 model, :class:`~.rl.RLAgent`, the lane
+    keeper). ``planner_settings``: the fields of :class:`~smpc_gym.planning.PlannerSettings`
+    (default p = 0.9), as for :class:`~.smpc_agent.SMPCAgent`. ``filter_weight``: W on the
+    normalised action distance (delta_f, a_x).
+
+    ``stats``: counts of "pass", "filtered", "fallback" steps; ``distances`` the normalised
+    action distance (inf-norm) of each modified step; ``step_times`` (s) per step, filter and
+    policy included.
+    """
+
+    def __init__(self, policy, env=None, filter_weight: tuple[float, float] =
+                 DEFAULT_FILTER_WEIGHT, **config: Any):
+        if not hasattr(policy, "predict"):
+            raise ValueError(f"policy must have a predict(obs) method (an SB3 model or agent), "
+                             f"got {type(policy).__name__}")
+        w = np.asarray(filter_weight, dtype=float)
+        if w.shape != (2,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise ValueError(f"filter_weight must be two positive numbers (delta_f, a_x), got "
+                             f"{filter_weight!r}")
+        if config.get("algorithm", "receding") != "receding":
+            raise ValueError("the safety filter re-plans at every step: algorithm must be "
+                             "'receding'")
+        super().__init__(env, **config)
+        self.policy = policy
+        prm = self.params
+        scale = np.array([prm.delta_max, max(prm.a_max, -prm.a_min)])
+        self.weight = w / scale**2  # on the physical inputs
+        self.stats: Counter[str] = Counter()
+        self.distances: list[float] = []
+        self.step_times: list[float] = []
+        self._proposals: np.ndarray | None = None
+
+    def reset(self) -> None:
+        super().reset()
+        if hasattr(self.policy, "reset"):
+            self.policy.reset()
+
+    @property
+    def intervention_rate(self) -> float:
+        """Share of steps whose action was modified ("filtered" or "fallback")."""
+        n = sum(self.stats.values())
+        return (self.stats["filtered"] + self.stats["fallback"]) / n if n else 0.0
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """SB3 ``PolicyPredictor`` protocol: the policy's proposal, filtered per row."""
+        t0 = time.perf_counter()
+        obs = np.asarray(observation, dtype=np.float32)
+        prop, _ = self.policy.predict(obs, deterministic=deterministic)
+        self._proposals = np.asarray(prop, dtype=np.float32).reshape(-1, 2)
+        out = super().predict(observation, state, episode_start, deterministic)
+        self.step_times.append(time.perf_counter() - t0)
+        return out
+
+    def _act_one(self, i: int, obs: np.ndarray) -> np.ndarray:
+        pl = self._planner(i)
+        inp = self._planner_input(i, obs)
+        proposed = self._proposals[i]
+        u_prop = action_to_physical(proposed, np.asarray(obs[EGO][5:7], float), self.params,
+                                    self.dt)
+        start = pl.warm_state()
+        try:
+            pl.set_first_input(pin=u_prop)
+            plan = pl.step(inp)
+            if plan.status == "optimal":
+                self.stats["pass"] += 1
+                self.plans[i] = plan
+                return proposed.copy()
+            pl.restore_warm_state(start)
+            pl.set_first_input(target=u_prop, weight=self.weight)
+            plan = pl.step(inp)
+            kind = "filtered"
+            if plan.status != "optimal":
+                pl.restore_warm_state(start)
+                pl.set_first_input()
+                plan = pl.step(inp)
+                kind = "fallback"
+        finally:
+            pl.set_first_input()
+        self.stats[kind] += 1
+        self.plans[i] = plan
+        action = physical_to_action(plan.inputs[0], self.params)
+        self.distances.append(float(np.max(np.abs(action - np.clip(proposed, -1, 1)))))
+        return action
