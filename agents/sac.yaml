@@ -1,17 +1,21 @@
 # SAC hyperparameters in rl-zoo format (hyperparams/sac.yml): one key per env id plus default.
 # Read by `smpc-gym train --algo sac` and by rl_zoo3 (`--conf-file agents/sac.yaml`).
+# Replay ratio chosen by measured throughput on 2 cores (1 torch thread; benchmarks/bench_rl.py
+# --throughput): one gradient step costs about 10 ms here, so SAC's usual ratio of 1 gives
+# ~100 env steps/s. n_envs 4 x train_freq 4 with 2 gradient steps (1 per 8 transitions) gives
+# ~550 env steps/s. No Optuna search was run for SAC (see docs/rl/README.md).
 default: &sac_default
-  n_timesteps: !!float 1.5e5
+  n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
-  n_envs: 1
+  n_envs: 4
   learning_rate: !!float 7.3e-4
-  buffer_size: 100000
+  buffer_size: 300000
   batch_size: 256
   learning_starts: 2000
-  gamma: 0.99
+  gamma: 0.98
   tau: 0.02
-  train_freq: 8
-  gradient_steps: 4
+  train_freq: 4
+  gradient_steps: 2
   ent_coef: 'auto'
   normalize: "dict(norm_obs=True, norm_reward=False)"
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"

@@ -74,7 +74,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="our lane index (0 = rightmost)")
     r.add_argument("--out", default="traffic.npz", help="recording file")
     t = cmd("train", "train a stable-baselines3 baseline (PPO or SAC)")
-    t.add_argument("--algo", choices=["ppo", "sac"], required=True, help="algorithm")
+    t.add_argument("--algo", choices=["ppo", "sac", "ppo_lag"], required=True,
+                   help="algorithm (ppo_lag: PPO-Lagrangian on info['cost'])")
+    t.add_argument("--cost-budget", type=_number(float, 0), default=None,
+                   help="ppo_lag: episode cost budget; None: the preset's (agents/ppo_lag.yaml)")
     t.add_argument("--env", required=True, help="scenario: short name or full id, any case "
                    "(Crosswind, crosswind, smpc_gym/Crosswind-v0)")
     t.add_argument("--timesteps", type=POS_INT, default=None,
@@ -222,6 +225,8 @@ def _train(args: argparse.Namespace) -> int:
     env_id, env_kwargs = presets[name]["id"], dict(presets[name].get("kwargs") or {})
     common = dict(timesteps=args.timesteps, n_envs=args.n_envs, eval_freq=args.eval_freq,
                   hyperparams=args.hyperparams, env_kwargs=env_kwargs)
+    if args.cost_budget is not None:
+        common["cost_budget"] = args.cost_budget
     try:
         if args.seeds:
             seeds = [int(s) for s in args.seeds.split(",")]

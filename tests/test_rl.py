@@ -183,7 +183,10 @@ def test_shipped_checkpoints_give_the_actions_of_the_sb3_zips_they_replace():
     for short in ("StaticObstacle", "Crosswind", "HighwayReplay"):
         for algo in ("ppo", "sac"):
             a, _ = load_rl_agent(f"{algo}_{short}").predict(ref[f"obs_{short}"])
-            np.testing.assert_array_equal(a, ref[f"{algo}_{short}"], err_msg=f"{algo} {short}")
+            # to float32 rounding: torch's kernels differ by a unit in the last place between
+            # CPUs (seen: 1.2e-7 on one host, 0 on another)
+            np.testing.assert_allclose(a, ref[f"{algo}_{short}"], rtol=0, atol=1e-6,
+                                       err_msg=f"{algo} {short}")
     assert not list(CHECKPOINT_DIR.glob("*.zip")) and not list(CHECKPOINT_DIR.glob("*.pkl"))
 
 

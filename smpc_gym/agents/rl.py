@@ -25,7 +25,8 @@ import numpy as np
 from ..envs.layout import DS_ROAD, H_FORECAST, K_OBSTACLES, OBS_DIM, OBSTACLE_FIELDS, R_ROAD
 from ..presets import PRESET_DIR  # packaged copies of agents/<algo>.yaml
 
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "ppo_lag")
+"""``ppo_lag``: PPO-Lagrangian on ``info[\"cost\"]`` (:mod:`.lagrangian`)."""
 CHECKPOINT_DIR = Path(str(resources.files("smpc_gym") / "data" / "checkpoints"))
 """Where the shipped checkpoints live (``<algo>_<Scenario>.pt`` + ``.npz`` + ``.json``)."""
 
@@ -47,7 +48,7 @@ def require_sb3():
 
 
 # --- hyperparameters --------------------------------------------------------------------
-def _literal_call(text: str) -> Any:
+def literal_call(text: str) -> Any:
     """Parse rl-zoo's ``"dict(net_arch=[64, 64], ...)"`` strings without ``eval``."""
     node = ast.parse(text, mode="eval").body
     if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
@@ -80,11 +81,12 @@ def split_hyperparams(hp: dict[str, Any]) -> tuple[dict[str, Any], int, int, dic
     n_envs = int(hp.pop("n_envs", 1))
     norm = hp.pop("normalize", False)
     if isinstance(norm, str):
-        norm = _literal_call(norm)
+        norm = literal_call(norm)
     norm_kw = None if norm is False else ({"norm_obs": True, "norm_reward": False}
                                           if norm is True else dict(norm))
-    if isinstance(hp.get("policy_kwargs"), str):
-        hp["policy_kwargs"] = _literal_call(hp["policy_kwargs"])
+    for k in ("policy_kwargs", "lagrangian"):
+        if isinstance(hp.get(k), str):
+            hp[k] = literal_call(hp[k])
     for k in ("learning_rate", "buffer_size", "batch_size", "learning_starts"):
         if isinstance(hp.get(k), str):
             hp[k] = float(hp[k])

@@ -90,6 +90,11 @@ class SafetyFilterAgent(SMPCAgent):
             self.policy.reset()
 
     @property
+    def filter_counts(self) -> dict[str, int]:
+        """Steps per outcome ("pass", "filtered", "fallback") since construction."""
+        return dict(self.stats)
+
+    @property
     def intervention_rate(self) -> float:
         """Share of steps whose action was modified ("filtered" or "fallback")."""
         n = sum(self.stats.values())

@@ -20,13 +20,14 @@ from .rl import (
     RLAgent,
     evaluate_on_seeds,
     layout_signature,
+    literal_call,
     load_hyperparams,
     require_sb3,
     split_hyperparams,
 )
 
 CURVE_FIELDS = ("timesteps", "wall_time", "return", "return_std", "cost", "collision_rate",
-                "length", "train_return", "train_cost")
+                "length", "train_return", "train_cost", "lagrange_multiplier")
 
 
 def _obs_stats(venv) -> tuple[np.ndarray | None, np.ndarray | None, float, float, float | None]:
@@ -74,11 +75,26 @@ class TrainingRun:
                  n_envs: int | None = None, out: str | Path | None = None,
                  eval_freq: int | None = None, eval_seeds: tuple[int, ...] = EVAL_SEEDS,
                  hyperparams: str | Path | None = None, env_kwargs: dict | None = None,
-                 progress: bool = True, extend: bool = False):
+                 progress: bool = True, extend: bool = False,
+                 cost_budget: float | None = None):
         require_sb3()
         hp = load_hyperparams(algo, env_id, hyperparams)
+        if cost_budget is not None:  # PPO-Lagrangian: the budget replaces the preset's
+            if algo != "ppo_lag":
+                raise ValueError(f"cost_budget is for algo 'ppo_lag', not {algo!r}")
+            lag = hp.get("lagrangian") or {}
+            lag = literal_call(lag) if isinstance(lag, str) else dict(lag)
+            hp["lagrangian"] = {**lag, "cost_budget": float(cost_budget)}
         self.algo_kwargs, n_ts, n_env, self.norm_kw = split_hyperparams(hp)
         self.policy = self.algo_kwargs.pop("policy", "MlpPolicy")
+        lag = self.algo_kwargs.pop("lagrangian", None)
+        self.multiplier = None
+        if algo == "ppo_lag":
+            from .lagrangian import LagrangianSettings, PIDLagrangian
+
+            self.multiplier = PIDLagrangian(LagrangianSettings(**(lag or {})))
+        elif lag is not None:
+            raise ValueError(f"'lagrangian' settings are for --algo ppo_lag, not {algo!r}")
         self.algo, self.env_id, self.seed = algo, env_id, int(seed)
         for name, v in (("timesteps", timesteps), ("n_envs", n_envs), ("eval_freq", eval_freq)):
             if v is not None and (isinstance(v, bool) or int(v) != v or v < 1):
@@ -110,6 +126,11 @@ class TrainingRun:
                             env_kwargs=self.env_kwargs,
                             monitor_kwargs={"info_keywords": ("episode_cost",
                                                               "episode_collision")})
+        self.penalty_env = None
+        if self.multiplier is not None:  # below the normalisation: it sees the env's reward
+            from .lagrangian import wrap_cost_penalty
+
+            venv = self.penalty_env = wrap_cost_penalty(venv)
         if self.norm_kw is not None:
             venv = VecNormalize(venv, **self.norm_kw)
         return venv
@@ -126,6 +147,8 @@ class TrainingRun:
         res["train_cost"] = float(np.mean([e.get("episode_cost", np.nan) for e in buf])) \
             if buf else float("nan")
         res["timesteps"] = int(model.num_timesteps)
+        res["lagrange_multiplier"] = (self.multiplier.value if self.multiplier is not None
+                                      else float("nan"))
         res["wall_time"] = self._t_wall + (time.perf_counter() - self._t0)
         self._log_tensorboard(res)
         path = self.out / "curve.csv"
@@ -188,6 +211,7 @@ class TrainingRun:
                 "run": self.identity(), "budget": self.timesteps,
                 "timesteps": int(model.num_timesteps), "env_kwargs": self.env_kwargs,
                 "hyperparams": self.hp, "sb3": stable_baselines3.__version__,
+                **({"lagrangian": self.multiplier.state()} if self.multiplier else {}),
                 "wall_time": self._t_wall + (time.perf_counter() - self._t0),
                 "command": f"smpc-gym train --algo {self.algo} --env {self.env_id} "
                            f"--timesteps {self.timesteps} --seed {self.seed} "
@@ -215,7 +239,7 @@ class TrainingRun:
     def _new_model(self, venv):
         from stable_baselines3 import PPO, SAC
 
-        cls = {"ppo": PPO, "sac": SAC}[self.algo]
+        cls = {"ppo": PPO, "sac": SAC, "ppo_lag": PPO}[self.algo]
         return cls(self.policy, venv, seed=self.seed, device="cpu", verbose=0,
                    tensorboard_log=str(self.out / "tb"), **self.algo_kwargs)
 
@@ -239,13 +263,15 @@ class TrainingRun:
         model.policy.load_state_dict(policy.state_dict())
         load_state(ck, self.algo, model)
         self._t_wall = float(meta.get("wall_time", 0.0))
+        if self.multiplier is not None and "lagrangian" in meta:
+            self.multiplier.load(meta["lagrangian"])
         # the curve keeps only rows up to the checkpoint (later ones are re-done)
         path = self.out / "curve.csv"
         if path.is_file():
             with path.open() as f:
                 rows = [r for r in csv.DictReader(f) if int(r["timesteps"]) <= model.num_timesteps]
             with path.open("w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=CURVE_FIELDS)
+                w = csv.DictWriter(f, fieldnames=CURVE_FIELDS, restval="nan")
                 w.writeheader()
                 w.writerows(rows)
         return model, venv
@@ -277,7 +303,11 @@ class TrainingRun:
         if not resumed:
             self.evaluate(model)  # the untrained policy: the curve's first point
         if remaining > 0:
-            cb = _callback_class()(self, self.eval_freq)
+            cb = [_callback_class()(self, self.eval_freq)]
+            if self.multiplier is not None:
+                from .lagrangian import multiplier_callback
+
+                cb.append(multiplier_callback(self.multiplier, self.penalty_env))
             model.learn(remaining, callback=cb, reset_num_timesteps=not resumed,
                         tb_log_name="run", progress_bar=self.progress)
         final = self.evaluate(model)
@@ -342,14 +372,20 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
 
     folder = Path(folder)
     groups: dict[str, list[dict[str, np.ndarray]]] = {}
+    budgets: dict[str, float] = {}  # PPO-Lagrangian runs: the cost budget line
     for path in sorted(folder.glob("*/curve.csv")):
         with path.open() as f:
             rows = list(csv.DictReader(f))
         if not rows:
             continue
-        algo = path.parent.name.split("_")[0].upper()
+        algo = "_".join(path.parent.name.split("_")[:-2]).upper() or path.parent.name.upper()
+        meta = path.parent / "checkpoint" / "model.json"
+        if meta.is_file():
+            lag = json.loads(meta.read_text()).get("lagrangian")
+            if lag:
+                budgets[algo] = float(lag["settings"]["cost_budget"])
         groups.setdefault(algo, []).append(
-            {k: np.array([float(r[k]) for r in rows]) for k in CURVE_FIELDS})
+            {k: np.array([float(r.get(k) or "nan") for r in rows]) for k in CURVE_FIELDS})
     refs = {}
     if (folder / "references.json").is_file():
         refs = json.loads((folder / "references.json").read_text())
@@ -374,6 +410,9 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
                                     "final_max": float(np.max([r[m][-1] for r in runs]))})
             for name, ref in refs.items():  # "SMPC" / "MPC": the benchmark's smpc / mpc
                 ax.axhline(ref[m], color=agent_color(name), ls="--", label=name)
+            if m == "cost":
+                for algo, d in budgets.items():
+                    ax.axhline(d, color=agent_color(algo), ls=":", label=f"{algo} budget")
             ax.set_xlabel(xlabel)
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)

@@ -22,20 +22,23 @@ from typing import Any
 import numpy as np
 
 FORMAT = "smpc-gym-weights-1"
-POLICY_CLASSES = {"ppo": "ActorCriticPolicy", "sac": "SACPolicy"}
+POLICY_CLASSES = {"ppo": "ActorCriticPolicy", "sac": "SACPolicy",
+                  "ppo_lag": "ActorCriticPolicy"}
+BASE_ALGO = {"ppo": "ppo", "sac": "sac", "ppo_lag": "ppo"}
+"""The SB3 algorithm under each of ours (PPO-Lagrangian is PPO on a penalised reward)."""
 
 
 def _policy_class(algo: str):
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.sac.policies import SACPolicy
 
-    return {"ppo": ActorCriticPolicy, "sac": SACPolicy}[algo]
+    return {"ppo": ActorCriticPolicy, "sac": SACPolicy}[BASE_ALGO[algo]]
 
 
 def policy_spec(algo: str, model) -> dict[str, Any]:
     """What rebuilds ``model.policy``: class, JSON-able keyword arguments and spaces."""
     kwargs = dict(getattr(model, "policy_kwargs", {}) or {})
-    if algo == "ppo":
+    if BASE_ALGO[algo] == "ppo":
         kwargs.setdefault("use_sde", bool(getattr(model, "use_sde", False)))
     try:
         json.dumps(kwargs, allow_nan=False)
@@ -125,7 +128,7 @@ def load_checkpoint(prefix: Path) -> tuple[Any, dict[str, Any], dict[str, Any] |
 
 # --- resumable training state ----------------------------------------------------------
 def _optimizers(algo: str, model) -> dict[str, Any]:
-    if algo == "ppo":
+    if BASE_ALGO[algo] == "ppo":
         return {"policy": model.policy.optimizer}
     opts = {"actor": model.actor.optimizer, "critic": model.critic.optimizer}
     if getattr(model, "ent_coef_optimizer", None) is not None:

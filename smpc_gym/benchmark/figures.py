@@ -21,7 +21,8 @@ AGENT_COLORS: dict[str, str] = {
     "smpc": "#1f77b4", "smpc_p0.9": "#1f77b4", "smpc_p0.99": "#9467bd",
     "smpc_blind": "#17becf", "smpc_realtime": "#bcbd22", "smpc_quadratic": "#8c564b",
     "smpc_thesis_open_loop": "#e377c2", "mpc": "#ff7f0e", "lane_keeping": "#d62728",
-    "ppo": "#2ca02c", "sac": "#6b3e9e",
+    "ppo": "#2ca02c", "sac": "#6b3e9e", "ppo_lag": "#17becf", "ppo+filter": "#bcbd22",
+    "sac+filter": "#7f7f7f", "lane_keeping+filter": "#8c564b", "ppo_lag+filter": "#9edae5",
 }
 """Fixed colours of the shipped agents (suite names; ``ppo:<path>`` takes ``ppo``'s)."""
 OTHER_COLORS = ("#393b79", "#637939", "#843c39", "#7b4173", "#3182bd", "#e6550d", "#31a354",
@@ -40,7 +41,7 @@ def agent_color(name: str) -> str:
     if key in AGENT_COLORS:
         return AGENT_COLORS[key]
     algo = key.partition(":")[0]
-    if algo in ("ppo", "sac"):
+    if algo in ("ppo", "sac", "ppo_lag"):
         return AGENT_COLORS[algo]
     return OTHER_COLORS[zlib.crc32(key.encode()) % len(OTHER_COLORS)]
 

@@ -57,6 +57,10 @@ def make_agent(spec: dict[str, Any], env, scenario: str):
     if kind == "factory":
         mod, _, fn = spec["factory"].partition(":")
         return getattr(importlib.import_module(mod), fn)(env)
+    if kind == "filter":
+        from ..agents import SafetyFilterAgent
+
+        return SafetyFilterAgent(make_agent(spec["inner"], env, scenario), env, **spec["config"])
     raise ValueError(f"unknown agent kind {kind!r}")
 
 
@@ -117,7 +121,8 @@ def run_episode(task: dict[str, Any], out: str | None = None,
         row.update(status="ok", error="", reason=ep.reason)
         settings = getattr(agent, "settings", None)
         row["nominal_risk"] = 1.0 - settings.p if settings is not None else float("nan")
-        counts = {**getattr(agent, "status_counts", {}), **getattr(agent, "solver_counts", {})}
+        counts = {**getattr(agent, "status_counts", {}), **getattr(agent, "solver_counts", {}),
+                  **{f"filter_{k}": v for k, v in getattr(agent, "filter_counts", {}).items()}}
         row["plan_status"] = json.dumps(counts) if counts else ""
         if out is not None:
             folder = Path(out) / "trajectories"

@@ -13,12 +13,14 @@ Names: a scenario is its short name (a key of ``envs/scenarios.yaml``) or its fu
 
 Agent kinds: a key of ``agents/smpc.yaml`` (an SMPC planner preset; ``mpc`` is p = 0.5 with
 Sigma = 0), ``smpc`` (SMPCAgent's defaults), ``lane_keeping`` (the LQR baseline), ``ppo`` /
-``sac`` (the shipped checkpoint trained on that scenario, ``<algo>_<Scenario>``, or the one
+``sac`` / ``ppo_lag`` (PPO-Lagrangian) (the shipped checkpoint trained on that scenario,
+``<algo>_<Scenario>``, or the one
 the suite maps it to under ``checkpoints: {ppo: {Scenario: name-or-path}}``; never a
 substitute), or ``ppo:<path>`` / ``sac:<path>`` (a checkpoint, refused on a scenario of
 another env id or layout), or ``package.module:factory`` (your own agent: ``factory(env)``
 returns an object with SB3's ``predict`` and optionally ``reset``; this is code and runs as
-such).
+such). Any of them followed by ``+filter`` (``ppo+filter``, ``lane_keeping+filter``) runs behind
+the SMPC predictive safety filter (planner preset ``smpc_p0.9``).
 """
 
 from __future__ import annotations
@@ -34,7 +36,12 @@ import yaml
 from ..envs.config import EVAL_SEEDS
 from ..presets import AGENT_FILE, SCENARIO_FILE
 
-BUILTIN_AGENTS = ("smpc", "lane_keeping", "ppo", "sac")
+BUILTIN_AGENTS = ("smpc", "lane_keeping", "ppo", "sac", "ppo_lag")
+RL_ALGOS = ("ppo", "sac", "ppo_lag")
+FILTER_SUFFIX = "+filter"
+"""``<agent>+filter``: that agent behind the SMPC safety filter (agents/safety_filter.py) with
+the planner preset ``FILTER_PRESET``."""
+FILTER_PRESET = "smpc_p0.9"
 
 DEFAULT_SUITE: dict[str, Any] = {
     "name": "default",
@@ -118,9 +125,11 @@ def resolve_agent(name: str, smpc_presets: dict[str, Any] | None = None) -> str:
                          f"{sorted(smpc_presets)}, {list(BUILTIN_AGENTS)}, ppo:<path>, "
                          "sac:<path> or package.module:factory")
     name = name.strip()
+    if name.lower().endswith(FILTER_SUFFIX):
+        return resolve_agent(name[:-len(FILTER_SUFFIX)], smpc_presets) + FILTER_SUFFIX
     head, sep, rest = name.partition(":")
     if sep:
-        return f"{head.lower()}:{rest}" if head.lower() in ("ppo", "sac") else name
+        return f"{head.lower()}:{rest}" if head.lower() in RL_ALGOS else name
     for k in (*smpc_presets, *BUILTIN_AGENTS):
         if k.lower() == name.lower():
             return k
@@ -191,6 +200,13 @@ def _resolve_agent(name: str, smpc_presets: dict[str, Any], scenarios: dict[str,
                    where: str, mapping: dict[str, Any] | None = None) -> dict[str, Any]:
     from ..agents.smpc_agent import settings_from
 
+    if name.endswith(FILTER_SUFFIX):
+        inner = _resolve_agent(name[:-len(FILTER_SUFFIX)], smpc_presets, scenarios, where,
+                               mapping)
+        if inner["kind"] == "filter":
+            raise ValueError(f"{where}: agent {name!r}: one safety filter is enough")
+        return {"kind": "filter", "inner": inner,
+                "config": dict(smpc_presets.get(FILTER_PRESET) or {})}
     if name in smpc_presets or name == "smpc":
         cfg = dict(smpc_presets.get(name) or {})
         try:
@@ -201,7 +217,7 @@ def _resolve_agent(name: str, smpc_presets: dict[str, Any], scenarios: dict[str,
     if name == "lane_keeping":
         return {"kind": "lane_keeping"}
     algo, _, path = name.partition(":")
-    if path and algo not in ("ppo", "sac"):  # "package.module:factory", factory(env) -> agent
+    if path and algo not in RL_ALGOS:  # "package.module:factory", factory(env) -> agent
         import importlib
 
         try:
@@ -211,7 +227,7 @@ def _resolve_agent(name: str, smpc_presets: dict[str, Any], scenarios: dict[str,
         if not callable(fn):
             raise ValueError(f"{where}: agent factory {name!r} is not callable")
         return {"kind": "factory", "factory": name}
-    if algo in ("ppo", "sac"):
+    if algo in RL_ALGOS:
         return _resolve_rl(name, algo, path, scenarios, mapping or {}, where)
     raise ValueError(f"{where}: unknown agent {name!r}; allowed (any case): "
                      f"{sorted(smpc_presets)} (from {AGENT_FILE}), {list(BUILTIN_AGENTS)}, "
@@ -231,8 +247,9 @@ def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
                          "agents, seeds, checkpoints")
     mapping = raw.get("checkpoints") or {}
     if not isinstance(mapping, dict) or not all(
-            a in ("ppo", "sac") and isinstance(m, dict) for a, m in mapping.items()):
-        raise ValueError(f"{where}: checkpoints must map ppo / sac to {{scenario: checkpoint}}, "
+            a in RL_ALGOS and isinstance(m, dict) for a, m in mapping.items()):
+        raise ValueError(f"{where}: checkpoints must map ppo / sac / ppo_lag to {{scenario: "
+                         "checkpoint}}, "
                          f"got {mapping!r}")
     for flag, given in (("--agents", agents), ("--envs", envs)):
         if given is not None and not [g for g in given if str(g).strip()]:
