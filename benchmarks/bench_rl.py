@@ -1,63 +1,89 @@
-"""Training throughput of the SB3 baselines on this machine (env steps per second of
-``model.learn`` with the shipped hyperparameters: agents/ppo.yaml, agents/sac.yaml), and the
-evaluation of the shipped checkpoints next to SMPC and MPC on the same evaluation seeds.
+"""RL baselines on this machine: training throughput (env steps per second of ``model.learn``
+with 1 torch thread) for the shipped presets and for the SAC replay ratios the preset was
+chosen from, and the plateau test of the training curves under a folder.
 
-    python benchmarks/bench_rl.py
+    python benchmarks/bench_rl.py                 # throughput table
+    python benchmarks/bench_rl.py --plateau runs/rl   # plateau of every */*/curve.csv
+
+Plateau (issue 14): a run has plateaued when the mean evaluation return over the last 20% of
+its budget is within 2% of its best evaluation (of the best's magnitude).
 """
 
 from __future__ import annotations
 
+import argparse
+import csv
 import time
+from pathlib import Path
 
-import gymnasium as gym
+import numpy as np
 import torch
 
 import smpc_gym  # noqa: F401
-from smpc_gym.agents import LaneKeepingAgent, MPCAgent, SMPCAgent
-from smpc_gym.agents.rl import evaluate_on_seeds, load_rl_agent
 from smpc_gym.agents.training import TrainingRun
-from smpc_gym.envs.config import EVAL_SEEDS
 
-ENVS = ("smpc_gym/StaticObstacle-v0", "smpc_gym/Crosswind-v0", "smpc_gym/HighwayReplay-v0")
+SAC_RATIOS = ({"n_envs": 1, "train_freq": 1, "gradient_steps": 1},
+              {"n_envs": 1, "train_freq": 8, "gradient_steps": 4},
+              {"n_envs": 4, "train_freq": 4, "gradient_steps": 2},
+              {"n_envs": 8, "train_freq": 4, "gradient_steps": 2})
 
 
-def throughput(algo: str, steps: int, env_id: str = "smpc_gym/Crosswind-v0") -> float:
-    torch.set_num_threads(1)
-    run = TrainingRun(algo, env_id, seed=0, timesteps=steps, progress=False)
-    venv = run.make_env()
+def throughput(algo: str, steps: int, env_id: str = "smpc_gym/Crosswind-v0",
+               **override) -> float:
+    """Env steps/s of ``steps`` steps of learning (SAC: after its warm-up)."""
     from stable_baselines3 import PPO, SAC
 
-    cls = {"ppo": PPO, "sac": SAC}[algo]
-    kw = dict(run.algo_kwargs)
+    torch.set_num_threads(1)
+    n_envs = override.pop("n_envs", None)
+    run = TrainingRun(algo, env_id, seed=0, timesteps=steps, progress=False, n_envs=n_envs)
+    venv = run.make_env()
+    cls = {"ppo": PPO, "sac": SAC, "ppo_lag": PPO}[algo]
+    kw = {**run.algo_kwargs, **override}
     if algo == "sac":
-        kw["learning_starts"] = 0  # measure steady-state training, not the warm-up
+        kw["learning_starts"] = 0  # steady-state training, not the warm-up
     model = cls(run.policy, venv, seed=0, device="cpu", verbose=0, **kw)
     t = time.perf_counter()
     model.learn(steps)
     return steps / (time.perf_counter() - t)
 
 
+def plateau(curve: Path) -> dict[str, float]:
+    rows = list(csv.DictReader(curve.open()))
+    ts = np.array([float(r["timesteps"]) for r in rows])
+    ret = np.array([float(r["return"]) for r in rows])
+    tail = ret[ts >= 0.8 * ts[-1]]
+    best = float(ret.max())
+    gap = (best - tail.mean()) / max(abs(best), 1e-9)
+    return {"steps": ts[-1], "wall_s": float(rows[-1]["wall_time"]), "best": best,
+            "last20": float(tail.mean()), "gap": float(gap), "plateau": bool(gap <= 0.02),
+            "steps_to_best": float(ts[int(np.argmax(ret))])}
+
+
 def main() -> None:
-    print("| algorithm | env steps/s (Crosswind-v0, shipped hyperparameters, 1 torch thread) |")
-    print("|---|---|")
-    print(f"| PPO (8 envs, n_steps 256, 10 epochs) | {throughput('ppo', 32768):,.0f} |")
-    print(f"| SAC (train_freq 8, gradient_steps 4) | {throughput('sac', 4000):,.0f} |")
-    print("\nshipped checkpoints vs planners on the evaluation seeds "
-          f"{EVAL_SEEDS[0]}..{EVAL_SEEDS[-1]}:\n")
-    print("| scenario | agent | return | episode cost | collision rate | steps |")
-    print("|---|---|---|---|---|---|")
-    for env_id in ENVS:
-        short = env_id.split("/")[1].split("-")[0]
-        env = gym.make(env_id)
-        agents = {"SMPC p=0.9": SMPCAgent(env), "MPC": MPCAgent(env),
-                  "LaneKeeping": LaneKeepingAgent(env),
-                  "PPO": load_rl_agent(f"ppo_{short}", env_id),
-                  "SAC": load_rl_agent(f"sac_{short}", env_id)}
-        for name, agent in agents.items():
-            r = evaluate_on_seeds(agent.predict, env_id, EVAL_SEEDS, reset=agent.reset)
-            print(f"| {short} | {name} | {r['return']:.1f} | {r['cost']:.1f} | "
-                  f"{r['collision_rate']:.2f} | {r['length']:.0f} |", flush=True)
-        env.close()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plateau", default=None, help="folder of <scenario>/<run>/curve.csv")
+    args = ap.parse_args()
+    if args.plateau:
+        print("| run | env steps | wall time (min) | best return | mean of last 20% | gap | "
+              "plateau (gap <= 2%) | steps to best |")
+        print("|---|---|---|---|---|---|---|---|")
+        for c in sorted(Path(args.plateau).glob("*/*/curve.csv")):
+            p = plateau(c)
+            print(f"| {c.parent.name} | {p['steps']:,.0f} | {p['wall_s'] / 60:.0f} | "
+                  f"{p['best']:.1f} | {p['last20']:.1f} | {p['gap']:.1%} | "
+                  f"{'yes' if p['plateau'] else 'no'} | {p['steps_to_best']:,.0f} |")
+        return
+    print("| algorithm | settings | env steps/s (Crosswind-v0, 1 torch thread) |")
+    print("|---|---|---|")
+    print(f"| PPO | preset (8 envs, n_steps 256, batch 512, 20 epochs) | "
+          f"{throughput('ppo', 32768):,.0f} |", flush=True)
+    print(f"| PPO-Lagrangian | preset (as PPO) | {throughput('ppo_lag', 32768):,.0f} |",
+          flush=True)
+    for r in SAC_RATIOS:
+        ratio = r["gradient_steps"] / (r["n_envs"] * r["train_freq"])
+        print(f"| SAC | {r['n_envs']} envs, train_freq {r['train_freq']}, gradient_steps "
+              f"{r['gradient_steps']} (ratio 1/{1 / ratio:.0f}) | "
+              f"{throughput('sac', 4000, **dict(r)):,.0f} |", flush=True)
 
 
 if __name__ == "__main__":

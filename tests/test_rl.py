@@ -285,3 +285,34 @@ def test_sac_resume_restores_the_replay_buffer_without_pickles(tmp_path):
     r.extend = True
     r.run()
     assert json.loads((tmp_path / "sac" / "final.json").read_text())["timesteps"] == 600
+
+
+def _readme_checkpoint_table():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    block = text.split("<!-- shipped-checkpoints -->")[1].split("<!-- /shipped-checkpoints -->")[0]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in block.splitlines()
+            if line.startswith("| ") and not line.startswith("| checkpoint")]
+    return [(r[0], int(r[1]), float(r[2]), float(r[3]), int(r[4])) for r in rows]
+
+
+def test_readme_checkpoint_table_is_reproduced():
+    """Every shipped checkpoint's episodes on the README's two seeds give its numbers (return
+    to 1% + 0.5: torch's float32 kernels differ by an ulp between CPUs; cost and length
+    exactly), and the table lists every shipped checkpoint."""
+    table = _readme_checkpoint_table()
+    shipped = sorted(p.stem for p in CHECKPOINT_DIR.glob("*.json"))
+    assert sorted({r[0] for r in table}) == shipped
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "shipped_checkpoint_table.py"
+    spec = importlib.util.spec_from_file_location("shipped_checkpoint_table", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    got = {(n, s): (r, c, k) for n, s, r, c, k in mod.rows()}
+    for name, seed, ret, cost, steps in table:
+        r, c, k = got[(name, seed)]
+        assert abs(r - ret) <= 0.01 * abs(ret) + 0.5, (name, seed, r, ret)
+        assert (c, k) == (cost, steps), (name, seed)

@@ -27,6 +27,7 @@ from .scaling import ruiz_equilibration
 
 YAW_SLACK_SCALE = 0.1  # rad/s of yaw-rate bound relaxed per unit of the step's road slack
 RHO0 = 0.1  # OSQP's initial ADMM step size (adaptive rho moves it during a solve)
+PIN_BAND = 1e-5  # half width (rad, m/s^2) of a pinned first input's box (set_first_input)
 BIG = 1e9  # finite "infinity": bounds never switch type, so OSQP never re-classifies a row
 
 
@@ -313,13 +314,14 @@ class HorizonQP:
                         weight: np.ndarray | None = None) -> None:
         """Constrain or re-weight u_0 = (delta_f [rad], a_x [m/s^2]) from the next write on.
 
-        ``pin``: u_0 fixed to this value (its box rows become equalities). ``target`` with
+        ``pin``: u_0 fixed to this value (to within ``PIN_BAND``). ``target`` with
         ``weight`` (2,): u_0's input weight R is replaced by ``weight`` on the distance
         ``||u_0 - target||^2``. Neither: the planner's own QP (the default)."""
         lo, hi = self.r_box, self.r_box + NU
-        if pin is not None:
-            self.l[lo:hi] = self.u[lo:hi] = np.clip(np.asarray(pin, float), self.u_min,
-                                                   self.u_max)
+        if pin is not None:  # a band of PIN_BAND, not an equality: interior-point solvers
+            # (PIQP) and ADMM both slow down tenfold on a box with no interior
+            c = np.clip(np.asarray(pin, float), self.u_min + PIN_BAND, self.u_max - PIN_BAND)
+            self.l[lo:hi], self.u[lo:hi] = c - PIN_BAND, c + PIN_BAND
         else:
             self.l[lo:hi], self.u[lo:hi] = self.u_min, self.u_max
         base = self.P.data[self._u0_diag]
