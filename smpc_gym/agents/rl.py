@@ -74,6 +74,19 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> 
     return dict(entry)
 
 
+class LinearSchedule:
+    """rl-zoo's ``lin_<value>``: ``value * progress_remaining`` (1 -> 0 over the budget)."""
+
+    def __init__(self, value: float):
+        self.value = float(value)
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.value * progress_remaining
+
+    def __repr__(self) -> str:
+        return f"lin_{self.value:g}"
+
+
 def split_hyperparams(hp: dict[str, Any]) -> tuple[dict[str, Any], int, int, dict | None]:
     """rl-zoo entry -> (algorithm kwargs, n_timesteps, n_envs, VecNormalize kwargs or None)."""
     hp = dict(hp)
@@ -87,6 +100,9 @@ def split_hyperparams(hp: dict[str, Any]) -> tuple[dict[str, Any], int, int, dic
     for k in ("policy_kwargs", "lagrangian"):
         if isinstance(hp.get(k), str):
             hp[k] = literal_call(hp[k])
+    for k in ("learning_rate", "clip_range"):  # rl-zoo's linear schedules: "lin_3e-4"
+        if isinstance(hp.get(k), str) and hp[k].startswith("lin_"):
+            hp[k] = LinearSchedule(float(hp[k][4:]))
     for k in ("learning_rate", "buffer_size", "batch_size", "learning_starts"):
         if isinstance(hp.get(k), str):
             hp[k] = float(hp[k])
