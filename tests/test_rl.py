@@ -175,18 +175,21 @@ def test_missing_rl_extra_gives_one_clear_line(tmp_path):
 
 
 def test_shipped_checkpoints_give_the_actions_of_the_sb3_zips_they_replace():
-    """tests/data/shipped_rl_actions.npz: actions of the shipped checkpoints' SB3 zips (loaded
-    with SB3's ``load``) on fixed observations; the weights-only files must give the same."""
+    """tests/data/shipped_rl_actions.npz: actions of the SB3 zips of the shipped checkpoints
+    that were converted from zips (loaded with SB3's ``load``) on fixed observations; the
+    weights-only files must give the same. Checkpoints trained by ``smpc-gym train`` are
+    written weights-only from the live model (no zip exists): the README table covers them."""
     from pathlib import Path
 
     ref = np.load(Path(__file__).parent / "data" / "shipped_rl_actions.npz")
-    for short in ("StaticObstacle", "Crosswind", "HighwayReplay"):
-        for algo in ("ppo", "sac"):
-            a, _ = load_rl_agent(f"{algo}_{short}").predict(ref[f"obs_{short}"])
-            # to float32 rounding: torch's kernels differ by a unit in the last place between
-            # CPUs (seen: 1.2e-7 on one host, 0 on another)
-            np.testing.assert_allclose(a, ref[f"{algo}_{short}"], rtol=0, atol=1e-6,
-                                       err_msg=f"{algo} {short}")
+    converted = [k for k in ref.files if not k.startswith("obs_")]
+    assert len(converted) >= 3  # checkpoints trained natively weights-only are not in here
+    for name in converted:
+        short = name.split("_", 1)[1]
+        a, _ = load_rl_agent(name).predict(ref[f"obs_{short}"])
+        # to float32 rounding: torch's kernels differ by a unit in the last place between
+        # CPUs (seen: 1.2e-7 on one host, 0 on another)
+        np.testing.assert_allclose(a, ref[name], rtol=0, atol=1e-6, err_msg=name)
     assert not list(CHECKPOINT_DIR.glob("*.zip")) and not list(CHECKPOINT_DIR.glob("*.pkl"))
 
 

@@ -412,7 +412,11 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
                 ax.axhline(ref[m], color=agent_color(name), ls="--", label=name)
             if m == "cost":
                 for algo, d in budgets.items():
-                    ax.axhline(d, color=agent_color(algo), ls=":", label=f"{algo} budget")
+                    ax.axhline(d, color=agent_color(algo), ls=":", lw=2,
+                               label=f"{algo} cost budget")
+                if budgets:
+                    ax.legend(handles=[h for h in ax.get_lines()
+                                       if "budget" in str(h.get_label())], fontsize=8)
             ax.set_xlabel(xlabel)
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
