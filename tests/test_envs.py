@@ -181,6 +181,78 @@ def test_vector_env_physics_equals_single_env_without_obstacles():
     np.testing.assert_allclose(o_v[0], o_s)
 
 
+def _single_env_episodes(scenario, seed, actions, max_steps):
+    """(obs, reward, terminated, truncated) of a RoadEnv reset once with ``seed`` and then
+    reset without a seed after every episode end, under the NEXT_STEP convention (the step
+    after an end returns the reset observation, reward 0)."""
+    from smpc_gym.envs import RoadEnv
+
+    env = RoadEnv(SCENARIOS[scenario])
+    obs, _ = env.reset(seed=seed)
+    rows, done, steps = [], False, 0
+    for a in actions:
+        if done:
+            obs, _ = env.reset()
+            rows.append((obs, 0.0, False, False))
+            done, steps = False, 0
+            continue
+        obs, r, te, _, _ = env.step(a)
+        steps += 1
+        tr = not te and steps >= max_steps
+        rows.append((obs, r, te, tr))
+        done = te or tr
+    return rows
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_vector_sub_envs_run_the_single_env_episodes_across_autoresets(threads):
+    # Sub-env i of a vector env reset with seed s runs the episodes of a RoadEnv reset once
+    # with s + i, episode after episode (collisions and truncations, each next episode drawn
+    # from the sub-env's own generator and started inside the compiled loop), bit for bit,
+    # with the serial loop and with numba's threads alike.
+    n, steps, max_steps = 70, 260, 60
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-0.3, 0.6, (steps, n, 2)).astype(np.float32)
+    venv = RoadVectorEnv(n, SCENARIOS["StaticObstacle"], max_episode_steps=max_steps,
+                         num_threads=threads)
+    assert venv.threads.candidates == (threads,)
+    v_obs, _ = venv.reset(seed=11)
+    rows = [venv.step(acts[k]) for k in range(steps)]
+    ends = sum(int(np.sum(r[2] | r[3])) for r in rows)
+    assert ends > n  # several episodes per sub-env, both kinds of end
+    assert any(r[2].any() for r in rows) and any(r[3].any() for r in rows)
+    for i in (0, 37, n - 1):
+        ref = _single_env_episodes("StaticObstacle", 11 + i, acts[:, i], max_steps)
+        for k, (o, r, te, tr) in enumerate(ref):
+            assert rows[k][0].dtype == np.float32
+            np.testing.assert_array_equal(rows[k][0][i], o, err_msg=f"env {i} step {k}")
+            assert (rows[k][1][i], rows[k][2][i], rows[k][3][i]) == (r, te, tr), (i, k)
+
+
+def test_vector_thread_choice_is_serial_below_64_and_times_both_above():
+    from smpc_gym.envs.threads import ThreadChoice
+
+    assert RoadVectorEnv(63).threads.candidates == (1,)
+    big = ThreadChoice(64)
+    top = big.candidates[-1]
+    assert big.candidates == ((1,) if top == 1 else (1, top))
+    with pytest.raises(ValueError, match="num_threads must be None"):
+        RoadVectorEnv(4, num_threads=0)
+    if top == 1:
+        return
+    # the faster candidate by recent wall time is used, the other re-timed now and then
+    seen = []
+    for _ in range(64):
+        k = big.next()
+        seen.append(k)
+        big.record(k, 1.0 if k == top else 3.0)  # as on a quiet host: threads win
+    assert big.current == top and seen.count(1) >= 3 and seen[-8:].count(top) >= 7
+    for _ in range(80):  # a busy process takes a core: threads now slower than 1
+        k = big.next()
+        big.record(k, 6.0 if k == top else 3.0)
+    assert big.current == 1
+
+
 def test_vector_and_single_env_infos_have_the_same_keys_and_types():
     single = gym.make(IDS[0])
     venv = gym.make_vec(IDS[0], num_envs=3, vectorization_mode="vector_entry_point")

@@ -1,7 +1,7 @@
 """Compiled glue of one control step: actuator limits -> plant -> wind -> detection ->
 observation -> reward/cost. The physics live in ``vehicle``, ``wind`` and ``obstacles``; this
-module only calls them. The same per-env kernels serve the single env and, in a parallel
-loop, the vector env, so both are one code path.
+module only calls them. The same per-env kernels serve the single env and, in the loops of
+:mod:`.vector_core`, the vector env, so both are one code path.
 
 Per-step random numbers come from a counter-based generator keyed by the episode's key (drawn
 from the env's ``np_random`` at reset) and the step index: one seed fixes an episode, whatever
@@ -13,10 +13,9 @@ from __future__ import annotations
 from math import cos, isfinite, log, pi, sqrt
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..obstacles.geometry import rectangles_signed_distance
-from ..obstacles.streams import headings_from_velocity, waypoint_positions
 from ..road import WORLD_DS, road_to_world
 from ..vehicle.dynamics import interp1, rk4_step
 from ..wind import forecast_along, mean_profile
@@ -216,51 +215,3 @@ def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_a
     out[R_ALAT], out[R_JERK], out[R_PROGRESS], out[R_DRATE] = ay, jerk, progress, drate
     out[R_BOUND] = 1.0 if bound else 0.0
     return reason
-
-
-@njit(cache=True, parallel=True)
-def vector_step(st, action, cfg, p, ks, kv, wtab, tables, n_wp, o_half, o_active, det_off,
-                keys, obs, lo, hi, out, rtab):
-    """:func:`env_step` over N envs with waypoint-scripted obstacles (``tables`` (N, M, W, 3))."""
-    n, m = st.shape[0], o_half.shape[1]
-    for e in prange(n):
-        pos = np.empty((m, 2))
-        vel = np.empty((m, 2))
-        head = np.empty(m)
-        waypoint_positions(st[e, S_T] + cfg[e, C_DT], tables[e], n_wp[e], pos, vel)
-        headings_from_velocity(vel, head)
-        env_step(st[e], action[e], cfg[e], p, ks, kv, wtab, pos, vel, head, o_half[e],
-                 o_active[e], np.zeros(m), det_off[e], keys[e], obs[e], lo, hi, out[e], rtab)
-
-
-@njit(cache=True)
-def vector_observe_one(st, cfg, ks, kv, wtab, table, n_wp, o_half, o_active, det_off, key, obs,
-                       lo, hi, rtab):
-    """Observation of one sub-env of the vector env after a reset."""
-    m = o_half.shape[0]
-    pos = np.empty((m, 2))
-    vel = np.empty((m, 2))
-    head = np.empty(m)
-    waypoint_positions(st[S_T], table, n_wp, pos, vel)
-    headings_from_velocity(vel, head)
-    return observe(st, cfg, ks, kv, wtab, pos, vel, head, o_half, o_active, np.zeros(m),
-                   det_off, key, obs, lo, hi, rtab)
-
-
-
-
-@njit(cache=True)
-def vector_obstacle_truth(st, tables, n_wp, o_half, out):
-    """Fill ``out`` (N, M, 5) with the true s, e_y, heading, length, width of every scripted
-    obstacle of each sub-env at its current time (``info["obstacles"]`` of the vector env)."""
-    n, m = st.shape[0], o_half.shape[1]
-    pos = np.empty((m, 2))
-    vel = np.empty((m, 2))
-    head = np.empty(m)
-    for e in range(n):
-        waypoint_positions(st[e, S_T], tables[e], n_wp[e], pos, vel)
-        headings_from_velocity(vel, head)
-        for i in range(m):
-            out[e, i, 0], out[e, i, 1], out[e, i, 2] = pos[i, 0], pos[i, 1], head[i]
-            out[e, i, 3], out[e, i, 4] = 2.0 * o_half[e, i, 0], 2.0 * o_half[e, i, 1]
-    return out

@@ -1,10 +1,13 @@
-"""Batched vector env for Monte Carlo sweeps: N sub-envs advanced by one parallel compiled
-loop (the same per-env kernel as :class:`RoadEnv`). Scripted obstacle streams only."""
+"""Batched vector env for Monte Carlo sweeps and RL: N sub-envs advanced by one compiled loop
+(the same per-env kernel as :class:`RoadEnv`), autoresets and float32 observations included,
+on 1 thread or numba's threads as measured (:mod:`.threads`). Scripted obstacle streams only."""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -12,11 +15,12 @@ from gymnasium.vector.utils import batch_space
 
 from ..obstacles.streams import ScriptedStream
 from ..wind import WindState
-from . import core
+from . import core, vector_core
 from .attribution import collision_at_fault
 from .config import ScenarioConfig
 from .layout import OBS_DIM, observation_bounds
 from .road_env import constants, initial_state
+from .threads import ThreadChoice
 
 
 class RoadVectorEnv(VectorEnv):
@@ -28,14 +32,21 @@ class RoadVectorEnv(VectorEnv):
     ``offroad``, ``clearance``, ``wind``, ``delta``, ``a_x``, ``a_lat``, ``jerk``,
     ``steer_rate``, ``bound_violation``, ``reason``, ``state``; reset: ``clearance``, ``wind``,
     ``state``), each an array over the sub-envs of the single env's type (float64, bool,
-    ``reason`` as strings; ``state`` (N, 6)). ``reset(seed=s)`` seeds sub-env i with s + i.
+    ``reason`` as strings; ``state`` (N, 6)). ``reset(seed=s)`` seeds sub-env i with s + i;
+    sub-env i then runs the episodes a :class:`RoadEnv` reset once with seed s + i runs (each
+    next episode is drawn from the sub-env's generator as the single env draws it, and started
+    inside the compiled loop). The arrays returned by a step are new ones (no buffer is reused).
+
+    ``num_threads``: None chooses per step between the serial loop and numba's threads by
+    measured step time (:class:`~smpc_gym.envs.threads.ThreadChoice`; always serial below 64
+    sub-envs); an integer fixes it (1 = serial). Results do not depend on it.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int, scenario: ScenarioConfig | None = None,
                  max_episode_steps: int | None = None, render_mode: str | None = None,
-                 **overrides: Any):
+                 num_threads: int | None = None, **overrides: Any):
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if render_mode is not None:
@@ -44,6 +55,7 @@ class RoadVectorEnv(VectorEnv):
         self.config = base.replace(**overrides) if overrides else base
         self.num_envs = n = int(num_envs)
         self.max_episode_steps = max_episode_steps
+        self.threads = ThreadChoice(n, num_threads)
         lo, hi = observation_bounds()
         self._lo, self._hi = lo, hi
         self.single_observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32),
@@ -52,121 +64,145 @@ class RoadVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
         cfg = self.config
-        self._streams = [ScriptedStream(cfg.obstacles) for _ in range(n)]
-        m = self._streams[0].max_obstacles
-        w = self._streams[0].table.shape[1]
+        self._stream = ScriptedStream(cfg.obstacles)  # draws every sub-env's obstacle starts
+        m = self._stream.max_obstacles
+        w = self._stream.table.shape[1]
         self._p = cfg.params.as_array()
         self._ks, self._kv = cfg.road.knots()
         self._wtab = cfg.wind.table()
         self._rtab = cfg.road.world_table()
         self._centres = np.array([cfg.road.lane_center(i) for i in range(cfg.road.n_lanes)])
         self._ego_size = (float(cfg.params.length), float(cfg.params.width))
+        self._base_cfg = constants(cfg, WindState(spec=cfg.wind, dt=cfg.dt))
         self._st = np.zeros((n, core.N_STATE))
-        self._cfg = np.zeros((n, core.N_CFG))
+        self._cfg = np.tile(self._base_cfg, (n, 1))
         self._tables = np.zeros((n, m, w, 3))
         self._nwp = np.ones((n, m), dtype=np.int64)
-        fr0 = self._streams[0].frame(0.0)
+        fr0 = self._stream.frame(0.0)
         self._half = np.tile(fr0.half, (n, 1, 1))
         self._active = np.tile(fr0.active, (n, 1))
         self._det = np.zeros((n, m, 2))
         self._keys = np.zeros(n, dtype=np.uint64)
-        self._obs = np.zeros((n, OBS_DIM))
-        self._out = np.zeros((n, core.N_OUT))
+        self._steps = np.zeros(n, dtype=np.int64)
+        # the next episode of each sub-env, drawn ahead
+        self._p_st = np.zeros((n, core.N_STATE))
+        self._p_wind = np.zeros((n, vector_core.N_WIND))
+        self._p_tables = np.zeros((n, m, w, 3))
+        self._p_nwp = np.ones((n, m), dtype=np.int64)
+        self._p_det = np.zeros((n, m, 2))
+        self._p_keys = np.zeros(n, dtype=np.uint64)
+        # scratch of the compiled loop
+        self._pos, self._vel = np.zeros((n, m, 2)), np.zeros((n, m, 2))
+        self._head = np.zeros((n, m))
+        self._rate = np.zeros(m)
+        self._obs64 = np.zeros((n, OBS_DIM))
+        self._truth = np.zeros((n, m, 5))
         self._rngs = [np.random.default_rng(i) for i in range(n)]
         self._needs_reset = np.zeros(n, dtype=bool)
-        self._steps = np.zeros(n, dtype=np.int64)
-        self._clearance0 = np.zeros(n)
         self._was_reset = False
 
-    def _reset_one(self, i: int, seed: int | None) -> None:
-        if seed is not None:
-            self._rngs[i] = np.random.default_rng(seed)
+    def _draw(self, i: int) -> None:
+        """Draw sub-env i's next episode from its generator, in RoadEnv.reset's order."""
         rng, cfg = self._rngs[i], self.config
         child = rng.integers(0, 2**63 - 1, size=3)
         wind = WindState.reset(cfg.wind, cfg.dt, np.random.default_rng(child[0]))
-        stream = self._streams[i]
-        stream.reset(np.random.default_rng(child[1]))
-        self._tables[i] = stream.table
-        self._nwp[i] = stream.n_wp
+        self._stream.reset(np.random.default_rng(child[1]))
+        self._p_tables[i] = self._stream.table
+        self._p_nwp[i] = self._stream.n_wp
         det = cfg.detection
-        self._det[i] = np.random.default_rng(child[2]).standard_normal(self._det[i].shape) * (
+        self._p_det[i] = np.random.default_rng(child[2]).standard_normal(self._p_det[i].shape) * (
             det.offset_std_s, det.offset_std_ey)
-        self._keys[i] = np.uint64(rng.integers(0, 2**63 - 1))
-        self._cfg[i] = constants(cfg, wind)
-        self._st[i] = initial_state(cfg, rng)
-        self._st[i, core.S_TURB] = wind.turbulence
-        self._steps[i] = 0
-        self._clearance0[i] = core.vector_observe_one(
-            self._st[i], self._cfg[i], self._ks, self._kv, self._wtab, self._tables[i],
-            self._nwp[i], self._half[i], self._active[i], self._det[i], self._keys[i],
-            self._obs[i], self._lo, self._hi, self._rtab)
+        self._p_keys[i] = np.uint64(rng.integers(0, 2**63 - 1))
+        self._p_st[i] = initial_state(cfg, rng)
+        self._p_st[i, core.S_TURB] = wind.turbulence
+        self._p_wind[i] = wind.sign, wind.bias, wind.shift, wind.trend
+
+    def _run(self, actions: np.ndarray, start: np.ndarray):
+        """One pass of the compiled loop; fresh output arrays."""
+        n, m = self.num_envs, self._half.shape[1]
+        obs = np.empty((n, OBS_DIM), dtype=np.float32)
+        out = np.empty((n, core.N_OUT))
+        flags = np.empty((n, vector_core.N_FLAGS), dtype=bool)
+        truth = np.empty((n, m, 5))
+        k = self.threads.next()
+        if k == 1:
+            loop = vector_core.vector_step_serial
+        else:
+            numba.set_num_threads(k)
+            loop = vector_core.vector_step_parallel
+        t0 = time.perf_counter()
+        loop(self._st, actions, self._cfg, self._base_cfg, self._p, self._ks, self._kv,
+             self._wtab, self._tables, self._nwp, self._half, self._active, self._det,
+             self._keys, self._lo, self._hi, self._rtab, self._steps,
+             -1 if self.max_episode_steps is None else int(self.max_episode_steps), start,
+             self._p_st, self._p_wind, self._p_tables, self._p_nwp, self._p_det, self._p_keys,
+             self._pos, self._vel, self._head, self._rate, self._obs64, obs, out, flags, truth)
+        self.threads.record(k, time.perf_counter() - t0)
+        self._truth = truth
+        for i in np.flatnonzero(start):
+            self._draw(i)
+        return obs, out, flags, truth
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         seeds = seed if isinstance(seed, (list, tuple)) else (
             [None] * self.num_envs if seed is None else [seed + i for i in range(self.num_envs)])
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"reset(seed=...) needs one seed per sub-env ({self.num_envs}), "
+                             f"got {len(seeds)}")
         for i in range(self.num_envs):
-            self._reset_one(i, seeds[i])
+            if seeds[i] is not None:
+                self._rngs[i] = np.random.default_rng(seeds[i])
+            if seeds[i] is not None or not self._was_reset:
+                self._draw(i)  # else the episode drawn ahead is the next one
+        obs, out, _, truth = self._run(np.zeros((self.num_envs, 2)),
+                                       np.ones(self.num_envs, dtype=bool))
         self._needs_reset[:] = False
         self._was_reset = True
-        wind = np.array([core.true_lateral_wind(self._st[i], self._cfg[i], self._wtab)
-                         for i in range(self.num_envs)])
-        infos = {"clearance": self._clearance0.copy(), "wind": wind, "state": self.states,
-                 "obstacles": self.obstacle_truth()}
-        return self._obs.astype(np.float32), infos
+        infos = {"clearance": out[:, core.R_CLEARANCE], "wind": out[:, core.R_WIND],
+                 "state": self.states, "obstacles": truth}
+        return obs, infos
 
     def step(self, actions):
         if not self._was_reset:
             raise RuntimeError("RoadVectorEnv: call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
+        a = np.ascontiguousarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
         if not np.all(np.isfinite(a)):
             bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1))
             raise ValueError(f"RoadVectorEnv: actions of sub-envs {bad.tolist()} are not "
                              "finite")
-        resetting = np.flatnonzero(self._needs_reset)
-        core.vector_step(self._st, a, self._cfg, self._p, self._ks, self._kv, self._wtab,
-                         self._tables, self._nwp, self._half, self._active, self._det,
-                         self._keys, self._obs, self._lo, self._hi, self._out, self._rtab)
-        self._steps += 1
-        o = self._out
-        rewards = o[:, core.R_REWARD].copy()
-        terminated = o[:, core.R_REASON] != 0
-        truncated = (np.zeros(self.num_envs, dtype=bool) if self.max_episode_steps is None
-                     else self._steps >= self.max_episode_steps) & ~terminated
-        for i in resetting:  # NEXT_STEP autoreset: this step only resets
-            self._reset_one(i, None)
-        rewards[resetting] = 0.0
-        terminated[resetting] = False
-        truncated[resetting] = False
+        o_obs, o, flags, truth = self._run(a, self._needs_reset)
+        terminated = flags[:, vector_core.F_TERMINATED]
+        truncated = flags[:, vector_core.F_TRUNCATED]
         self._needs_reset = terminated | truncated
-        truth = self.obstacle_truth()
         collided = o[:, core.R_COLLISION] > 0
         at_fault = np.zeros(self.num_envs, dtype=bool)
         for i in np.flatnonzero(collided):  # rare: attribution in Python
             at_fault[i] = collision_at_fault(self._st[i], self._ego_size, truth[i],
                                              self._centres, self._rtab)
         infos = {
-            "cost": o[:, core.R_COST].copy(), "collision": collided,
+            "cost": o[:, core.R_COST], "collision": collided,
             "collision_at_fault": at_fault,
             "traffic_collisions": np.zeros(self.num_envs, dtype=np.int64),
-            "offroad": o[:, core.R_OFFROAD] > 0, "clearance": o[:, core.R_CLEARANCE].copy(),
-            "wind": o[:, core.R_WIND].copy(), "delta": o[:, core.R_DELTA].copy(),
-            "a_x": o[:, core.R_AX].copy(), "a_lat": o[:, core.R_ALAT].copy(),
-            "jerk": o[:, core.R_JERK].copy(), "steer_rate": o[:, core.R_DRATE].copy(),
+            "offroad": o[:, core.R_OFFROAD] > 0, "clearance": o[:, core.R_CLEARANCE],
+            "wind": o[:, core.R_WIND], "delta": o[:, core.R_DELTA],
+            "a_x": o[:, core.R_AX], "a_lat": o[:, core.R_ALAT],
+            "jerk": o[:, core.R_JERK], "steer_rate": o[:, core.R_DRATE],
             "bound_violation": o[:, core.R_BOUND] > 0,
-            "reason": np.asarray(core.REASONS)[o[:, core.R_REASON].astype(np.int64)],
+            "reason": _REASONS[o[:, core.R_REASON].astype(np.int64)],
             "state": self.states,
             "obstacles": truth,
         }
-        return self._obs.astype(np.float32), rewards, terminated, truncated, infos
+        return o_obs, o[:, core.R_REWARD], terminated, truncated, infos
 
     def obstacle_truth(self) -> np.ndarray:
         """(N, M, 5) true s, e_y, heading, length, width of each sub-env's obstacles (all
         scripted obstacles are present all the time), as the single env's info["obstacles"]."""
-        m = self._half.shape[1]
-        return core.vector_obstacle_truth(self._st, self._tables, self._nwp, self._half,
-                                          np.zeros((self.num_envs, m, 5)))
+        return self._truth.copy()
 
     @property
     def states(self) -> np.ndarray:
         """True plant states of all sub-envs (N, 6)."""
         return self._st[:, :6].copy()
+
+
+_REASONS = np.asarray(core.REASONS)
