@@ -154,6 +154,20 @@ _GH_W = (0.011257411327720691, 0.2220759220056126, 0.5333333333333333, 0.2220759
 
 
 @njit(cache=True)
+def _varies_within(lo, hi, table, shift):
+    # False when [lo, hi] lies clear of every feature's span [s0 + shift, s0 + shift + length]
+    # (by a 1e-6 relative margin): the profile is then the same constant at all points of it,
+    # every quadrature difference is exactly 0 and the location term can be skipped.
+    for i in range(table.shape[0]):
+        a = table[i, 1] + shift
+        b = a + table[i, 2]
+        tol = 1e-6 * max(1.0, abs(a), abs(b))
+        if hi >= a - tol and lo <= b + tol:
+            return True
+    return False
+
+
+@njit(cache=True)
 def forecast_along(out_mean, out_std, s, vx, dt, base, table, sign, bias, shift, turb, phi,
                    sigma_u, bias_std, growth, trend, location_std):
     """Fill the forecast of the lateral wind the plant applies during each of the next H
@@ -171,7 +185,8 @@ def forecast_along(out_mean, out_std, s, vx, dt, base, table, sign, bias, shift,
         pf = sign * mean_profile(sj, base, table, shift)
         out_mean[j] = pf + bias + trend * t + q * turb
         loc = 0.0
-        if location_std > 0.0 and table.shape[0] > 0:
+        if location_std > 0.0 and _varies_within(sj + location_std * _GH_Z[0],
+                                                 sj + location_std * _GH_Z[4], table, shift):
             for i in range(5):
                 d = sign * mean_profile(sj + location_std * _GH_Z[i], base, table, shift) - pf
                 loc += _GH_W[i] * d * d
