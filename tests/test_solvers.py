@@ -15,7 +15,7 @@ from smpc_gym.planning.qp import BIG
 from smpc_gym.planning.solvers import PIQPBackend
 from smpc_gym.vehicle import VEHICLE_PRESETS
 
-SOLVERS = ("osqp", "piqp", "hybrid")
+SOLVERS = ("osqp", "piqp", "hybrid", "daqp")
 
 
 def _clarabel(qp) -> np.ndarray:
@@ -80,10 +80,12 @@ def test_every_solver_gives_the_reference_plan(captured, solver):
     eps = 1e-7 if solver == "osqp" else 1e-3
     pl = SMPCPlanner(VEHICLE_PRESETS["car"], 0.05, PlannerSettings(
         horizon=20, solver=solver, eps=eps, max_iter=200000))
+    n_soft = 0
     for i, cap in enumerate(captured):
         qp = _load(pl, cap)
         ref = _clarabel(qp)
-        if solver != "piqp":
+        n_soft += ref[qp.ier:].max() > 1e-6
+        if solver not in ("piqp", "daqp"):
             qp.reset()
             qp.push()
         n_exact = pl.solver_counts["exact"]
@@ -100,6 +102,8 @@ def test_every_solver_gives_the_reference_plan(captured, solver):
         np.testing.assert_allclose(slack, slack_ref, atol=1e-3)
     if solver == "hybrid":
         assert pl.solver_counts["exact"] >= 2  # PIQP did run (the slack-active QP at least)
+    if solver == "daqp":  # DAQP's condensed optimum where no slack is active, else PIQP's
+        assert pl.solver_counts["exact"] == n_soft and 1 <= n_soft < len(captured)
 
 
 def test_piqp_multipliers_in_osqp_convention(captured):
@@ -169,3 +173,82 @@ def test_reset_determinism_per_solver(solver):
 def test_bad_solver_name():
     with pytest.raises(ValueError, match="solver must be one of"):
         PlannerSettings(solver="gurobi")
+
+
+def _random_horizon_qp(rng, T=12, K=2):
+    """A HorizonQP with random stable-ish stage matrices, costs and bounds (no slack needed:
+    the obstacle rows are loose), filled through the same index maps as the planner."""
+    from smpc_gym.planning.qp import HorizonQP, QPWeights
+
+    qp = HorizonQP(T, K, QPWeights(), [-0.5, -6.0], [0.5, 3.0], [0.05, 0.5])
+    for k in range(T):
+        A = np.eye(6) + 0.05 * rng.standard_normal((6, 6))
+        B = 0.1 * rng.standard_normal((6, 2))
+        qp.Ax[qp.a_idx[k]] = -A
+        qp.Ax[qp.b_idx[k]] = -B
+        c = 0.05 * rng.standard_normal(6)
+        r = qp.r_dyn + 6 * k
+        qp.l[r:r + 6] = qp.u[r:r + 6] = c
+    x0 = rng.standard_normal(6)
+    qp.l[:6] = qp.u[:6] = x0
+    du = np.tile([0.05, 0.5], T)
+    qp.l[qp.r_rate:qp.r_road] = -du
+    qp.u[qp.r_rate:qp.r_road] = du
+    qp.q[:qp.iu] = rng.standard_normal(qp.iu)
+    qp.q[qp.iu:qp.ier] = rng.standard_normal(qp.ier - qp.iu)
+    for j in range(K):
+        qp.Ax[qp.os_idx[j]] = rng.standard_normal(T)
+        qp.Ax[qp.oe_idx[j]] = rng.standard_normal(T)
+        qp.l[qp.r_obs + j * T:qp.r_obs + (j + 1) * T] = -1e3
+    return qp
+
+
+def test_condensed_qp_has_the_sparse_qp_optimum_on_random_instances():
+    """DAQP on the condensed QP (states eliminated by the compiled recursion) gives the
+    optimum Clarabel (1e-9) finds on the full sparse QP, to 1e-4, on random instances; its states
+    meet the dynamics rows to 1e-9; the input boxes are active somewhere (a real QP)."""
+    from smpc_gym.planning.solvers import DAQPBackend
+
+    rng = np.random.default_rng(0)
+    n_active = 0
+    for _ in range(8):
+        qp = _random_horizon_qp(rng)
+        be = DAQPBackend(qp, PIQPBackend(qp))
+        res = be.solve()
+        assert res.status == "solved (daqp)" and be.fallbacks == 0
+        ref = _clarabel(qp)
+        np.testing.assert_allclose(res.x, ref, atol=1e-4)
+        assert res.prim_res < 1e-9
+        U = res.x[qp.iu:qp.ier]
+        n_active += int(np.sum(np.isclose(np.abs(U), np.tile([0.5, 6.0], qp.T))
+                               | np.isclose(U, np.tile([0.5, 3.0], qp.T))))
+    assert n_active > 0
+
+
+def test_daqp_warm_start_from_the_shifted_active_set_gives_the_cold_optimum(captured):
+    """The active set of the previous solve as DAQP's initial working set (what the planner
+    hands it) changes the work, not the answer; a DAQP error falls back to PIQP."""
+    from smpc_gym.planning.solvers import DAQPBackend
+
+    pl = SMPCPlanner(VEHICLE_PRESETS["car"], 0.05, PlannerSettings(horizon=20, solver="daqp"))
+    prev = None
+    for cap in captured[:-1]:
+        qp = _load(pl, cap)
+        be = pl._condensed[qp.K]
+        cold = be.solve()
+        if cold.status != "solved (daqp)":
+            continue
+        if prev is not None:
+            warm = be.solve(qp.shifted_dual(prev.y, qp.K, True))
+            np.testing.assert_allclose(warm.x, cold.x, atol=1e-7)
+        prev = cold
+    assert prev is not None
+
+    def boom(*a, **k):
+        raise RuntimeError("injected")
+
+    qp = _load(pl, captured[0])
+    be = DAQPBackend(qp, PIQPBackend(qp))
+    be._daqp = type("Broken", (), {"solve": staticmethod(boom)})
+    r = be.solve()
+    assert r.status_val == 1 and "injected" in r.status and be.fallbacks == 1

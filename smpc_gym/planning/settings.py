@@ -71,8 +71,10 @@ class PlannerSettings:
     """QP solver: "hybrid" (OSQP within its ADMM budget ``receding_max_iter``, then PIQP only
     on solves where a constraint is off by more than ``refine_tolerance``: every plan within
     1 cm at a bounded step time), "osqp" (ADMM at ``eps``, refined by more ADMM iterations,
-    ``refine_max_iter``) or "piqp" (PIQP's sparse interior point alone on the same QP, exact
-    to ~1e-8; PIQP has no warm start). Every solver gives the same Plan, statuses and
+    ``refine_max_iter``), "piqp" (PIQP's sparse interior point alone on the same QP, exact
+    to ~1e-8; PIQP has no warm start) or "daqp" (DAQP's dual active set on the condensed QP,
+    states eliminated, warm-started from the shifted active set; exact; PIQP on the full QP
+    where a slack is needed). Every solver gives the same Plan, statuses and
     fallback chain (README, "Measured here", for the choice of the default)."""
     exact_eps: float = 1e-8
     """PIQP's absolute tolerance (its relative one is a tenth of it)."""

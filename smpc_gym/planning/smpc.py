@@ -27,7 +27,7 @@ from .assemble import stage_values
 from .obstacle_constraints import choose_side, traffic_side
 from .qp import BIG, HorizonQP, QPResult
 from .settings import FORMS, REFINE_CHUNK, Plan, PlannerInput, PlannerSettings
-from .solvers import PIQPBackend
+from .solvers import DAQPBackend, PIQPBackend
 from .uncertainty import lqr_gain, risk_quantile
 
 __all__ = ["Plan", "PlannerInput", "PlannerSettings", "SMPCPlanner"]
@@ -49,6 +49,7 @@ class SMPCPlanner:
         self._pattern = structural_pattern(self._p, exact=self.exact)
         self._qps: dict[int, HorizonQP] = {}
         self._exact: dict[int, PIQPBackend] = {}  # solvers "piqp" / "hybrid", per QP size
+        self._condensed: dict[int, DAQPBackend] = {}  # solver "daqp", per QP size
         for k in range(self.K, 0, -1):  # all sizes up front: no setup inside a control loop
             self.qp = self._qp_for(k)
         self.u_min, self.u_max = u_min, u_max
@@ -73,8 +74,9 @@ class SMPCPlanner:
         """Plan statuses ("optimal", "soft", "lower_p", "brake"), one per planning call."""
         self.solver_counts: Counter[str] = Counter()
         """Solver events: "refined" (a solve refined to refine_tolerance by ADMM), "exact" (a
-        PIQP solve after OSQP, solver "hybrid"), "inexact" (a plan used with a violation above
-        refine_tolerance), "pattern_miss" (a model entry outside the pattern)."""
+        PIQP solve after OSQP, solver "hybrid", or after DAQP, solver "daqp"), "inexact" (a
+        plan used with a violation above refine_tolerance), "pattern_miss" (a model entry
+        outside the pattern)."""
         self.reset()
 
     def reset(self) -> None:
@@ -99,6 +101,8 @@ class SMPCPlanner:
                                          b_pattern=self._pattern[1])
             if s.solver != "osqp":
                 self._exact[k_obs] = PIQPBackend(self._qps[k_obs], eps=s.exact_eps)
+            if s.solver == "daqp":
+                self._condensed[k_obs] = DAQPBackend(self._qps[k_obs], self._exact[k_obs])
         return self._qps[k_obs]
 
     def feedback_gain(self, vx: float) -> np.ndarray:
@@ -172,7 +176,7 @@ class SMPCPlanner:
                 warnings.warn(f"model entry {miss:g} outside the QP's stored sparsity pattern; "
                               "the plan uses the truncated model", RuntimeWarning, stacklevel=2)
             self.solver_counts["pattern_miss"] += 1
-        if cfg.solver != "piqp":  # PIQP alone reads the values at its solve
+        if cfg.solver not in ("piqp", "daqp"):  # these read the values at their solve
             qp.push()
         res = self._solve(qp, warm, warm_y, admm_iter)
         return res, dict(sigma=Sigma, gamma_road=g_road, gamma_obstacles=gam, normals=n,
@@ -193,10 +197,17 @@ class SMPCPlanner:
         plans break the tightened constraints by centimetres, which cost the SMPC over half
         its closed-loop margin. A solve still too far from feasible goes on at ``eps`` up to
         ``max_iter``. "piqp": PIQP alone. "hybrid": OSQP as above without the refinement;
-        PIQP where that leaves a constraint off by more than ``refine_tolerance``."""
+        PIQP where that leaves a constraint off by more than ``refine_tolerance``. "daqp":
+        DAQP on the condensed QP from the shifted active set ``warm_y``, PIQP where a slack
+        is needed (solvers.DAQPBackend)."""
         cfg = self.cfg
         if cfg.solver == "piqp":
             return self._exact[qp.K].solve()
+        if cfg.solver == "daqp":
+            res = self._condensed[qp.K].solve(warm_y)
+            if res.status != "solved (daqp)":
+                self.solver_counts["exact"] += 1
+            return res
         res = qp.solve(warm, warm_y, admm_iter, eps=self._eps)
         if cfg.solver == "hybrid":
             return self._hybrid(qp, res, admm_iter is not None)
