@@ -120,9 +120,11 @@ def block_rebuild_cost(qp) -> float:
 
 
 CONFIGS = {"hybrid": {"solver": "hybrid"}, "osqp": {"solver": "osqp"},
-           "osqp_realtime": {"solver": "osqp", "refine_max_iter": 0}, "piqp": {"solver": "piqp"}}
+           "osqp_realtime": {"solver": "osqp", "refine_max_iter": 0}, "piqp": {"solver": "piqp"},
+           "daqp": {"solver": "daqp"}}
 """The default (OSQP, then PIQP where a constraint is off by more than 1 cm), OSQP refined to
-1 cm by ADMM, OSQP as it comes (the ``smpc_realtime`` preset) and PIQP alone. The first one
+1 cm by ADMM, OSQP as it comes (the ``smpc_realtime`` preset), PIQP alone and DAQP on the
+condensed QP (PIQP where a slack is needed). The first one
 given is also the one compared against rebuilding the QP."""
 HORIZONS, SLOPE_HORIZONS = (20, 40, 80), (20, 40, 80, 160)
 

@@ -82,7 +82,7 @@ def test_accuracy_refinement_recovers_the_reference_margin(out):
     assert rt["mean_min_clearance_m"] < refined["mean_min_clearance_m"] - 0.03
     assert refined["mean_min_clearance_m"] < ref["mean_min_clearance_m"]
     assert rt["max_violation_m"] > 0.02 and refined["max_violation_m"] < rt["max_violation_m"]
-    for solver in ("piqp", "hybrid"):  # the exact paths: every plan within 1 cm
+    for solver in ("piqp", "hybrid", "daqp"):  # the exact paths: every plan within 1 cm
         r = by[f"solver {solver}"]
         assert r["max_violation_m"] <= 0.0101
         assert abs(r["mean_min_clearance_m"] - ref["mean_min_clearance_m"]) < 0.06

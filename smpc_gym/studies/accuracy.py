@@ -1,8 +1,8 @@
 """Study: how accurately the QP must be solved for the SMPC to keep its margin. Receding
 horizon on the obstacle scenarios with OSQP at eps 1e-3 as it comes (``smpc_realtime``), with
 the plans refined to 1 cm under growing ADMM budgets (``refine_max_iter``), by the exact QP
-solvers (``solver`` "piqp", "hybrid"), and solved to convergence at eps 1e-5 as the reference:
-closed-loop minimum clearance against step time."""
+solvers (``solver`` "piqp", "hybrid", "daqp"), and solved to convergence at eps 1e-5 as the
+reference: closed-loop minimum clearance against step time."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ class AccuracyConfig:
     scenarios: tuple[str, ...] = ("StaticObstacle", "Crosswind")
     refine_budgets: tuple[int, ...] = (0, 100, 250, 500)
     """refine_max_iter values (0: no refinement, the real-time preset; 500: the default)."""
-    solvers: tuple[str, ...] = ("piqp", "hybrid")
+    solvers: tuple[str, ...] = ("piqp", "hybrid", "daqp")
     """Exact QP paths run beside OSQP (PlannerSettings.solver), each with its defaults."""
     seeds: tuple[int, ...] = tuple(EVAL_SEEDS[:5])
     p: float = 0.9
@@ -126,9 +126,10 @@ def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
             "margin the chance constraints were designed for. Iterating ADMM on until every "
             "constraint holds to 1 cm (solver osqp, `refine_tolerance`) recovers part of it, "
             "its budget trading the margin against the step time's tail; the exact paths "
-            "(PIQP's interior point alone, or the default hybrid: PIQP only where OSQP's "
-            "answer is off by more than 1 cm) keep the reference's margin with every plan "
-            "within 1 cm. The medians hardly move except PIQP's (no warm start): the extra "
-            "work is needed only near obstacles.").format(
+            "(PIQP's interior point alone, the default hybrid: PIQP only where OSQP's "
+            "answer is off by more than 1 cm, or DAQP's active set on the condensed QP) "
+            "keep the reference's margin with every plan within 1 cm. The medians hardly "
+            "move except PIQP's (no warm start): the extra work is needed only near "
+            "obstacles.").format(
                 p=cfg.p, n=len(cfg.seeds), parts="; ".join(parts))
     return StudyResult("accuracy", rows, [path], text, claims)
