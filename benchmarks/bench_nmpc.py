@@ -6,15 +6,15 @@ CasADi + IPOPT, timed in the same run as the SMPC agent (observation to action).
 Scene: ``Crosswind-v0`` with one static obstacle at s = 70 m (bench_planner's OBST1), seed 0.
 The NMPC: multiple shooting over T steps of dt (CasADi SX, ``nlpsol``), one RK4 step of the
 nonlinear road-aligned bicycle (exact slip angles, the aerodynamic side force with the forecast
-mean wind, thesis eq. 3.1-3.3; the same parameters as the env's plant) per interval; the planner's cost weights
-(QPWeights: tracking, input, input rate) and input boxes and rate limits; the road bounds of
-the observation; the obstacle as the same inflated ellipse the SMPC linearises, kept out
-of (nonlinear constraint) with an L1 + quadratic slack (weight 1e5 on the normalised
-ellipse), the obstacle moving at its observed velocity. No chance-constraint tightening (the
-nominal NMPC a user would write). IPOPT
-(MUMPS), warm-started from the previous solution shifted one step (primal and multipliers),
-tolerance 1e-6, at most 200 iterations. Every controller drives its own closed loop; rounds
-interleave SMPC and NMPC episodes; medians and the ratio are from the same run.
+mean wind, thesis eq. 3.1-3.3; the same parameters as the env's plant) per interval; the
+planner's cost weights (QPWeights: tracking, input, input rate) and input boxes and rate limits;
+the road bounds of the observation; the obstacle as the same inflated ellipse the SMPC
+linearises, kept out of (nonlinear constraint) with an L1 + quadratic slack (weight 1e5 on the
+normalised ellipse), the obstacle moving at its observed velocity. No chance-constraint
+tightening (the nominal NMPC a user would write). IPOPT (MUMPS), warm-started from the previous
+solution shifted one step (primal and multipliers), tolerance 1e-6, at most 200 iterations.
+Every controller drives its own closed loop; rounds interleave SMPC and NMPC episodes; medians
+and the ratio are from the same run.
 """
 
 from __future__ import annotations
