@@ -12,16 +12,16 @@ the load of the host.
 from __future__ import annotations
 
 from collections import deque
+from statistics import median
 
 import numba
-import numpy as np
 
 
 class ThreadChoice:
     """Pick the thread count for each vector step; :meth:`record` the step's wall time."""
 
     def __init__(self, n_envs: int, threads: int | None = None, serial_below: int = 64,
-                 probe_every: int = 16, window: int = 5):
+                 probe_every: int = 50, window: int = 5):
         top = int(numba.config.NUMBA_NUM_THREADS)
         if threads is not None:
             if isinstance(threads, bool) or int(threads) != threads or not 1 <= threads <= top:
@@ -50,6 +50,8 @@ class ThreadChoice:
 
     def record(self, threads: int, seconds: float) -> None:
         """Note a step's wall time (s) with ``threads``; re-pick the fastest candidate."""
+        if len(self.candidates) == 1:
+            return
         self._times[threads].append(seconds)
-        timed = {k: float(np.median(v)) for k, v in self._times.items() if v}
+        timed = {k: median(v) for k, v in self._times.items() if v}
         self.current = min(timed, key=timed.get)
