@@ -45,3 +45,42 @@ def condense_dynamics(Ax, l, a_idx, b_idx, r_init, r_dyn, S, s):
 def empty_condensed(T: int) -> tuple[np.ndarray, np.ndarray]:
     """Work arrays (S, s) for :func:`condense_dynamics`."""
     return np.zeros((NX * (T + 1), NU * T)), np.zeros(NX * (T + 1))
+
+
+@njit(cache=True)
+def condensed_cost(S, s, pd, Puu, qx, qu, H, f):
+    """Hessian ``H = Puu + S^T diag(pd) S`` and gradient ``f = qu + S^T (pd s + qx)`` of the
+    condensed QP (state cost diagonal ``pd``), using that the states of step k depend only on
+    the first NU k inputs; serial compiled loops (no BLAS threads: a multi-threaded BLAS call
+    on these small matrices collapsed on a loaded 2-core host)."""
+    n = Puu.shape[0]
+    H[:, :] = Puu
+    for j in range(n):
+        f[j] = qu[j]
+    for r in range(S.shape[0]):
+        w = pd[r]
+        g = w * s[r] + qx[r]
+        width = NU * (r // NX)  # nonzero columns of this row
+        for i in range(width):
+            v = S[r, i]
+            if v == 0.0:
+                continue
+            f[i] += v * g
+            if w == 0.0:
+                continue
+            wv = w * v
+            for j in range(i + 1):
+                H[i, j] += wv * S[r, j]
+    for i in range(n):
+        for j in range(i):
+            H[j, i] = H[i, j]
+
+
+@njit(cache=True)
+def expand_states(S, s, u, out):
+    """``out = S u + s``: the stacked states of inputs ``u`` (serial, triangular)."""
+    for r in range(S.shape[0]):
+        acc = s[r]
+        for i in range(NU * (r // NX)):
+            acc += S[r, i] * u[i]
+        out[r] = acc

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .condense import condense_dynamics, empty_condensed
+from .condense import condense_dynamics, condensed_cost, empty_condensed, expand_states
 from .qp import BIG, HorizonQP, QPResult
 
 SOLVERS = ("osqp", "piqp", "hybrid", "daqp")
@@ -189,6 +189,7 @@ class DAQPBackend:
             raise ValueError("DAQPBackend needs a state cost that is diagonal and uncoupled "
                              "from inputs and slacks")
         self._puu = Pfull[iu:ier, iu:ier].copy()
+        self._H, self._f = np.empty_like(self._puu), np.empty(ier - iu)
         self._y = np.zeros(qp.m)
         self.fallbacks = 0
         """Solves handed to the fallback (a slack needed, infeasible hard rows, DAQP trouble)."""
@@ -221,8 +222,8 @@ class DAQPBackend:
         S, s = self.S, self.s
         condense_dynamics(Ax, qp.l, qp.a_idx, qp.b_idx, qp.r_init, qp.r_dyn, S, s)
         q = qp.q
-        H = self._puu + S.T @ (self._pd[:, None] * S)
-        f = q[iu:ier] + S.T @ (self._pd * s + q[:iu])
+        H, f = self._H, self._f
+        condensed_cost(S, s, self._pd, self._puu, q[:iu], q[iu:ier], H, f)
         self._Gx.data[:] = Ax[self._igx]
         self._Gu.data[:] = Ax[self._igu]
         G = self._Gx @ S + self._Gu.toarray()
@@ -251,6 +252,6 @@ class DAQPBackend:
         y[qp.r_slack:] = -reduced  # the slacks' lower bounds, OSQP's sign
         x = np.zeros(qp.nz)
         x[iu:ier] = u
-        x[:iu] = S @ u + s
+        expand_states(S, s, np.ascontiguousarray(u, dtype=float), x[:iu])
         return QPResult(x=x, y=y, status_val=1, status="solved (daqp)", iter=0,
                         prim_res=qp.violation(x), exact_iter=int(info["iterations"]))
