@@ -74,6 +74,9 @@ class SafetyFilterAgent(SMPCAgent):
         if config.get("algorithm", "receding") != "receding":
             raise ValueError("the safety filter re-plans at every step: algorithm must be "
                              "'receding'")
+        if config.get("solver") == "daqp":  # its condensed Hessian is built from R itself
+            raise ValueError("the safety filter re-weights the first input in the sparse QP: "
+                             "solver must be 'hybrid', 'osqp' or 'piqp', not 'daqp'")
         super().__init__(env, **config)
         self.policy = policy
         prm = self.params
