@@ -72,6 +72,19 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--ego-lane", type=_number(int, 0), default=1,
                    help="our lane index (0 = rightmost)")
     r.add_argument("--out", default="traffic.npz", help="recording file")
+    c = cmd("import-commonroad", "convert a CommonRoad scenario (XML) into a traffic recording "
+            "in the road-aligned frame of a lanelet path (the ego replaces a recorded vehicle)")
+    c.add_argument("file", help="CommonRoad scenario (.xml or .xml.gz)")
+    c.add_argument("--lanelet", type=int, default=None, help="first lanelet of the reference "
+                   "path (followed by its successors); default: the lanelet without "
+                   "predecessor whose path holds the most recorded vehicle states")
+    c.add_argument("--dt", type=_number(float, 0.005, 0.5), default=0.05,
+                   help="env step to resample to (s)")
+    c.add_argument("--start-every", type=POS_FLOAT, default=2.0,
+                   help="spacing of the start times tried per recorded vehicle (s)")
+    c.add_argument("--min-duration", type=POS_FLOAT, default=3.0,
+                   help="least recording an episode must have left (s)")
+    c.add_argument("--out", required=True, help="recording file (.npz)")
     t = cmd("train", "train a stable-baselines3 baseline (PPO or SAC)")
     t.add_argument("--algo", choices=["ppo", "sac"], required=True, help="algorithm")
     t.add_argument("--env", required=True, help="scenario: short name or full id, any case "
@@ -155,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
         return _render(args)
     if args.cmd == "record-traffic":
         return _record_traffic(args)
+    if args.cmd == "import-commonroad":
+        return _import_commonroad(args)
     if args.cmd == "demo":
         import smpc_gym  # noqa: F401 - registers the envs
 
@@ -413,6 +428,25 @@ def _record_traffic(args: argparse.Namespace) -> int:
     path = rec.save(args.out)
     print(f"{rec.n_episodes} episodes x {args.duration:g} s ({rec.pos.shape[2]} vehicles) -> "
           f"{path} ({path.stat().st_size / 1e6:.2f} MB, {time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _import_commonroad(args: argparse.Namespace) -> int:
+    from .obstacles.commonroad import CommonRoadError, import_commonroad
+
+    try:
+        rec = import_commonroad(args.file, args.lanelet, args.dt, args.start_every,
+                                args.min_duration)
+    except CommonRoadError as exc:
+        print(f"import-commonroad: {exc}", file=sys.stderr)
+        return 2
+    path = rec.save(args.out)
+    pv = rec.meta["provenance"]
+    dur = rec.n_steps * rec.meta["dt"]
+    print(f"{pv['benchmark_id']}: lanelets {pv['lanelets']} ({pv['path_length']:.0f} m, "
+          f"{rec.meta['n_lanes']} lanes of {rec.meta['lane_width']:.2f} m), "
+          f"{rec.pos.shape[2]} vehicles, {rec.n_episodes} episodes of {dur.min():.1f}-"
+          f"{dur.max():.1f} s -> {path} ({path.stat().st_size / 1e3:.0f} kB)")
     return 0
 
 

@@ -13,7 +13,8 @@ from .vector import RoadVectorEnv
 
 MAX_EPISODE_STEPS = {"StaticObstacle": 300, "Crosswind": 400, "CurvedRoad": 400}
 TRAFFIC_ENVS = {"HighwayTraffic": ("smpc_gym.envs.highway:make_highway_traffic_env", 800),
-                "HighwayReplay": ("smpc_gym.envs.highway:make_highway_replay_env", 800)}
+                "HighwayReplay": ("smpc_gym.envs.highway:make_highway_replay_env", 800),
+                "NGSIM": ("smpc_gym.envs.ngsim:make_ngsim_env", 200)}
 """Traffic scenarios: entry point and max episode steps (40 s at dt = 0.05 s)."""
 
 

@@ -161,6 +161,8 @@ class RoadEnv(gym.Env):
                 raise ValueError(f"options['episode'] must be an integer episode index, got "
                                  f"{episode!r} ({type(episode).__name__})")
             self.stream.select(int(episode))
+        elif seed is not None and hasattr(self.stream, "episode_for_seed"):
+            self.stream.select(self.stream.episode_for_seed(int(seed)))
         rng = self.np_random
         cfg = self.config
         child = rng.integers(0, 2**63 - 1, size=3)
@@ -172,6 +174,11 @@ class RoadEnv(gym.Env):
         self._key = int(rng.integers(0, 2**63 - 1))
         self._cfg = constants(cfg, self._wind)
         self._st = initial_state(cfg, rng)
+        start = self.stream.episode_start()
+        if start is not None:  # the ego replaces a recorded vehicle: its place, speed, lane
+            self._st[core.S_S], self._st[core.S_EY], self._st[core.S_VX] = start[:3]
+            self._cfg[core.C_VREF] = start[3]
+            self._cfg[core.C_EREF] = cfg.road.lane_center(cfg.road.lane_of(start[1]))
         self._st[core.S_TURB] = self._wind.turbulence
         self.stream.advance(0.0, self._st[:6])
         self._plan = None
@@ -236,7 +243,12 @@ class RoadEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         self._terminated = reason != 0
-        return (self._obs.astype(np.float32), float(o[core.R_REWARD]), reason != 0, False, info)
+        horizon = self.stream.horizon
+        truncated = reason == 0 and horizon is not None and t_next >= horizon - 1e-9
+        if truncated:
+            info["recording_end"] = True
+        return (self._obs.astype(np.float32), float(o[core.R_REWARD]), reason != 0, truncated,
+                info)
 
     def render(self):
         if self.render_mode is None:

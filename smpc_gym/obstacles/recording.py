@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -19,11 +19,31 @@ import numpy as np
 
 from .highway_scene import HighwayScene, _require_highway_env, _Scene, from_highway
 
-RECORDING_FORMAT = 1
-"""Version of the recording file layout; files of another version are refused."""
+RECORDING_FORMAT = 2
+"""Version of the recording file layout written. Version 2 stores the per-step arrays
+quantised (:data:`QUANTUM`) as integer differences between consecutive steps (smooth motion
+gives small integers that compress ~10x better than float32), and adds the optional per-step
+body ``heading`` and the per-episode ``ego_start`` (recorded traffic whose ego replaces a
+recorded vehicle). Version 1 files (float32 arrays) are still read; others are refused."""
+READABLE_FORMATS = (1, 2)
+QUANTUM = {"pos": 1e-3, "vel": 1e-3, "heading": 1e-4}
+"""Resolution of the stored per-step arrays in format 2: 1 mm, 1 mm/s, 0.1 mrad."""
+
+
+def _pack(a: np.ndarray, q: float) -> np.ndarray:
+    ints = np.round(np.asarray(a, float) / q).astype(np.int64)
+    d = np.diff(ints, axis=1, prepend=0)
+    if np.abs(d).max(initial=0) >= 2**31:
+        raise ValueError("recording values too large to store")
+    return d.astype(np.int32)
+
+
+def _unpack(d: np.ndarray, q: float) -> np.ndarray:
+    return (np.cumsum(d.astype(np.int64), axis=1) * q).astype(np.float32)
 
 _RECORDING_KEYS = ("format_version", "meta", "seeds", "n_steps", "pos", "vel", "half",
                    "active")
+_OPTIONAL = ("heading", "ego_start")
 
 
 @dataclass
@@ -44,6 +64,12 @@ class TrafficRecording:
     """(N, M, 2) float32 half length and width (m)."""
     active: np.ndarray
     """(N, T+1, M) bool."""
+    heading: np.ndarray | None = field(default=None)
+    """Optional (N, T+1, M) float32 body heading relative to the road (rad, CCW); None: the
+    direction of the velocity."""
+    ego_start: np.ndarray | None = field(default=None)
+    """Optional (N, 4) per-episode ego start: s (m), e_y (m), speed (m/s) and reference
+    speed (m/s); None: the scenario's start (s = 0 in the ego lane, its v0 and v_ref)."""
 
     @property
     def n_episodes(self) -> int:
@@ -53,10 +79,15 @@ class TrafficRecording:
         """Write a compressed ``.npz`` (format :data:`RECORDING_FORMAT`)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        self.validate(str(path))
+        extra = {} if self.ego_start is None else {"ego_start": self.ego_start}
+        if self.heading is not None:
+            extra["heading"] = _pack(self.heading, QUANTUM["heading"])
         np.savez_compressed(path, format_version=np.int64(RECORDING_FORMAT),
                             meta=np.array(json.dumps(self.meta)), seeds=self.seeds,
-                            n_steps=self.n_steps, pos=self.pos, vel=self.vel, half=self.half,
-                            active=self.active)
+                            n_steps=self.n_steps, pos=_pack(self.pos, QUANTUM["pos"]),
+                            vel=_pack(self.vel, QUANTUM["vel"]), half=self.half,
+                            active=self.active, **extra)
         return path
 
     @classmethod
@@ -76,10 +107,18 @@ class TrafficRecording:
                 if missing:
                     raise ValueError(f"traffic recording {path}: missing arrays {missing}")
                 version = int(z["format_version"])
-                if version != RECORDING_FORMAT:
+                if version not in READABLE_FORMATS:
                     raise ValueError(f"traffic recording {path} has format version {version}; "
-                                     f"this smpc-gym reads version {RECORDING_FORMAT}")
+                                     f"this smpc-gym reads versions {READABLE_FORMATS}")
                 data = {k: z[k] for k in _RECORDING_KEYS[2:]}
+                if version >= 2:
+                    data.update({k: z[k] for k in _OPTIONAL if k in z.files})
+                    for k, q in QUANTUM.items():
+                        if k in data:
+                            if data[k].dtype != np.int32:
+                                raise ValueError(f"traffic recording {path}: {k} must be "
+                                                 f"int32 differences in format 2")
+                            data[k] = _unpack(data[k], q)
                 meta = json.loads(str(z["meta"]))
         except (zipfile.BadZipFile, OSError, EOFError, json.JSONDecodeError) as exc:
             raise ValueError(f"traffic recording {path} is corrupt or truncated: {exc}") from exc
@@ -100,6 +139,14 @@ class TrafficRecording:
             if getattr(self, k).shape != shape:
                 raise ValueError(f"traffic recording {name}: {k} has shape "
                                  f"{getattr(self, k).shape}, expected {shape}")
+        if self.heading is not None and self.heading.shape != (n, t1, m):
+            raise ValueError(f"traffic recording {name}: heading has shape "
+                             f"{self.heading.shape}, expected {(n, t1, m)}")
+        if self.ego_start is not None and (self.ego_start.shape != (n, 4) or not np.all(
+                np.isfinite(self.ego_start)) or np.any(self.ego_start[:, 2:] < 1.0)):
+            raise ValueError(f"traffic recording {name}: ego_start must be finite (N, 4) rows "
+                             f"(s, e_y, speed >= 1, reference speed >= 1), got shape "
+                             f"{self.ego_start.shape}")
         if np.any(self.n_steps < 1) or np.any(self.n_steps > t1 - 1):
             raise ValueError(f"traffic recording {name}: n_steps out of range [1, {t1 - 1}]")
         if not (np.all(np.isfinite(self.pos)) and np.all(np.isfinite(self.vel))):

@@ -13,24 +13,47 @@ from .streams import ObstacleFrame, ObstacleStream
 class ReplayStream(ObstacleStream):
     """Recorded highway-env traffic, played back (non-reactive).
 
-    ``reset(rng)`` draws the episode from ``rng`` unless :meth:`select` fixed it. Past the
-    recorded end the vehicles continue at their last velocity.
+    ``reset(rng)`` draws the episode from ``rng`` unless :meth:`select` fixed it (the env
+    fixes it from the reset seed: :meth:`episode_for_seed`). Past the recorded end the
+    vehicles continue at their last velocity. Recordings with ``ego_start`` (imported
+    CommonRoad traffic) also give the ego's start per episode (:meth:`episode_start`).
     """
 
     def __init__(self, recording: TrafficRecording, dt: float,
-                 sigma_rate: float = HighwayScene.sigma_rate):
+                 sigma_rate: float = HighwayScene.sigma_rate, end_with_recording: bool = False):
         if abs(float(recording.meta["dt"]) - dt) > 1e-12:
             raise ValueError(f"recording was made at dt = {recording.meta['dt']} s; the env "
                              f"steps at dt = {dt} s")
         self.rec = recording
         self.dt = dt
+        self.end_with_recording = bool(end_with_recording)
+        """True: the episode ends (truncation) at its recorded end (:attr:`horizon`)."""
         self.max_obstacles = recording.pos.shape[2]
         self._rate = np.full(self.max_obstacles, float(sigma_rate))
         self._pos = np.zeros((self.max_obstacles, 2))
         self._vel = np.zeros((self.max_obstacles, 2))
+        self._head = np.zeros(self.max_obstacles)
         self.episode = 0
         self._fixed: int | None = None
         self._half = self.rec.half[0].astype(float)
+
+    def episode_for_seed(self, seed: int) -> int:
+        """The episode a reset with ``seed`` plays: ``seed mod N`` (N episodes), so any N
+        consecutive seeds (the evaluation seeds 10000.. among them) play N distinct
+        episodes."""
+        return int(seed) % self.rec.n_episodes
+
+    @property
+    def horizon(self) -> float | None:
+        """End of the current episode's recording (s) if ``end_with_recording``, else None."""
+        if not self.end_with_recording:
+            return None
+        return float(self.rec.n_steps[self.episode]) * self.dt
+
+    def episode_start(self) -> np.ndarray | None:
+        """(s, e_y, speed, reference speed) of the ego in the current episode, or None."""
+        es = self.rec.ego_start
+        return None if es is None else np.asarray(es[self.episode], float)
 
     def select(self, episode: int | None) -> None:
         """Fix the episode index used by the next reset (None: draw it from the rng)."""
@@ -57,4 +80,8 @@ class ReplayStream(ObstacleStream):
             self._vel[:] = self.rec.vel[e, last]
             self._pos[:] = self.rec.pos[e, last] + (k - last) * self.dt * self._vel
             active = self.rec.active[e, last]
-        return ObstacleFrame(self._pos, self._vel, self._half, active, self._rate)
+        head = None
+        if self.rec.heading is not None:
+            self._head[:] = self.rec.heading[e, min(k, last)]
+            head = self._head
+        return ObstacleFrame(self._pos, self._vel, self._half, active, self._rate, head)

@@ -160,6 +160,18 @@ class ObstacleStream(ABC):
     def frame(self, t: float) -> ObstacleFrame:
         """True states at time t (s) since the episode start."""
 
+    @property
+    def horizon(self) -> float | None:
+        """Time (s) at which the current episode's source ends (the env truncates there), or
+        None: no end of its own."""
+        return None
+
+    def episode_start(self) -> np.ndarray | None:
+        """Optional ego start of the episode just reset: (s m, e_y m, speed m/s, reference
+        speed m/s), e.g. where the recorded vehicle the ego replaces was; None: the
+        scenario's own start."""
+        return None
+
     def advance(self, t: float, ego_state: np.ndarray) -> None:  # noqa: B027 - optional hook
         """Called after each control step with the ego's new state (reactive streams)."""
 
