@@ -33,6 +33,13 @@ class RoadSpec:
     """Curvature at the knots (1/m, + turning left); linear in between, held outside."""
     margin: float = 0.2
     """Safety margin between the ego's side and the road edge in the e_y bounds (m)."""
+    edges_s: tuple[float, ...] = ()
+    """Optional knots along s (m, increasing) of a varying road width: lanes that start or
+    end (an on-ramp's merge lane, a lane drop). Empty: the edges of the ``n_lanes`` lanes."""
+    edges_right: tuple[float, ...] = ()
+    """e_y of the right road edge at ``edges_s`` (m); linear in between, held outside."""
+    edges_left: tuple[float, ...] = ()
+    """e_y of the left road edge at ``edges_s`` (m)."""
 
     def __post_init__(self) -> None:
         if int(self.n_lanes) != self.n_lanes or self.n_lanes < 1:
@@ -54,6 +61,20 @@ class RoadSpec:
             raise ValueError("road.curvature must satisfy |kappa| <= 0.05 1/m (radius >= 20 m)")
         if self.margin < 0:
             raise ValueError(f"road.margin must be >= 0, got {self.margin!r}")
+        es, er, el = (np.asarray(v, float) for v in (self.edges_s, self.edges_right,
+                                                      self.edges_left))
+        if not (es.shape == er.shape == el.shape) or es.ndim != 1:
+            raise ValueError("road.edges_s, road.edges_right and road.edges_left must be "
+                             "equal-length sequences")
+        if es.size:
+            if np.any(np.diff(es) <= 0) or not np.all(np.isfinite(np.r_[es, er, el])):
+                raise ValueError(f"road.edges_s must be finite and strictly increasing, got "
+                                 f"{self.edges_s}")
+            if np.any(er < self.right_edge - 1e-9) or np.any(el > self.left_edge + 1e-9) or \
+                    np.any(el - er < 2.0):
+                raise ValueError(
+                    f"road edges must lie within the {self.n_lanes} lanes' edges "
+                    f"[{self.right_edge}, {self.left_edge}] m and >= 2 m apart")
 
     # --- geometry -------------------------------------------------------------------------
     @property
@@ -65,6 +86,18 @@ class RoadSpec:
     def left_edge(self) -> float:
         """e_y of the left road edge (m)."""
         return (self.n_lanes - self.reference_lane - 0.5) * self.lane_width
+
+    def edge_table(self) -> np.ndarray:
+        """(E, 3) rows (s, right edge, left edge) (m) for the compiled step: the edge profile,
+        or one row of the constant edges."""
+        if not self.edges_s:
+            return np.array([[0.0, self.right_edge, self.left_edge]])
+        return np.column_stack([self.edges_s, self.edges_right, self.edges_left]).astype(float)
+
+    def edges_at(self, s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """(right, left) road edges at s (m)."""
+        tab = self.edge_table()
+        return np.interp(s, tab[:, 0], tab[:, 1]), np.interp(s, tab[:, 0], tab[:, 2])
 
     def lane_center(self, lane: int) -> float:
         """e_y of a lane's centre (m)."""

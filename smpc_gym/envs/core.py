@@ -96,10 +96,28 @@ def body_clearance(st, cfg, o_pos, o_head, o_half, o_active, rtab):
 
 
 @njit(cache=True)
+def edges_at(s, etab):
+    """(right, left) road edges (m) at s from ``etab`` rows (s, right, left) (road.edge_table):
+    linear between rows, held outside."""
+    n = etab.shape[0]
+    if n == 1 or s <= etab[0, 0]:
+        return etab[0, 1], etab[0, 2]
+    if s >= etab[n - 1, 0]:
+        return etab[n - 1, 1], etab[n - 1, 2]
+    i = 0
+    while etab[i + 1, 0] < s:
+        i += 1
+    w = (s - etab[i, 0]) / (etab[i + 1, 0] - etab[i, 0])
+    return (etab[i, 1] + w * (etab[i + 1, 1] - etab[i, 1]),
+            etab[i, 2] + w * (etab[i + 1, 2] - etab[i, 2]))
+
+
+@njit(cache=True)
 def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rate, det_off, key,
-            obs, lo, hi, rtab):
+            obs, lo, hi, rtab, etab):
     """Fill ``obs`` (layout.py) from the state and the TRUE obstacle frame; returns the true
-    clearance (m) between the bodies (:func:`body_clearance`)."""
+    clearance (m) between the bodies (:func:`body_clearance`). The e_y bounds are those of
+    the road edges at the ego's s (``etab``, road.edge_table)."""
     for i in range(obs.shape[0]):
         obs[i] = 0.0
     s, ey = st[S_S], st[S_EY]
@@ -136,7 +154,9 @@ def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rat
                    st[S_VX], cfg[C_DT], cfg[C_WBASE], wtab, cfg[C_WSIGN], cfg[C_WBIAS],
                    cfg[C_WSHIFT], st[S_TURB], cfg[C_PHI], cfg[C_SIGU], cfg[C_BIAS_STD],
                    cfg[C_GROWTH], cfg[C_WTREND], cfg[C_WLOC])
-    obs[ROAD0], obs[ROAD0 + 1] = cfg[C_BLO], cfg[C_BHI]
+    right, left = edges_at(s, etab)
+    obs[ROAD0] = right + (cfg[C_BLO] - cfg[C_EDGE_LO])
+    obs[ROAD0 + 1] = left - (cfg[C_EDGE_HI] - cfg[C_BHI])
     obs[ROAD0 + 2], obs[ROAD0 + 3] = cfg[C_EREF], cfg[C_VREF]
     for j in range(R_ROAD):
         obs[ROAD0 + 4 + j] = interp1(s + j * DS_ROAD, ks, kv)
@@ -147,7 +167,7 @@ def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rat
 
 @njit(cache=True)
 def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rate,
-             det_off, key, obs, lo, hi, out, rtab):
+             det_off, key, obs, lo, hi, out, rtab, etab):
     """One control step in place: ``st`` advances, ``obs`` and ``out`` (R_* fields) are filled.
     ``o_*`` is the true obstacle frame at the END of the step."""
     dt = cfg[C_DT]
@@ -175,12 +195,14 @@ def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_a
     st[S_T] += dt
     st[S_STEP] += 1.0
     clearance = observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rate,
-                        det_off, key, obs, lo, hi, rtab)
+                        det_off, key, obs, lo, hi, rtab, etab)
     # Scoring on the truth: bodies overlap (collision), body over the road edge (offroad).
     ey = st[S_EY]
     collision = clearance < 0.0
-    offroad = (ey - cfg[C_HW] < cfg[C_EDGE_LO]) or (ey + cfg[C_HW] > cfg[C_EDGE_HI])
-    bound = (ey < cfg[C_BLO]) or (ey > cfg[C_BHI])
+    right, left = edges_at(st[S_S], etab)
+    offroad = (ey - cfg[C_HW] < right) or (ey + cfg[C_HW] > left)
+    bound = (ey < right + cfg[C_BLO] - cfg[C_EDGE_LO]) or (ey > left - (cfg[C_EDGE_HI]
+                                                                        - cfg[C_BHI]))
     reason = 0
     finite = True
     for i in range(6):
@@ -220,7 +242,7 @@ def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_a
 
 @njit(cache=True, parallel=True)
 def vector_step(st, action, cfg, p, ks, kv, wtab, tables, n_wp, o_half, o_active, det_off,
-                keys, obs, lo, hi, out, rtab):
+                keys, obs, lo, hi, out, rtab, etab):
     """:func:`env_step` over N envs with waypoint-scripted obstacles (``tables`` (N, M, W, 3))."""
     n, m = st.shape[0], o_half.shape[1]
     for e in prange(n):
@@ -230,12 +252,13 @@ def vector_step(st, action, cfg, p, ks, kv, wtab, tables, n_wp, o_half, o_active
         waypoint_positions(st[e, S_T] + cfg[e, C_DT], tables[e], n_wp[e], pos, vel)
         headings_from_velocity(vel, head)
         env_step(st[e], action[e], cfg[e], p, ks, kv, wtab, pos, vel, head, o_half[e],
-                 o_active[e], np.zeros(m), det_off[e], keys[e], obs[e], lo, hi, out[e], rtab)
+                 o_active[e], np.zeros(m), det_off[e], keys[e], obs[e], lo, hi, out[e], rtab,
+                 etab)
 
 
 @njit(cache=True)
 def vector_observe_one(st, cfg, ks, kv, wtab, table, n_wp, o_half, o_active, det_off, key, obs,
-                       lo, hi, rtab):
+                       lo, hi, rtab, etab):
     """Observation of one sub-env of the vector env after a reset."""
     m = o_half.shape[0]
     pos = np.empty((m, 2))
@@ -244,7 +267,7 @@ def vector_observe_one(st, cfg, ks, kv, wtab, table, n_wp, o_half, o_active, det
     waypoint_positions(st[S_T], table, n_wp, pos, vel)
     headings_from_velocity(vel, head)
     return observe(st, cfg, ks, kv, wtab, pos, vel, head, o_half, o_active, np.zeros(m),
-                   det_off, key, obs, lo, hi, rtab)
+                   det_off, key, obs, lo, hi, rtab, etab)
 
 
 

@@ -126,6 +126,7 @@ class RoadEnv(gym.Env):
         self._ks, self._kv = cfg.road.knots()
         self._wtab = cfg.wind.table()
         self._rtab = cfg.road.world_table()
+        self._etab = cfg.road.edge_table()
         self._obs = np.zeros(OBS_DIM)
         self._out = np.zeros(core.N_OUT)
         self._act = np.zeros(2)
@@ -189,7 +190,7 @@ class RoadEnv(gym.Env):
         clearance = core.observe(self._st, self._cfg, self._ks, self._kv, self._wtab, fr.pos,
                                  fr.vel, fr.heading, fr.half, fr.active, fr.sigma_rate,
                                  self._det_off, self._key, self._obs, self._lo, self._hi,
-                                 self._rtab)
+                                 self._rtab, self._etab)
         info = {"clearance": float(clearance), "wind": float(core.true_lateral_wind(
             self._st, self._cfg, self._wtab)), "state": self._st[:6].copy(),
             "obstacles": fr.truth()}
@@ -216,7 +217,7 @@ class RoadEnv(gym.Env):
         reason = core.env_step(self._st, a, self._cfg, self._p, self._ks, self._kv, self._wtab,
                                fr.pos, fr.vel, fr.heading, fr.half, fr.active, fr.sigma_rate,
                                self._det_off, self._key, self._obs, self._lo, self._hi,
-                               self._out, self._rtab)
+                               self._out, self._rtab, self._etab)
         self.stream.advance(t_next, self._st[:6])
         o = self._out
         truth = fr.truth()

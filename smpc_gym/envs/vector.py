@@ -59,6 +59,7 @@ class RoadVectorEnv(VectorEnv):
         self._ks, self._kv = cfg.road.knots()
         self._wtab = cfg.wind.table()
         self._rtab = cfg.road.world_table()
+        self._etab = cfg.road.edge_table()
         self._centres = np.array([cfg.road.lane_center(i) for i in range(cfg.road.n_lanes)])
         self._ego_size = (float(cfg.params.length), float(cfg.params.width))
         self._st = np.zeros((n, core.N_STATE))
@@ -99,7 +100,7 @@ class RoadVectorEnv(VectorEnv):
         self._clearance0[i] = core.vector_observe_one(
             self._st[i], self._cfg[i], self._ks, self._kv, self._wtab, self._tables[i],
             self._nwp[i], self._half[i], self._active[i], self._det[i], self._keys[i],
-            self._obs[i], self._lo, self._hi, self._rtab)
+            self._obs[i], self._lo, self._hi, self._rtab, self._etab)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         seeds = seed if isinstance(seed, (list, tuple)) else (
@@ -125,7 +126,8 @@ class RoadVectorEnv(VectorEnv):
         resetting = np.flatnonzero(self._needs_reset)
         core.vector_step(self._st, a, self._cfg, self._p, self._ks, self._kv, self._wtab,
                          self._tables, self._nwp, self._half, self._active, self._det,
-                         self._keys, self._obs, self._lo, self._hi, self._out, self._rtab)
+                         self._keys, self._obs, self._lo, self._hi, self._out, self._rtab,
+                         self._etab)
         self._steps += 1
         o = self._out
         rewards = o[:, core.R_REWARD].copy()

@@ -120,6 +120,7 @@ def lanelet_path(scn: Scenario, start: int) -> tuple[int, ...]:
 def build_frame(scn: Scenario, start: int) -> PathFrame:
     """The frame along :func:`lanelet_path` from ``start``; raises if its curvature exceeds
     :data:`KAPPA_MAX`."""
+    from scipy.interpolate import interp1d
     from scipy.signal import savgol_filter
 
     ids = lanelet_path(scn, start)
@@ -136,9 +137,16 @@ def build_frame(scn: Scenario, start: int) -> PathFrame:
         raise CommonRoadError(f"{scn.path}: lanelet path {list(ids)} is only {length:.1f} m "
                               f"long (needs >= {2 * KNOT_DS} m)")
     # heading on a 1 m grid along the polyline, smoothed; curvature = its derivative
+    # (a chord's direction is the tangent of a circle through its ends at the chord's middle:
+    # segment headings placed at segment midpoints, linear between, extrapolated at the ends)
     grid = np.arange(0.0, length + 1e-9, 1.0)
-    x, y = np.interp(grid, cum, points[:, 0]), np.interp(grid, cum, points[:, 1])
-    theta = np.unwrap(np.arctan2(np.gradient(y), np.gradient(x)))
+    d = np.diff(points, axis=0)
+    mid = 0.5 * (cum[1:] + cum[:-1])
+    seg_theta = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    if mid.size == 1:
+        theta = np.full(grid.size, seg_theta[0])
+    else:
+        theta = interp1d(mid, seg_theta, fill_value="extrapolate")(grid)
     win = int(min(SMOOTH_WINDOW, (grid.size - 1) // 2 * 2 - 1)) | 1
     kap = savgol_filter(theta, win, 2, deriv=1, delta=1.0, mode="interp") if win >= 5 \
         else np.gradient(theta)

@@ -1,0 +1,310 @@
+"""CommonRoad import and the NGSIM-v0 replay: checked against the scenario files' own text
+(parsed here by regular expressions, not by the importer's reader), a circle of known
+curvature and, where installed, the commonroad-io library."""
+
+from __future__ import annotations
+
+import gzip
+import re
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import smpc_gym  # noqa: F401 - registers the envs
+from smpc_gym.cli import main as cli
+from smpc_gym.envs.config import EVAL_SEEDS
+from smpc_gym.envs.ngsim import ngsim_recording_path
+from smpc_gym.obstacles.commonroad import build_frame, import_commonroad
+from smpc_gym.obstacles.commonroad_xml import CommonRoadError, read_scenario
+from smpc_gym.obstacles.recording import TrafficRecording
+from smpc_gym.road import WORLD_DS, RoadSpec, road_to_world
+
+DATA = Path(__file__).parent / "data" / "commonroad"
+US101_4 = DATA / "USA_US101-4_1_T-1.xml.gz"
+US101_3 = DATA / "USA_US101-3_3_T-1.xml.gz"
+
+
+def _text(path: Path) -> str:
+    return gzip.open(path).read().decode()
+
+
+_PT = r"<x>([^<]+)</x>\s*<y>([^<]+)</y>"
+
+
+def _centre(txt: str, lanelet: int) -> np.ndarray:
+    blk = re.search(rf'<lanelet id="{lanelet}">(.*?)</lanelet>', txt, re.S).group(1)
+    side = [np.array(re.findall(_PT, re.search(rf"<{b}>(.*?)</{b}>", blk, re.S).group(1)),
+                     float) for b in ("leftBound", "rightBound")]
+    return 0.5 * (side[0] + side[1])
+
+
+def _tracks(txt: str) -> dict[int, dict[int, tuple[float, float]]]:
+    """obstacle id -> {time step: (x, y)}, both obstacle layouts of the format."""
+    out = {}
+    for tag in ("dynamicObstacle", "obstacle"):
+        for oid, blk in re.findall(rf'<{tag} id="(\d+)">(.*?)</{tag}>', txt, re.S):
+            st = re.findall(_PT + r"\s*</point>\s*</position>.*?<time>\s*<exact>([^<]+)</exact>",
+                            blk, re.S)
+            out[int(oid)] = {int(float(t)): (float(x), float(y)) for x, y, t in st}
+    return out
+
+
+def _dense(poly: np.ndarray, step: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """Points every ``step`` m along a polyline, and their arc lengths."""
+    seg = np.hypot(*np.diff(poly, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.arange(0.0, cum[-1], step)
+    return np.column_stack([np.interp(s, cum, poly[:, 0]), np.interp(s, cum, poly[:, 1])]), s
+
+
+@pytest.fixture(scope="module")
+def us101():
+    return import_commonroad(US101_4)
+
+
+def test_positions_at_recorded_times_are_the_files(us101):
+    """At the file's own time steps, |e_y| is the distance of the file's point to the path's
+    centre polyline and s the arc length of its nearest point (brute force on a 1 cm
+    sampling of the polyline built from the file's text). At dt = 0.05 s every recorded
+    step (0.1 s) is a grid point, so nothing is interpolated there: the tolerance is the
+    sampling (1 cm) plus float32 rounding."""
+    txt = _text(US101_4)
+    pv = us101.meta["provenance"]
+    assert pv["lanelets"] == [2, 4]
+    poly = np.concatenate([_centre(txt, 2), _centre(txt, 4)[1:]])
+    dense, arc = _dense(poly)
+    tracks = _tracks(txt)
+    ids = [int(i) for i in re.findall(r'<dynamicObstacle id="(\d+)">', txt)]
+    checked = 0
+    for e in (0, 17, 40):
+        t0 = pv["ego_start_time"][e]
+        for k in (0, 20, 50):  # 0, 1.0 and 2.5 s into the episode
+            step = int(round((t0 + k * us101.meta["dt"]) / 0.1))
+            for slot, oid in enumerate(ids):
+                if oid == pv["ego_vehicle"][e]:
+                    assert not us101.active[e, :, slot].any()  # the ego's vehicle is removed
+                    continue
+                if step not in tracks[oid]:
+                    assert not us101.active[e, k, slot]
+                    continue
+                assert us101.active[e, k, slot]
+                p = np.array(tracks[oid][step])
+                d = np.hypot(*(dense - p).T)
+                j = int(np.argmin(d))
+                s, e_y = us101.pos[e, k, slot]
+                inside = 0 < j < len(arc) - 1
+                if inside:  # beyond the ends the frame extends straight; the check doesn't
+                    assert abs(abs(e_y) - d[j]) < 0.01 + 1e-5 * abs(s), (oid, step)
+                    assert abs(s - arc[j]) < 0.02 + 1e-5 * abs(s), (oid, step)
+                    checked += 1
+    assert checked > 100
+
+
+def test_between_recorded_times_is_linear(us101):
+    """Resampled steps halfway between two recorded ones are their mean (linear in time)."""
+    e = 3
+    act = us101.active[e, :-2].all(axis=0) & us101.active[e, 1:-1].all(axis=0)
+    pos = us101.pos[e].astype(float)
+    t0 = us101.meta["provenance"]["ego_start_time"][e]
+    k0 = 0 if round(t0 / 0.05) % 2 == 0 else 1  # k0 + 1, k0 + 3, ... fall between records
+    mid = pos[k0 + 1:-1:2][:, act]
+    lo, hi = pos[k0:-2:2][:, act], pos[k0 + 2::2][:, act]
+    n = min(len(mid), len(lo), len(hi))
+    assert np.allclose(mid[:n], 0.5 * (lo[:n] + hi[:n]), atol=1.5e-3)  # two 1 mm quanta
+
+
+def test_lanes_and_provenance(us101):
+    """Five same-direction lanes (lanelet 2 and its four right neighbours), the path in the
+    leftmost; licence and time span recorded; at least 50 episodes."""
+    m = us101.meta
+    assert (m["n_lanes"], m["reference_lane"]) == (5, 4)
+    assert 3.3 < m["lane_width"] < 3.8  # 12 ft lanes
+    pv = m["provenance"]
+    assert "BSD-3-Clause" in pv["licence"] and pv["source_file"] == US101_4.name
+    assert pv["time_span"] == [0.0, 10.0] and pv["file_dt"] == 0.1
+    assert us101.n_episodes >= 50
+    assert len({(v, t) for v, t in zip(pv["ego_vehicle"], pv["ego_start_time"],
+                                        strict=True)}) == us101.n_episodes
+
+
+def _circle_file(path: Path, radius: float, with_obstacle: bool = True) -> Path:
+    """A 2020a scenario: one lanelet, a left arc of ``radius`` (m) over 120 m, 3.5 m wide."""
+    phi = np.linspace(0.0, 120.0 / radius, 61)
+
+    def bound(r):
+        pts = "".join(f"<point><x>{r * np.sin(p):.6f}</x><y>{radius - r * np.cos(p):.6f}</y>"
+                      "</point>" for p in phi)
+        return pts
+
+    obstacle = ""
+    if with_obstacle:
+        states = "".join(
+            f"<state><position><point><x>{radius * np.sin(t * 0.1):.6f}</x><y>"
+            f"{radius - radius * np.cos(t * 0.1):.6f}</y></point></position><orientation>"
+            f"<exact>{t * 0.1}</exact></orientation><time><exact>{t}</exact></time><velocity>"
+            f"<exact>{radius}</exact></velocity></state>" for t in range(1, 9))
+        obstacle = (
+            '<dynamicObstacle id="7"><type>car</type><shape><rectangle><length>4.5</length>'
+            "<width>1.8</width></rectangle></shape><initialState><position><point><x>0</x>"
+            "<y>0</y></point></position><orientation><exact>0</exact></orientation><time>"
+            "<exact>0</exact></time><velocity><exact>10</exact></velocity></initialState>"
+            f"<trajectory>{states}</trajectory></dynamicObstacle>")
+    path.write_text(
+        '<?xml version="1.0"?><commonRoad commonRoadVersion="2020a" benchmarkID="ARC" '
+        'timeStepSize="0.1"><lanelet id="1">'
+        f"<leftBound>{bound(radius - 1.75)}</leftBound>"
+        f"<rightBound>{bound(radius + 1.75)}</rightBound></lanelet>{obstacle}</commonRoad>")
+    return path
+
+
+@pytest.mark.parametrize("radius", [60.0, 250.0])
+def test_curved_lanelet_gives_its_curvature(tmp_path, radius):
+    """A circular lanelet: the fitted profile is 1/R (within 2 %) away from the ends, and our
+    road model's world placement of the frame follows the arc within 5 cm."""
+    scn = read_scenario(_circle_file(tmp_path / "arc.xml", radius))
+    fr = build_frame(scn, 1)
+    inner = (fr.kappa_s > 20) & (fr.kappa_s < fr.length - 20)
+    assert np.allclose(fr.kappa[inner], 1.0 / radius, rtol=0.02)
+    road = RoadSpec(n_lanes=1, lane_width=3.5, curvature_s=tuple(fr.kappa_s),
+                    curvature=tuple(fr.kappa))
+    tab = road.world_table(130.0)
+    for s in (30.0, 60.0, 100.0):
+        x, y, _ = road_to_world(s, 0.0, 0.0, tab, WORLD_DS)
+        assert np.hypot(x, y - radius) == pytest.approx(radius, abs=0.05)
+        assert np.arctan2(x, radius - y) == pytest.approx(s / radius, abs=0.05 / radius)
+
+
+def test_obstacle_on_the_arc_is_on_the_centre_line(tmp_path):
+    """The arc's obstacle drives on the centre line at R m/s (0.1 rad/step): e_y = 0,
+    s = R * 0.1 * step, heading relative to the road 0."""
+    radius = 100.0
+    rec = import_commonroad(_circle_file(tmp_path / "arc.xml", radius), min_duration=0.1,
+                            start_every=10.0)
+    # only the one vehicle: the ego replaces it, so its episode has no traffic; its start is
+    # the recorded one
+    assert rec.n_episodes == 1 and not rec.active.any()
+    assert rec.ego_start[0, :3] == pytest.approx([0.0, 0.0, 10.0], abs=1e-3)
+
+
+BAD = {
+    "not_xml.xml": ("hello, this is not XML", "not an XML file"),
+    "foreign.xml": ("<?xml version='1.0'?><osm version='0.6'></osm>",
+                    "not a CommonRoad scenario"),
+    "empty.xml": ("<?xml version='1.0'?><commonRoad timeStepSize='0.1'></commonRoad>",
+                  "empty scenario: it has no lanelets"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD))
+def test_bad_files_are_refused(tmp_path, name, capsys):
+    text, problem = BAD[name]
+    f = tmp_path / name
+    f.write_text(text)
+    with pytest.raises(CommonRoadError, match=re.escape(str(f)) + ".*" + problem):
+        import_commonroad(f)
+    assert cli(["import-commonroad", str(f), "--out", str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err
+    assert str(f) in err and problem in err
+
+
+def test_no_dynamic_obstacles_and_unknown_lanelet_are_refused(tmp_path):
+    f = _circle_file(tmp_path / "noobs.xml", 100.0, with_obstacle=False)
+    with pytest.raises(CommonRoadError, match="noobs.xml.*no dynamic obstacle"):
+        import_commonroad(f)
+    with pytest.raises(CommonRoadError, match=r"USA_US101-3_3_T-1.xml.gz.*unknown lanelet id "
+                                              r"9999.*\[22, 23"):
+        import_commonroad(US101_3, lanelet=9999)
+
+
+def test_cli_writes_a_loadable_recording(tmp_path, capsys):
+    out = tmp_path / "us101_3.npz"
+    assert cli(["import-commonroad", str(US101_3), "--lanelet", "33", "--out", str(out)]) == 0
+    rec = TrafficRecording.load(out)
+    assert rec.meta["provenance"]["lanelets"] == [33, 27]
+    assert rec.ego_start is not None and rec.heading is not None
+    assert "12 vehicles" in capsys.readouterr().out
+
+
+def test_reader_agrees_with_commonroad_io():
+    """The peer library (commonroad-io 2022.1, the dev extra) reads the same states."""
+    cr = pytest.importorskip("commonroad.common.file_reader")
+    import tempfile
+
+    with tempfile.NamedTemporaryFile(suffix=".xml") as f:
+        f.write(gzip.open(US101_3).read())
+        f.flush()
+        sc, _ = cr.CommonRoadFileReader(f.name).open()
+        ours = read_scenario(f.name)
+    assert sc.dt == ours.dt
+    theirs = {o.obstacle_id: o for o in sc.dynamic_obstacles}
+    assert set(theirs) == {o.id for o in ours.obstacles}
+    for o in ours.obstacles:
+        t = theirs[o.id]
+        states = [t.initial_state] + list(t.prediction.trajectory.state_list)
+        assert [s.time_step for s in states] == o.steps.tolist()
+        assert np.allclose([s.position for s in states], o.xy)
+        assert np.allclose([s.velocity for s in states], o.velocity)
+        assert (t.obstacle_shape.length, t.obstacle_shape.width) == (o.length, o.width)
+    for lid, ll in ours.lanelets.items():
+        theirs_ll = sc.lanelet_network.find_lanelet_by_id(lid)
+        assert np.allclose(theirs_ll.left_vertices, ll.left)
+        assert list(theirs_ll.successor) == list(ll.successors)
+
+
+# --- NGSIM-v0 ---------------------------------------------------------------------------
+
+def test_shipped_scene_is_the_conversion_of_the_shipped_file(us101):
+    """The npz in smpc_gym/data/ngsim is what import-commonroad makes of the test file (so
+    the checks above hold for it), and its licence sits next to it."""
+    shipped = TrafficRecording.load(ngsim_recording_path())
+    assert shipped.meta["provenance"] == us101.meta["provenance"]
+    assert np.allclose(shipped.pos, us101.pos, atol=1e-3)
+    folder = ngsim_recording_path().parent
+    assert "BSD 3-Clause" in (folder / "LICENSE-commonroad-io.txt").read_text()
+    assert "USA_US101-4_1_T-1" in (folder / "SOURCES.md").read_text()
+
+
+def test_ngsim_episode_starts_where_the_vehicle_was_and_replays_deterministically():
+    env = gym.make("smpc_gym/NGSIM-v0")
+    rec = env.unwrapped.stream.rec
+    runs = []
+    for _ in range(2):
+        obs, info = env.reset(seed=EVAL_SEEDS[0])
+        e = env.unwrapped.stream.episode
+        assert e == EVAL_SEEDS[0] % rec.n_episodes
+        s0, ey0, v0, _ = rec.ego_start[e]
+        assert info["state"][[5, 4, 0]] == pytest.approx([s0, ey0, v0])
+        seq = [obs]
+        for _ in range(30):
+            obs, *_ = env.step(np.array([0.0, 0.0]))
+            seq.append(obs)
+        runs.append(np.array(seq))
+    assert np.array_equal(runs[0], runs[1])
+    env.close()
+
+
+def test_ngsim_episode_ends_with_its_recording():
+    env = gym.make("smpc_gym/NGSIM-v0")
+    rec = env.unwrapped.stream.rec
+    e = int(np.argmin(rec.n_steps))
+    env.reset(seed=0, options={"episode": e})
+    n, truncated, terminated = 0, False, False
+    while not (truncated or terminated):
+        _, _, terminated, truncated, info = env.step(np.array([0.0, -0.05]))
+        n += 1
+    assert (n, truncated, info.get("recording_end")) == (rec.n_steps[e], True, True)
+    env.close()
+
+
+def test_seed_to_scene_mapping_has_no_repeats_over_the_evaluation_seeds():
+    for env_id in ("smpc_gym/NGSIM-v0", "smpc_gym/HighwayReplay-v0"):
+        env = gym.make(env_id)
+        episodes = []
+        for seed in EVAL_SEEDS:
+            env.reset(seed=seed)
+            episodes.append(env.unwrapped.stream.episode)
+        assert len(set(episodes)) == len(EVAL_SEEDS), env_id
+        assert env.unwrapped.stream.rec.n_episodes >= 50, env_id
+        env.close()
