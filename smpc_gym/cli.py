@@ -68,7 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=POS_FLOAT, default=40.0, help="seconds per episode")
     r.add_argument("--dt", type=_number(float, 0, 1.0, low_open=True), default=0.05,
                    help="recording step (s)")
-    r.add_argument("--traffic", default="{}", help="JSON of HighwayScene options")
+    r.add_argument("--scene", choices=["highway", "merge", "lane_drop"], default="highway",
+                   help="highway: the straight network (HighwayScene options); merge / "
+                   "lane_drop: the ramp scenes (RampScene options; the ego in lane 1)")
+    r.add_argument("--traffic", default="{}", help="JSON of HighwayScene (RampScene) options")
     r.add_argument("--ego-lane", type=_number(int, 0), default=1,
                    help="our lane index (0 = rightmost)")
     r.add_argument("--out", default="traffic.npz", help="recording file")
@@ -413,6 +416,23 @@ def _record_traffic(args: argparse.Namespace) -> int:
 
     from .obstacles.highway import HighwayScene, record_traffic
 
+    if args.scene != "highway":
+        from .envs.ramps import record_ramp_traffic
+        from .obstacles.highway_ramps import RampScene
+
+        try:
+            ramp = RampScene.from_options(json.loads(args.traffic), args.scene)
+        except (ValueError, TypeError) as exc:
+            print(f"record-traffic: bad --traffic: {exc}", file=sys.stderr)
+            return 2
+        t0 = time.perf_counter()
+        rec = record_ramp_traffic(ramp, range(args.seed, args.seed + args.episodes),
+                                  args.duration, args.dt, progress=True)
+        path = rec.save(args.out)
+        print(f"{rec.n_episodes} {args.scene} episodes x {args.duration:g} s "
+              f"({rec.pos.shape[2]} vehicles) -> {path} ({path.stat().st_size / 1e6:.2f} MB, "
+              f"{time.perf_counter() - t0:.1f} s)")
+        return 0
     try:
         scene = HighwayScene.from_options(json.loads(args.traffic))
     except (ValueError, TypeError) as exc:

@@ -12,6 +12,8 @@ highway_env is imported lazily (the ``highway`` extra).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
 
@@ -55,12 +57,16 @@ class HighwayLiveStream(ObstacleStream):
 
     def __init__(self, scene: HighwayScene, ego_lane: int, reference_lane: int, dt: float,
                  ego_length: float = 4.8, ego_width: float = 1.9,
-                 max_obstacles: int | None = None):
+                 max_obstacles: int | None = None, sim: Any = None):
+        """``sim``: another highway-env scene with the same interface as the straight
+        network's (reset(seed), road, ego, x0, y_ref, others(), step(dt), close()), e.g.
+        :class:`~smpc_gym.obstacles.highway_ramps.RampSim`; ``scene`` then only gives the
+        vehicle count and ``sigma_rate``."""
         self.scene = scene
         self.dt = float(dt)
         self.max_obstacles = max(1, scene.vehicles_count if max_obstacles is None
                                  else max_obstacles)
-        self._sim = _Scene(scene, ego_lane, reference_lane)
+        self._sim = sim if sim is not None else _Scene(scene, ego_lane, reference_lane)
         self._ego_dims = (ego_length, ego_width)
         m = self.max_obstacles
         self._pos, self._vel = np.zeros((m, 2)), np.zeros((m, 2))
@@ -80,6 +86,12 @@ class HighwayLiveStream(ObstacleStream):
     def road(self):
         """highway-env's ``Road`` (for tests and analysis, never for agents)."""
         return self._sim.road
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        """(x0, y_ref): highway-env's x of our s = 0 and y of our e_y = 0 (m); ``s = x - x0``,
+        ``e_y = y_ref - y`` (for tests and analysis)."""
+        return float(self._sim.x0), float(self._sim.y_ref)
 
     @property
     def ego_vehicle(self):

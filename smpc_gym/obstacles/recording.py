@@ -165,12 +165,25 @@ def record_traffic(scene: HighwayScene, seeds: list[int] | np.ndarray, duration:
     so the recorded traffic behaves as around a calm driver; it is not recorded.
     """
     _require_highway_env()
+    rec = record_scenes(_Scene(scene, ego_lane, reference_lane), scene.vehicles_count,
+                        scene.ego_speed, seeds, duration, dt, progress)
+    rec.meta.update({"n_lanes": scene.lanes_count, "lane_width": scene.lane_width,
+                     "reference_lane": reference_lane, "ego_lane": ego_lane,
+                     "scene": dataclasses.asdict(scene)})
+    return rec
+
+
+def record_scenes(sim: Any, max_vehicles: int, ego_speed: float,
+                  seeds: list[int] | np.ndarray, duration: float, dt: float,
+                  progress: bool = False) -> TrafficRecording:
+    """Record the other vehicles of a highway-env scene ``sim`` (the co-simulation's
+    interface) for each seed, its ego replaced by a lane-keeping IDM stand-in at
+    ``ego_speed``; ``meta`` holds dt and duration (the caller adds the road)."""
     from highway_env.vehicle.behavior import IDMVehicle
 
     seeds = np.asarray(list(seeds), dtype=np.int64)
     n_steps = int(round(duration / dt))
-    sim = _Scene(scene, ego_lane, reference_lane)
-    m = max(1, scene.vehicles_count)
+    m = max(1, max_vehicles)
     n = seeds.size
     pos = np.zeros((n, n_steps + 1, m, 2), np.float32)
     vel = np.zeros_like(pos)
@@ -184,7 +197,7 @@ def record_traffic(scene: HighwayScene, seeds: list[int] | np.ndarray, duration:
         sim.reset(int(seeds[e]))
         ego = sim.ego
         stand_in = IDMVehicle(sim.road, ego.position.copy(), ego.heading, ego.speed,
-                              target_speed=scene.ego_speed, enable_lane_change=False)
+                              target_speed=ego_speed, enable_lane_change=False)
         sim.road.vehicles[sim.road.vehicles.index(ego)] = stand_in
         sim.ego = stand_in
         others = sim.others()[:m]
@@ -199,9 +212,7 @@ def record_traffic(scene: HighwayScene, seeds: list[int] | np.ndarray, duration:
         for i, v in enumerate(others):
             half[e, i] = 0.5 * v.LENGTH, 0.5 * v.WIDTH
     sim.close()
-    meta = {"dt": dt, "n_lanes": scene.lanes_count, "lane_width": scene.lane_width,
-            "reference_lane": reference_lane, "ego_lane": ego_lane,
-            "scene": dataclasses.asdict(scene), "duration": duration}
+    meta = {"dt": dt, "duration": duration}
     return TrafficRecording(meta, seeds, np.full(n, n_steps, np.int64), pos, vel, half, active)
 
 
