@@ -1,7 +1,7 @@
 """highway-env traffic: step rates, how the traffic surrounds and reacts to the ego, and the
 calibration of obstacle predictions.
 
-    python benchmarks/bench_highway.py [--seeds 10] [--quick | --surround]  # highway extra
+    python benchmarks/bench_highway.py [--seeds 10] [--quick | --surround | --scenes]
 
 1. Step rate of highway-env's own env for the same scene (the same spawn layout, its ``step``
    with a continuous action at one simulation frame per 0.05 s step, its default Kinematics
@@ -18,6 +18,9 @@ calibration of obstacle predictions.
 4. Calibration: over recorded scenes, the error of the constant-velocity prediction of every
    other vehicle at 1 s and 3 s lead (RMS and p95, per axis), skipping the first 3 s after
    reset, and the ``sigma_rate`` a linear-in-lead-time std fits at 3 s.
+5. ``--scenes``: step rates of the replay ids (HighwayReplay, NGSIM, merge and lane-drop
+   replays) and of the live merge / lane-drop ids next to highway-env's own ``env.step`` on
+   the same scene (same interleaving and medians).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from smpc_gym.envs.attribution import in_lane_change
 from smpc_gym.envs.config import EVAL_SEEDS
 from smpc_gym.envs.traffic_checks import FOLLOW_RANGE, follower_distance, reactivity_check
 from smpc_gym.obstacles.highway import HighwayScene, make_highway_env, record_traffic
+from smpc_gym.obstacles.highway_ramps import RampScene, make_ramp_env
 
 DT = 0.05
 N_STEPS = 300
@@ -53,6 +57,19 @@ def highway_own(n: int = N_STEPS) -> tuple[float, float]:
         road.act()
         road.step(DT)
     return own, n / (time.perf_counter() - t)
+
+
+def ramp_own(kind: str, n: int = N_STEPS) -> float:
+    """highway-env's own env.step on the merge / lane-drop scene (same layout as ours)."""
+    env = make_ramp_env(RampScene(kind=kind), simulation_frequency=20, policy_frequency=20)
+    env.reset(seed=0)
+    a = np.zeros(2, np.float32)
+    t = time.perf_counter()
+    for _ in range(n):
+        _, _, te, tr, _ = env.step(a)
+        if te or tr:
+            env.reset()
+    return n / (time.perf_counter() - t)
 
 
 def ours(env_id: str, n: int) -> float:
@@ -132,6 +149,30 @@ def surround(seeds, agent: str = "smpc") -> dict[str, float]:
             "collisions": coll, "at_fault": fault, "traffic": traffic, "n": len(seeds)}
 
 
+REPLAY_IDS = ("HighwayReplay", "NGSIM", "HighwayMergeReplay", "HighwayLaneDropReplay")
+RAMP_IDS = {"merge": "HighwayMerge", "lane_drop": "HighwayLaneDrop"}
+
+
+def scene_rates(repeats: int = 3) -> None:
+    """Step rates of the replay ids and of the live merge / lane-drop ids vs highway-env's
+    own env.step on the same scene (interleaved rounds, medians)."""
+    rates: dict[str, list[float]] = {}
+    for _ in range(repeats):
+        for kind, name in RAMP_IDS.items():
+            rates.setdefault(f"own_{kind}", []).append(ramp_own(kind))
+            rates.setdefault(name, []).append(ours(f"smpc_gym/{name}-v0", N_STEPS))
+        for name in REPLAY_IDS:
+            rates.setdefault(name, []).append(ours(f"smpc_gym/{name}-v0", 20000))
+    med = {k: float(np.median(v)) for k, v in rates.items()}
+    print(f"| env id | steps/s (median of {repeats}) | vs highway-env's own env.step |")
+    print("|---|---|---|")
+    for kind, name in RAMP_IDS.items():
+        print(f"| highway-env's own env.step, {kind} scene | {med['own_' + kind]:,.0f} | |")
+        print(f"| {name}-v0 (live) | {med[name]:,.0f} | {med[name] / med['own_' + kind]:.2f}x |")
+    for name in REPLAY_IDS:
+        print(f"| {name}-v0 | {med[name]:,.0f} | |")
+
+
 def main(repeats: int = 3, n_seeds: int = 10, quick: bool = False) -> None:
     own, floor, live, replay = [], [], [], []
     for _ in range(repeats):  # interleaved rounds
@@ -183,8 +224,12 @@ if __name__ == "__main__":
                     "reactivity)")
     ap.add_argument("--quick", action="store_true", help="skip the agents' episodes")
     ap.add_argument("--surround", action="store_true", help="only the agents' episodes")
+    ap.add_argument("--scenes", action="store_true", help="only the step rates of the replay "
+                    "ids and of the live merge / lane-drop ids")
     args = ap.parse_args()
-    if args.surround:
+    if args.scenes:
+        scene_rates()
+    elif args.surround:
         print(surround(EVAL_SEEDS[:args.seeds]))
     else:
         main(n_seeds=args.seeds, quick=args.quick)

@@ -180,7 +180,23 @@ def test_shipped_suites_validate():
         suite = load_suite(f)
         assert suite.tasks(), f
     default = load_suite()
-    assert len(default.tasks()) == 3 * 8 * 5
+    # 3 scenarios with RL checkpoints x 8 agents, 3 without (NGSIM, merge and lane-drop
+    # replays) x 6 non-RL agents, 5 seeds each
+    assert len(default.tasks()) == (3 * 8 + 3 * 6) * 5
+    assert not [t for t in default.tasks() if t["scenario"] == "NGSIM" and t["agent"] == "ppo"]
+
+
+def test_skip_leaves_an_rl_agent_out_on_that_scenario(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    f = tmp_path / "s.yaml"
+    f.write_text("scenarios: [Crosswind, NGSIM]\nagents: [lane_keeping, ppo]\nseeds: [1]\n")
+    with pytest.raises(ValueError, match="no checkpoint of its own for scenario 'NGSIM'"):
+        load_suite(f)
+    f.write_text("scenarios: [Crosswind, NGSIM]\nagents: [lane_keeping, ppo]\nseeds: [1]\n"
+                 "checkpoints: {ppo: {NGSIM: skip}}\n")
+    runs = {(t["scenario"], t["agent"]) for t in load_suite(f).tasks()}
+    assert runs == {("Crosswind", "lane_keeping"), ("Crosswind", "ppo"),
+                    ("NGSIM", "lane_keeping")}
 
 
 def test_rl_agent_without_the_rl_extra_is_refused_before_running(tmp_path):

@@ -1,5 +1,6 @@
 """highway-env traffic: frames, live co-simulation, recording and replay, the SMPC in traffic."""
 
+import json
 import subprocess
 import sys
 import zipfile
@@ -135,17 +136,38 @@ def test_recording_roundtrip_and_exact_replay(tmp_path):
     pytest.importorskip("highway_env")
     rec = record_traffic(HighwayScene(vehicles_count=8), [11, 12], duration=3.0)
     path = rec.save(tmp_path / "r.npz")
+    back = TrafficRecording.load(path)  # stored to 1 mm and 1 mm/s (format 2)
+    for k in ("pos", "vel"):
+        assert np.abs(getattr(back, k) - getattr(rec, k)).max() <= 0.5e-3 + 1e-5
+    np.testing.assert_array_equal(back.active, rec.active)
     env = make_highway_replay_env(path)
     for e in range(2):
         env.reset(seed=0, options={"episode": e})
-        np.testing.assert_array_equal(env._frame.pos, rec.pos[e, 0].astype(float))
+        np.testing.assert_array_equal(env._frame.pos, back.pos[e, 0].astype(float))
         for k in range(1, 60):
             env.step(np.zeros(2, np.float32))
-            np.testing.assert_array_equal(env._frame.pos, rec.pos[e, k].astype(float))
-            np.testing.assert_array_equal(env._frame.vel, rec.vel[e, k].astype(float))
+            np.testing.assert_array_equal(env._frame.pos, back.pos[e, k].astype(float))
+            np.testing.assert_array_equal(env._frame.vel, back.vel[e, k].astype(float))
     # the recorded traffic is highway-env's: vehicles move at highway speeds, mostly in lanes
     v = rec.vel[..., 0][rec.active]
     assert 15 < np.median(v) < 35
+
+
+def test_format_1_recordings_are_still_read(tmp_path):
+    """A version-1 file (float32 arrays, no optional ones) loads as it was written."""
+    rng = np.random.default_rng(0)
+    n, t1, m = 2, 11, 3
+    arrays = {"pos": rng.normal(size=(n, t1, m, 2)).astype(np.float32),
+              "vel": rng.normal(size=(n, t1, m, 2)).astype(np.float32),
+              "half": np.full((n, m, 2), 1.0, np.float32), "active": np.ones((n, t1, m), bool)}
+    meta = {"dt": 0.05, "n_lanes": 3, "lane_width": 4.0, "reference_lane": 0, "ego_lane": 1}
+    np.savez_compressed(tmp_path / "v1.npz", format_version=np.int64(1),
+                        meta=np.array(json.dumps(meta)), seeds=np.arange(n),
+                        n_steps=np.full(n, t1 - 1), **arrays)
+    rec = TrafficRecording.load(tmp_path / "v1.npz")
+    for k, a in arrays.items():
+        np.testing.assert_array_equal(getattr(rec, k), a)
+    assert rec.heading is None and rec.ego_start is None
 
 
 def test_shipped_recording_works_without_highway_env():
@@ -185,7 +207,7 @@ def test_bad_input_is_refused_with_names(tmp_path):
     with zipfile.ZipFile(old, "w") as z:
         for n, b in parts.items():
             z.writestr(n, b)
-    with pytest.raises(ValueError, match="format version 99.*reads version 1"):
+    with pytest.raises(ValueError, match=r"format version 99.*reads versions \(1, 2\)"):
         TrafficRecording.load(old)
     with pytest.raises(ValueError, match="recording episode must be in"):
         gym.make(REPLAY).reset(seed=0, options={"episode": 10_000})

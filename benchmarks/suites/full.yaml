@@ -1,12 +1,16 @@
-# The full SMPC-vs-RL comparison: every agent on every scenario that has RL checkpoints,
-# 20 evaluation seeds each. `smpc-gym bench benchmarks/suites/full.yaml --workers 2`
+# The full SMPC-vs-RL comparison: every agent on every scenario, 20 evaluation seeds each.
+# `smpc-gym bench benchmarks/suites/full.yaml --workers 2`
 name: full
-scenarios: [StaticObstacle, Crosswind, Crosswind_bus, HighwayReplay]
+scenarios: [StaticObstacle, Crosswind, Crosswind_bus, HighwayReplay, NGSIM, HighwayMerge,
+            HighwayMergeReplay, HighwayLaneDrop, HighwayLaneDropReplay]
 agents: [smpc_p0.9, smpc_p0.99, smpc_blind, smpc_quadratic, smpc_thesis_open_loop, smpc_realtime, mpc,
          lane_keeping, ppo, sac]
 seeds: {start: 10000, count: 20}
 # No checkpoint was trained on the bus: the car policies are run on it, explicitly (a transfer
-# test, not a like-for-like comparison).
+# test, not a like-for-like comparison). RL checkpoints are per env id and none was trained on
+# the NGSIM, merge or lane-drop ids: the RL agents skip them.
 checkpoints:
-  ppo: {Crosswind_bus: ppo_Crosswind}
-  sac: {Crosswind_bus: sac_Crosswind}
+  ppo: {Crosswind_bus: ppo_Crosswind, NGSIM: skip, HighwayMerge: skip, HighwayMergeReplay: skip,
+        HighwayLaneDrop: skip, HighwayLaneDropReplay: skip}
+  sac: {Crosswind_bus: sac_Crosswind, NGSIM: skip, HighwayMerge: skip, HighwayMergeReplay: skip,
+        HighwayLaneDrop: skip, HighwayLaneDropReplay: skip}

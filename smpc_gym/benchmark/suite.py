@@ -15,7 +15,8 @@ Agent kinds: a key of ``agents/smpc.yaml`` (an SMPC planner preset; ``mpc`` is p
 Sigma = 0), ``smpc`` (SMPCAgent's defaults), ``lane_keeping`` (the LQR baseline), ``ppo`` /
 ``sac`` (the shipped checkpoint trained on that scenario, ``<algo>_<Scenario>``, or the one
 the suite maps it to under ``checkpoints: {ppo: {Scenario: name-or-path}}``; never a
-substitute), or ``ppo:<path>`` / ``sac:<path>`` (a checkpoint, refused on a scenario of
+substitute; ``skip`` there leaves that agent out on that scenario), or ``ppo:<path>`` /
+``sac:<path>`` (a checkpoint, refused on a scenario of
 another env id or layout), or ``package.module:factory`` (your own agent: ``factory(env)``
 returns an object with SB3's ``predict`` and optionally ``reset``; this is code and runs as
 such).
@@ -35,13 +36,20 @@ from ..envs.config import EVAL_SEEDS
 from ..presets import AGENT_FILE, SCENARIO_FILE
 
 BUILTIN_AGENTS = ("smpc", "lane_keeping", "ppo", "sac")
+SKIP = "skip"
+"""``checkpoints: {ppo: {Scenario: skip}}``: no checkpoint for that scenario, the RL agent is
+not run on it (RL checkpoints are per env id)."""
 
 DEFAULT_SUITE: dict[str, Any] = {
     "name": "default",
-    "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay"],
+    "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay", "NGSIM",
+                  "HighwayMergeReplay", "HighwayLaneDropReplay"],
     "agents": ["smpc_p0.9", "smpc_p0.99", "smpc_blind", "smpc_realtime", "mpc", "lane_keeping",
                "ppo", "sac"],
     "seeds": list(EVAL_SEEDS[:5]),
+    "checkpoints": {algo: {s: SKIP for s in ("NGSIM", "HighwayMergeReplay",
+                                             "HighwayLaneDropReplay")}
+                    for algo in ("ppo", "sac")},
 }
 """What ``smpc-gym bench`` (and ``make demo``) runs without a suite file: a few minutes here."""
 
@@ -62,11 +70,17 @@ class Suite:
         """Hash of everything that defines the episodes (resume refuses other digests)."""
         return hashlib.sha1(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:16]
 
+    def runs(self, scenario: str, agent: str) -> bool:
+        """Whether the agent runs on the scenario (False: an RL agent mapped to ``skip``)."""
+        spec = self.agents[agent]
+        return spec.get("kind") != "rl" or spec["checkpoints"].get(scenario) is not None
+
     def tasks(self) -> list[dict[str, Any]]:
-        """One task per (scenario, agent, seed), in a fixed order."""
+        """One task per (scenario, agent, seed) that runs, in a fixed order."""
         return [{"scenario": s, "env": self.scenarios[s], "agent": a,
                  "agent_spec": self.agents[a], "seed": int(seed)}
-                for s in self.scenarios for a in self.agents for seed in self.seeds]
+                for s in self.scenarios for a in self.agents if self.runs(s, a)
+                for seed in self.seeds]
 
 
 def _read_yaml(path: Path, what: str) -> dict[str, Any]:
@@ -171,7 +185,8 @@ def _resolve_rl(name: str, algo: str, path: str, scenarios: dict[str, Any],
     own = mapping.get(algo, {}) or {}
     for s, entry in scenarios.items():
         if s in own:
-            ck[s] = _checkpoint_for(str(own[s]), s, entry, name, where)
+            ck[s] = None if own[s] == SKIP else _checkpoint_for(str(own[s]), s, entry, name,
+                                                                  where)
             continue
         shipped = CHECKPOINT_DIR / f"{algo}_{s}"
         kwargs = {k: v for k, v in entry["kwargs"].items() if k != "max_episode_steps"}
@@ -232,8 +247,8 @@ def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
     mapping = raw.get("checkpoints") or {}
     if not isinstance(mapping, dict) or not all(
             a in ("ppo", "sac") and isinstance(m, dict) for a, m in mapping.items()):
-        raise ValueError(f"{where}: checkpoints must map ppo / sac to {{scenario: checkpoint}}, "
-                         f"got {mapping!r}")
+        raise ValueError(f"{where}: checkpoints must map ppo / sac to {{scenario: checkpoint "
+                         f"or {SKIP!r}}}, got {mapping!r}")
     for flag, given in (("--agents", agents), ("--envs", envs)):
         if given is not None and not [g for g in given if str(g).strip()]:
             raise ValueError(f"{flag} is empty; give comma-separated names (see `smpc-gym "

@@ -41,7 +41,8 @@ def ramp_scenario(scene: RampScene, **overrides: Any) -> ScenarioConfig:
     if "road" in overrides:
         raise ValueError("the ramp scenarios take their road from the scene ('road' cannot "
                          "be overridden; set traffic={...} options instead)")
-    cfg = HIGHWAY.replace(name=f"Highway_{scene.kind}", road={
+    # named "Highway": the SMPC agent turns its traffic rules (lane choice) on by that name
+    cfg = HIGHWAY.replace(name="Highway", road={
         "n_lanes": 3, "lane_width": scene.lane_width, "reference_lane": 0,
         "edges_s": es, "edges_right": er, "edges_left": el},
         target_lane=1, v0=scene.ego_speed, v0_jitter=0.0)

@@ -21,8 +21,8 @@ from .highway_scene import HighwayScene, _require_highway_env, _Scene, from_high
 
 RECORDING_FORMAT = 2
 """Version of the recording file layout written. Version 2 stores the per-step arrays
-quantised (:data:`QUANTUM`) as integer differences between consecutive steps (smooth motion
-gives small integers that compress ~10x better than float32), and adds the optional per-step
+quantised (:data:`QUANTUM`) as integer second differences along the steps (smooth motion
+gives small integers that compress ~4x better than float32), and adds the optional per-step
 body ``heading`` and the per-episode ``ego_start`` (recorded traffic whose ego replaces a
 recorded vehicle). Version 1 files (float32 arrays) are still read; others are refused."""
 READABLE_FORMATS = (1, 2)
@@ -31,15 +31,17 @@ QUANTUM = {"pos": 1e-3, "vel": 1e-3, "heading": 1e-4}
 
 
 def _pack(a: np.ndarray, q: float) -> np.ndarray:
+    """Quantise by ``q`` and take second differences along the step axis (axis 1)."""
     ints = np.round(np.asarray(a, float) / q).astype(np.int64)
-    d = np.diff(ints, axis=1, prepend=0)
+    d = np.diff(np.diff(ints, axis=1, prepend=0), axis=1, prepend=0)
     if np.abs(d).max(initial=0) >= 2**31:
         raise ValueError("recording values too large to store")
     return d.astype(np.int32)
 
 
 def _unpack(d: np.ndarray, q: float) -> np.ndarray:
-    return (np.cumsum(d.astype(np.int64), axis=1) * q).astype(np.float32)
+    """Inverse of :func:`_pack` (exact on the quantised values)."""
+    return (np.cumsum(np.cumsum(d.astype(np.int64), axis=1), axis=1) * q).astype(np.float32)
 
 _RECORDING_KEYS = ("format_version", "meta", "seeds", "n_steps", "pos", "vel", "half",
                    "active")

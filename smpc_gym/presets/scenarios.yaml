@@ -12,3 +12,13 @@ HighwayReplay:
   id: smpc_gym/HighwayReplay-v0
 HighwayTraffic:
   id: smpc_gym/HighwayTraffic-v0
+NGSIM:
+  id: smpc_gym/NGSIM-v0
+HighwayMerge:
+  id: smpc_gym/HighwayMerge-v0
+HighwayMergeReplay:
+  id: smpc_gym/HighwayMergeReplay-v0
+HighwayLaneDrop:
+  id: smpc_gym/HighwayLaneDrop-v0
+HighwayLaneDropReplay:
+  id: smpc_gym/HighwayLaneDropReplay-v0
