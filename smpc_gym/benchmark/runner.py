@@ -113,7 +113,8 @@ def run_episode(task: dict[str, Any], out: str | None = None,
         rec = {k: ep.infos[src].astype(float) for k, src in INFO_KEYS.items()}
         rec.update(reward=ep.rewards, step_time=ep.step_times, s=s, e_y=ey,
                    kappa=cfg.road.curvature_at(s))
-        row.update(episode_metrics(rec, cfg.dt, cfg.e_ref))
+        e_ref = env.unwrapped.e_ref  # the episode's (NGSIM: the replaced vehicle's lane)
+        row.update(episode_metrics(rec, cfg.dt, e_ref))
         row.update(status="ok", error="", reason=ep.reason)
         settings = getattr(agent, "settings", None)
         row["nominal_risk"] = 1.0 - settings.p if settings is not None else float("nan")
@@ -133,7 +134,7 @@ def run_episode(task: dict[str, Any], out: str | None = None,
                             states=np.array(ep.states, np.float32),
                             step_time=np.array(rec["step_time"], np.float32),
                             bounds=np.array(cfg.road.bounds(0.5 * cfg.params.width)),
-                            e_ref=cfg.e_ref, **extra)
+                            e_ref=e_ref, **extra)
         env.close()
     except Exception as exc:  # noqa: BLE001 - an episode's failure is data, not a crash
         row.update(status="failed", error=f"{type(exc).__name__}: {exc}",

@@ -276,6 +276,12 @@ class RoadEnv(gym.Env):
         self._plan = None if plan is None else np.asarray(plan, dtype=float).copy()
 
     @property
+    def e_ref(self) -> float:
+        """e_y of this episode's reference lane centre (m): the scenario's, or that of the lane
+        the ego starts in where the stream sets the start (a replaced recorded vehicle)."""
+        return float(self._cfg[core.C_EREF]) if self._wind is not None else self.config.e_ref
+
+    @property
     def obstacle_frame(self):
         """The true obstacle frame of the present step (an ObstacleFrame): for the benchmark's
         figures and videos, not for agents."""
