@@ -197,6 +197,9 @@ def test_skip_leaves_an_rl_agent_out_on_that_scenario(tmp_path):
     runs = {(t["scenario"], t["agent"]) for t in load_suite(f).tasks()}
     assert runs == {("Crosswind", "lane_keeping"), ("Crosswind", "ppo"),
                     ("NGSIM", "lane_keeping")}
+    # --envs on the default suite keeps the skips of the scenarios it names
+    only = load_suite(None, ["lane_keeping", "ppo"], ["NGSIM"], 1)
+    assert [(t["scenario"], t["agent"]) for t in only.tasks()] == [("NGSIM", "lane_keeping")]
 
 
 def test_rl_agent_without_the_rl_extra_is_refused_before_running(tmp_path):

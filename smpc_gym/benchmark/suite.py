@@ -292,6 +292,8 @@ def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
             raise ValueError(f"{where}: scenario {name!r} is listed twice")
         scenarios[name] = entry
         _check_scenario(name, entry, where)
+    if envs is not None:  # --envs replaced the list: the mapping keeps its scenarios only
+        mapping = {a: {s: c for s, c in m.items() if s in scenarios} for a, m in mapping.items()}
     for algo, m in mapping.items():
         extra = sorted(set(m) - set(scenarios))
         if extra:
