@@ -1,13 +1,14 @@
 """The SMPC on every shipped NGSIM scene: collision and cost rates, and a figure of each
 episode it fails (a collision or any constraint violation).
 
-    smpc-gym bench --agents smpc_p0.9 --envs NGSIM --episodes 56 --workers 2 --out out/ngsim
+    smpc-gym bench --agents smpc_p0.9 --envs NGSIM --episodes 58 --workers 2 --out out/ngsim
     python benchmarks/ngsim_failures.py out/ngsim     # -> out/ngsim/failures/*.png
 
-Seeds 10000-10055 play the 56 episodes once each (episode = seed mod 56). Each figure is the
+Seeds 10000-10057 play the 58 episodes once each (episode = seed mod 58). Each figure is the
 road from above in the road frame (s along, e_y across; lane lines from the recording): the
-ego's path, every recorded vehicle's path over the episode (grey) and the bodies at the step
-of the first violation (the ego's in the agent's colour, the others dark grey).
+ego's path, every recorded vehicle's path over the episode (grey) and the bodies at the
+terminal step (or the first step outside the bounds): the ego's in the agent's colour at its
+heading, the others dark grey (road-aligned).
 """
 
 from __future__ import annotations
@@ -23,10 +24,11 @@ from smpc_gym.envs.ngsim import ngsim_recording_path
 from smpc_gym.obstacles.recording import TrafficRecording
 
 
-def _rect(ax, s, e_y, length, width, **kw):
+def _rect(ax, s, e_y, length, width, heading=0.0, **kw):
     from matplotlib.patches import Rectangle
 
-    ax.add_patch(Rectangle((s - 0.5 * length, e_y - 0.5 * width), length, width, **kw))
+    ax.add_patch(Rectangle((s - 0.5 * length, e_y - 0.5 * width), length, width,
+                           angle=float(np.degrees(heading)), rotation_point="center", **kw))
 
 
 def main(folder: Path, agent: str = "smpc_p0.9") -> None:
@@ -71,9 +73,10 @@ def main(folder: Path, agent: str = "smpc_p0.9") -> None:
         ego_w, ego_l = 1.9, 4.8
         lo_b, hi_b = z["bounds"]
         bad = np.flatnonzero((ey[1:] < lo_b) | (ey[1:] > hi_b))
-        k = int(bad[0]) if bad.size else int(np.argmin(np.nan_to_num(
-            np.hypot(obst[..., 0] - s[1:, None], obst[..., 1] - ey[1:, None]), nan=1e9).min(1)))
-        k = min(k, len(obst) - 1)
+        if r["reason"] in ("collision", "offroad", "stalled", "spun_out"):
+            k = len(obst) - 1  # the terminal step
+        else:  # the first step outside the bounds
+            k = int(bad[0]) if bad.size else len(obst) - 1
         fig, ax = plt.subplots(figsize=(10, 3.2))
         for y in edges:
             ax.axhline(y, color="0.7", lw=0.8, ls="-" if y in (edges[0], edges[-1]) else "--")
@@ -83,14 +86,16 @@ def main(folder: Path, agent: str = "smpc_p0.9") -> None:
                 _rect(ax, obst[k, j, 0], obst[k, j, 1], 2 * half[k, j, 0], 2 * half[k, j, 1],
                       color="0.3", alpha=0.8)
         ax.plot(s, ey, color="tab:blue", lw=1.5, label=f"{agent} (ego)")
-        _rect(ax, s[k + 1], ey[k + 1], ego_l, ego_w, color="tab:blue", alpha=0.8)
+        _rect(ax, s[k + 1], ey[k + 1], ego_l, ego_w, z["states"][k + 1, 3],
+              color="tab:blue", alpha=0.8)
         ax.set_xlim(s.min() - 20, s.max() + 20)
         ax.set_ylim(edges[0] - 1, edges[-1] + 1)
         ax.set_xlabel("s (m)")
         ax.set_ylabel("e_y (m)")
         ax.set_title(f"NGSIM seed {seed}: episode {e}, ego replaces vehicle "
                      f"{pv['ego_vehicle'][e]} at t = {pv['ego_start_time'][e]} s; "
-                     f"{r['reason'] or 'violation'} at t = {(k + 1) * meta['dt']:.2f} s",
+                     f"{r['reason'] or 'bound violation'} at t = {(k + 1) * meta['dt']:.2f} s, "
+                     f"v = {z['states'][k + 1, 0]:.1f} m/s",
                      fontsize=9)
         ax.legend(loc="upper right", fontsize=8)
         fig.tight_layout()

@@ -83,10 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
                    "predecessor whose path holds the most recorded vehicle states")
     c.add_argument("--dt", type=_number(float, 0.005, 0.5), default=0.05,
                    help="env step to resample to (s)")
-    c.add_argument("--start-every", type=POS_FLOAT, default=2.0,
+    c.add_argument("--start-every", type=POS_FLOAT, default=1.5,
                    help="spacing of the start times tried per recorded vehicle (s)")
     c.add_argument("--min-duration", type=POS_FLOAT, default=3.0,
                    help="least recording an episode must have left (s)")
+    c.add_argument("--min-speed", type=_number(float, 1.0), default=3.0,
+                   help="least speed of the replaced vehicle at an episode's start (m/s)")
     c.add_argument("--out", required=True, help="recording file (.npz)")
     t = cmd("train", "train a stable-baselines3 baseline (PPO or SAC)")
     t.add_argument("--algo", choices=["ppo", "sac"], required=True, help="algorithm")
@@ -456,7 +458,7 @@ def _import_commonroad(args: argparse.Namespace) -> int:
 
     try:
         rec = import_commonroad(args.file, args.lanelet, args.dt, args.start_every,
-                                args.min_duration)
+                                args.min_duration, args.min_speed)
     except CommonRoadError as exc:
         print(f"import-commonroad: {exc}", file=sys.stderr)
         return 2

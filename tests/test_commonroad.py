@@ -130,32 +130,35 @@ def test_lanes_and_provenance(us101):
 
 
 def _circle_file(path: Path, radius: float, with_obstacle: bool = True) -> Path:
-    """A 2020a scenario: one lanelet, a left arc of ``radius`` (m) over 120 m, 3.5 m wide."""
+    """A 2020a scenario: one lanelet, a left arc of ``radius`` (m) over 120 m, 3.5 m wide,
+    and two cars on its centre line at ``radius`` * 0.1 rad per 0.1 s step (10 m/s at
+    R = 100 m), the second 0.2 rad ahead."""
     phi = np.linspace(0.0, 120.0 / radius, 61)
 
     def bound(r):
-        pts = "".join(f"<point><x>{r * np.sin(p):.6f}</x><y>{radius - r * np.cos(p):.6f}</y>"
-                      "</point>" for p in phi)
-        return pts
+        return "".join(f"<point><x>{r * np.sin(p):.6f}</x><y>{radius - r * np.cos(p):.6f}</y>"
+                       "</point>" for p in phi)
 
-    obstacle = ""
+    def state(tag, t, p0):
+        p = p0 + 0.1 * t * 10.0 / radius
+        return (f"<{tag}><position><point><x>{radius * np.sin(p):.6f}</x><y>"
+                f"{radius - radius * np.cos(p):.6f}</y></point></position><orientation>"
+                f"<exact>{p}</exact></orientation><time><exact>{t}</exact></time><velocity>"
+                f"<exact>10.0</exact></velocity></{tag}>")
+
+    obstacles = ""
     if with_obstacle:
-        states = "".join(
-            f"<state><position><point><x>{radius * np.sin(t * 0.1):.6f}</x><y>"
-            f"{radius - radius * np.cos(t * 0.1):.6f}</y></point></position><orientation>"
-            f"<exact>{t * 0.1}</exact></orientation><time><exact>{t}</exact></time><velocity>"
-            f"<exact>{radius}</exact></velocity></state>" for t in range(1, 9))
-        obstacle = (
-            '<dynamicObstacle id="7"><type>car</type><shape><rectangle><length>4.5</length>'
-            "<width>1.8</width></rectangle></shape><initialState><position><point><x>0</x>"
-            "<y>0</y></point></position><orientation><exact>0</exact></orientation><time>"
-            "<exact>0</exact></time><velocity><exact>10</exact></velocity></initialState>"
-            f"<trajectory>{states}</trajectory></dynamicObstacle>")
+        for oid, p0 in ((7, 0.0), (8, 20.0 / radius)):
+            obstacles += (
+                f'<dynamicObstacle id="{oid}"><type>car</type><shape><rectangle><length>4.5'
+                "</length><width>1.8</width></rectangle></shape>" + state("initialState", 0, p0)
+                + "<trajectory>" + "".join(state("state", t, p0) for t in range(1, 41))
+                + "</trajectory></dynamicObstacle>")
     path.write_text(
         '<?xml version="1.0"?><commonRoad commonRoadVersion="2020a" benchmarkID="ARC" '
         'timeStepSize="0.1"><lanelet id="1">'
         f"<leftBound>{bound(radius - 1.75)}</leftBound>"
-        f"<rightBound>{bound(radius + 1.75)}</rightBound></lanelet>{obstacle}</commonRoad>")
+        f"<rightBound>{bound(radius + 1.75)}</rightBound></lanelet>{obstacles}</commonRoad>")
     return path
 
 
@@ -177,15 +180,25 @@ def test_curved_lanelet_gives_its_curvature(tmp_path, radius):
 
 
 def test_obstacle_on_the_arc_is_on_the_centre_line(tmp_path):
-    """The arc's obstacle drives on the centre line at R m/s (0.1 rad/step): e_y = 0,
-    s = R * 0.1 * step, heading relative to the road 0."""
-    radius = 100.0
-    rec = import_commonroad(_circle_file(tmp_path / "arc.xml", radius), min_duration=0.1,
-                            start_every=10.0)
-    # only the one vehicle: the ego replaces it, so its episode has no traffic; its start is
-    # the recorded one
-    assert rec.n_episodes == 1 and not rec.active.any()
-    assert rec.ego_start[0, :3] == pytest.approx([0.0, 0.0, 10.0], abs=1e-3)
+    """On the arc, the other car is on the centre line (e_y = 0, heading along the road) at
+    s = 20 m + 10 m/s t, moving at ds/dt = 10 m/s; the ego replaces the first car, its front
+    (4.8 m car) where the 4.5 m car's front was. Tolerance: the 2 m chords of the file's
+    polyline lie up to 5 mm inside the arc."""
+    rec = import_commonroad(_circle_file(tmp_path / "arc.xml", 100.0), start_every=10.0)
+    pv = rec.meta["provenance"]
+    e = pv["ego_vehicle"].index(7)
+    assert pv["ego_start_time"][e] == 0.0
+    assert rec.ego_start[e, :3] == pytest.approx([0.5 * (4.5 - 4.8), 0.0, 10.0], abs=1e-3)
+    slot = 1  # car 8
+    assert not rec.active[e, :, 0].any() and rec.active[e, :81, slot].all()
+    t = np.arange(81) * rec.meta["dt"]
+    assert np.allclose(rec.pos[e, :81, slot, 0], 20.0 + 10.0 * t, atol=0.01)
+    assert np.allclose(rec.pos[e, :81, slot, 1], 0.0, atol=0.006)
+    # headings are taken against the chord's direction: off by up to half a chord's turn
+    # (0.01 rad), so v_ey by up to 10 m/s x 0.01
+    assert np.allclose(rec.heading[e, :81, slot], 0.0, atol=0.011)
+    assert np.allclose(rec.vel[e, :81, slot, 0], 10.0, atol=0.01)
+    assert np.allclose(rec.vel[e, :81, slot, 1], 0.0, atol=0.11)
 
 
 BAD = {

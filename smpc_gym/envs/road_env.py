@@ -88,13 +88,16 @@ class RoadEnv(gym.Env):
     ## Starting State
     Reference lane centre (+- e_y0_jitter), speed v0 (+- v0_jitter), aligned, at rest laterally.
     Obstacle starts, wind sign, forecast errors and detection offsets are drawn from the seed.
+    A stream may set the start (``episode_start``: NGSIM-v0's ego takes a recorded vehicle's
+    place, lane, speed and reference speed); a replay's seed picks its episode (seed mod N).
 
     ## Episode End
     Termination on collision (true clearance < 0), off road, spin-out (|e_psi| > pi/2),
     stall (vx < 0.5 m/s) or a non-finite state; ``info["reason"]`` names it. A collision is
     attributed in ``info["collision_at_fault"]`` (:mod:`smpc_gym.envs.attribution`);
     collisions among the obstacles themselves (``info["traffic_collisions"]``) end nothing.
-    Truncation by the registered ``max_episode_steps``.
+    Truncation by the registered ``max_episode_steps``, or where the stream's source ends
+    (``horizon``: a recording's end, ``info["recording_end"]``).
 
     ## Arguments
     ``gymnasium.make(id, render_mode=None, **overrides)`` with the fields of

@@ -9,9 +9,10 @@ rectangle) into that frame, resampled to the env's ``dt`` (linear in time; at th
 time steps the values are the file's, frame-transformed).
 
 Episodes: the ego replaces one recorded vehicle (removed from that episode's traffic) at one
-start time, at its recorded ``(s, e_y)`` and speed; the episode's traffic then runs from that
-time to the end of the recording. One episode per (vehicle, start time) that starts on the
-road at >= 1 m/s with at least ``min_duration`` s of recording left.
+start time, at its recorded ``e_y`` and speed, its front where the vehicle's front was; the
+episode's traffic then runs from that time to the end of the recording. One episode per
+(vehicle, start time) that starts on the road at >= ``min_speed`` with at least
+``min_duration`` s of recording left.
 """
 
 from __future__ import annotations
@@ -203,14 +204,19 @@ def _resample(ob, frame: PathFrame, fine: np.ndarray, dt_file: float):
 
 
 def import_commonroad(path: str | Path, lanelet: int | None = None, dt: float = 0.05,
-                      start_every: float = 2.0, min_duration: float = 3.0,
+                      start_every: float = 1.5, min_duration: float = 3.0,
+                      min_speed: float = 3.0, ego_length: float = 4.8,
                       origin: str = "commonroad-io") -> TrafficRecording:
     """Convert a CommonRoad scenario into a :class:`TrafficRecording` (format 2) with one
     episode per (replaced vehicle, start time); see the module docstring.
 
     ``start_every`` (s): spacing of the start times tried for each vehicle; ``min_duration``
-    (s): the least recording an episode must have left. ``origin`` names the licence recorded
-    in the provenance (:data:`SOURCE_LICENCES`).
+    (s): the least recording an episode must have left; ``min_speed`` (m/s): the least speed
+    of the replaced vehicle at the start (the env ends an episode below 0.5 m/s, so a start in
+    a standstill would end at once). The ego's body (``ego_length``, m: the env's car) starts
+    with its front where the replaced vehicle's front was, so it keeps that vehicle's gap to
+    the one ahead whatever the two lengths. ``origin`` names the licence recorded in the
+    provenance (:data:`SOURCE_LICENCES`).
     """
     scn = read_scenario(path)
     if not (np.isfinite(dt) and 0.005 <= dt <= 0.5):
@@ -239,10 +245,11 @@ def import_commonroad(path: str | Path, lanelet: int | None = None, dt: float = 
                 continue
             v0 = float(np.interp(fine[k0], o.steps * scn.dt, o.velocity))
             inside = right_edge + 1.0 < e_y[k0] < left_edge - 1.0
-            if v0 < 1.0 or not inside or not 0.0 <= s[k0] <= frame.length:
+            if v0 < max(min_speed, 1.0) or not inside or not 0.0 <= s[k0] <= frame.length:
                 continue
             later = act & (np.arange(fine.size) >= k0)
-            episodes.append((j, k0, float(s[k0]), float(e_y[k0]), v0,
+            s0 = float(s[k0]) + 0.5 * (o.length - ego_length)  # fronts aligned
+            episodes.append((j, k0, s0, float(e_y[k0]), v0,
                              float(np.mean(np.abs(vs[later])))))
     if not episodes:
         raise CommonRoadError(f"{scn.path}: no vehicle can stand in for the ego on lanelet "
@@ -280,6 +287,7 @@ def import_commonroad(path: str | Path, lanelet: int | None = None, dt: float = 
                            "header": scn.header, "lanelets": list(frame.lanelets),
                            "time_span": [float(fine[0]), float(fine[-1])],
                            "file_dt": scn.dt, "path_length": frame.length,
+                           "ego_length": ego_length, "min_speed": min_speed,
                            "ego_vehicle": ego_ids, "ego_start_time": ego_t0}}
     return TrafficRecording(meta, np.arange(n, dtype=np.int64), n_steps, pos, vel, half,
                             active, heading=head, ego_start=ego)
