@@ -35,24 +35,32 @@ def _right_edge_truth(env, kind: str, x: float) -> float:
 def test_road_bounds_follow_highway_envs_lanes(kind):
     """Along the episode, the observed lower e_y bound is the right edge of highway-env's
     lanes at the ego's x (frame e_y = y_ref - y) plus the ego's half width and the margin;
-    it changes where the merge lane opens and closes / the right lane ends."""
+    it changes where the merge lane opens and where the ending lane's barrier is. Over the
+    taper before the barrier it lies between the two edges, rising toward the barrier."""
     env = gym.make(LIVE[kind])
     obs, info = env.reset(seed=3)
     cfg = env.unwrapped.config
     d = 0.5 * cfg.params.width + cfg.road.margin
     x0, y_ref = env.unwrapped.stream.origin
-    seen, checked = set(), 0
+    scene = env.unwrapped.stream.scene
+    end = scene.lane_end()
+    seen, checked, in_taper = set(), 0, []
     for _ in range(260):  # 13 s at 25 m/s: past the merge lane / the drop
         obs, _, te, tr, info = env.step(np.array([0.0, 0.0]))
         s = float(info["state"][5])
         truth = y_ref - _right_edge_truth(env, kind, x0 + s) + d
-        if min(abs(s - k) for k in cfg.road.edges_s) > 0.6:  # off the half-metre ramps
+        if end - scene.taper < s < end:
+            in_taper.append((s, float(obs[ROAD0]), truth))
+        elif min(abs(s - k) for k in cfg.road.edges_s) > 0.6:  # off the half-metre step
             assert obs[ROAD0] == pytest.approx(truth, abs=1e-4), s
             checked += 1
         seen.add(round(float(obs[ROAD0]), 2))
         if te:
             break
     assert len(seen) >= 2 and checked > 100  # the geometry changed along the way
+    lanes_open = [b for _, b, tr in in_taper if b >= tr - 1e-4 and b <= tr + 4.0 + 1e-4]
+    assert len(in_taper) > 20 and len(lanes_open) == len(in_taper)
+    assert np.all(np.diff([b for _, b, _ in in_taper]) >= 0)
     env.close()
 
 

@@ -53,6 +53,11 @@ class RampScene:
     """Desired speeds uniform in ``ego_speed +- speed_spread`` (m/s)."""
     gap: float = 45.0
     """Mean gap between consecutive vehicles in a highway lane (m, centre to centre)."""
+    taper: float = 60.0
+    """Length over which the road's right edge closes in on the ending lane (merge lane,
+    dropped lane) before its barrier (m): the observation's bound rises with it, as a lane
+    drop's taper marking does, so a planner that reads only the bound at its own s is moved
+    out of the lane in time (highway-env's vehicles may still use the lane to its end)."""
     sigma_rate: float = 0.35
     """Growth of the constant-velocity prediction std per second of lead time (m/s)."""
 
@@ -64,6 +69,7 @@ class RampScene:
             if isinstance(v, bool) or int(v) != v or not lo <= v <= hi:
                 raise ValueError(f"traffic.{k} must be an integer in [{lo}, {hi}], got {v!r}")
         for k, lo, hi in (("ego_x", 20.0, 200.0), ("drop_x", 150.0, 1500.0),
+                          ("taper", 0.5, 75.0),
                           ("ego_speed", 5.0, 40.0), ("speed_spread", 0.0, 10.0),
                           ("gap", 15.0, 200.0), ("sigma_rate", 0.0, 5.0)):
             v = getattr(self, k)
@@ -96,16 +102,21 @@ class RampScene:
 
     def edges(self) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
         """Road-edge profile in our frame: knots s (m, from the ego's start), right and left
-        edges (e_y, m). Merge: the right edge steps out by a lane over the merge lane; lane
-        drop: it steps in by a lane at ``drop_x``."""
+        edges (e_y, m). Merge: the right edge steps out by a lane where the merge lane begins
+        and closes in over ``taper`` m to its barrier; lane drop: it closes in by a lane over
+        the ``taper`` m before ``drop_x``."""
         x0, out, through, left = self.ego_x, -0.5 * LANE_W, 0.5 * LANE_W, 2.5 * LANE_W
         if self.kind == "merge":
-            xs = (MERGE_START - 0.5, MERGE_START, MERGE_END, MERGE_END + 0.5)
+            xs = (MERGE_START - 0.5, MERGE_START, MERGE_END - self.taper, MERGE_END)
             right = (through, out, out, through)
         else:
-            xs = (self.drop_x, self.drop_x + 0.5)
+            xs = (self.drop_x - self.taper, self.drop_x)
             right = (out, through)
         return tuple(x - x0 for x in xs), right, (left,) * len(xs)
+
+    def lane_end(self) -> float:
+        """s (m, our frame) of the ending lane's barrier."""
+        return (MERGE_END if self.kind == "merge" else self.drop_x) - self.ego_x
 
 
 def _network(scene: RampScene, np_random):
