@@ -113,6 +113,17 @@ def edges_at(s, etab):
 
 
 @njit(cache=True)
+def bounds_at(s, cfg, etab):
+    """(e_y bound low, high, road edge right, left) at s (m). A one-row ``etab`` (constant
+    edges) gives the constants themselves, bit for bit."""
+    if etab.shape[0] == 1:
+        return cfg[C_BLO], cfg[C_BHI], cfg[C_EDGE_LO], cfg[C_EDGE_HI]
+    right, left = edges_at(s, etab)
+    return (right + (cfg[C_BLO] - cfg[C_EDGE_LO]), left - (cfg[C_EDGE_HI] - cfg[C_BHI]),
+            right, left)
+
+
+@njit(cache=True)
 def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rate, det_off, key,
             obs, lo, hi, rtab, etab):
     """Fill ``obs`` (layout.py) from the state and the TRUE obstacle frame; returns the true
@@ -154,9 +165,7 @@ def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rat
                    st[S_VX], cfg[C_DT], cfg[C_WBASE], wtab, cfg[C_WSIGN], cfg[C_WBIAS],
                    cfg[C_WSHIFT], st[S_TURB], cfg[C_PHI], cfg[C_SIGU], cfg[C_BIAS_STD],
                    cfg[C_GROWTH], cfg[C_WTREND], cfg[C_WLOC])
-    right, left = edges_at(s, etab)
-    obs[ROAD0] = right + (cfg[C_BLO] - cfg[C_EDGE_LO])
-    obs[ROAD0 + 1] = left - (cfg[C_EDGE_HI] - cfg[C_BHI])
+    obs[ROAD0], obs[ROAD0 + 1], _, _ = bounds_at(s, cfg, etab)
     obs[ROAD0 + 2], obs[ROAD0 + 3] = cfg[C_EREF], cfg[C_VREF]
     for j in range(R_ROAD):
         obs[ROAD0 + 4 + j] = interp1(s + j * DS_ROAD, ks, kv)
@@ -199,10 +208,9 @@ def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_a
     # Scoring on the truth: bodies overlap (collision), body over the road edge (offroad).
     ey = st[S_EY]
     collision = clearance < 0.0
-    right, left = edges_at(st[S_S], etab)
+    b_lo, b_hi, right, left = bounds_at(st[S_S], cfg, etab)
     offroad = (ey - cfg[C_HW] < right) or (ey + cfg[C_HW] > left)
-    bound = (ey < right + cfg[C_BLO] - cfg[C_EDGE_LO]) or (ey > left - (cfg[C_EDGE_HI]
-                                                                        - cfg[C_BHI]))
+    bound = (ey < b_lo) or (ey > b_hi)
     reason = 0
     finite = True
     for i in range(6):
