@@ -1,8 +1,10 @@
 """A reader for the subset of the CommonRoad XML format that the importer needs.
 
-Why not ``commonroad-io``: its releases from 2023 on pin ``protobuf==3.20.2`` (ray and
-tensorboard here need a newer one), and the older ones pull in shapely, rtree, lxml, networkx
-and matplotlib-era APIs for what is, here, reading points. This module parses with the
+Why not ``commonroad-io``: its releases from 2022.3 on pin protobuf 3.20.x (ray and
+tensorboard here need a newer one; 2023.1 on also numpy < 2), and 2022.1, which installs
+beside our pins, would add shapely, rtree, lxml, omegaconf and two more packages to every
+install for what is, here, reading points. 2022.1 is the dev extra's peer check of this
+reader (tests/test_commonroad.py). This module parses with the
 standard library's ``xml.etree`` and understands both obstacle layouts of the format:
 
 * 2020a: ``<dynamicObstacle id=..>`` elements;
