@@ -88,13 +88,16 @@ class RoadEnv(gym.Env):
     ## Starting State
     Reference lane centre (+- e_y0_jitter), speed v0 (+- v0_jitter), aligned, at rest laterally.
     Obstacle starts, wind sign, forecast errors and detection offsets are drawn from the seed.
+    A stream may set the start (``episode_start``: NGSIM-v0's ego takes a recorded vehicle's
+    place, lane, speed and reference speed); a replay's seed picks its episode (seed mod N).
 
     ## Episode End
     Termination on collision (true clearance < 0), off road, spin-out (|e_psi| > pi/2),
     stall (vx < 0.5 m/s) or a non-finite state; ``info["reason"]`` names it. A collision is
     attributed in ``info["collision_at_fault"]`` (:mod:`smpc_gym.envs.attribution`);
     collisions among the obstacles themselves (``info["traffic_collisions"]``) end nothing.
-    Truncation by the registered ``max_episode_steps``.
+    Truncation by the registered ``max_episode_steps``, or where the stream's source ends
+    (``horizon``: a recording's end, ``info["recording_end"]``).
 
     ## Arguments
     ``gymnasium.make(id, render_mode=None, **overrides)`` with the fields of
@@ -126,6 +129,7 @@ class RoadEnv(gym.Env):
         self._ks, self._kv = cfg.road.knots()
         self._wtab = cfg.wind.table()
         self._rtab = cfg.road.world_table()
+        self._etab = cfg.road.edge_table()
         self._obs = np.zeros(OBS_DIM)
         self._out = np.zeros(core.N_OUT)
         self._act = np.zeros(2)
@@ -161,6 +165,8 @@ class RoadEnv(gym.Env):
                 raise ValueError(f"options['episode'] must be an integer episode index, got "
                                  f"{episode!r} ({type(episode).__name__})")
             self.stream.select(int(episode))
+        elif seed is not None and hasattr(self.stream, "episode_for_seed"):
+            self.stream.select(self.stream.episode_for_seed(int(seed)))
         rng = self.np_random
         cfg = self.config
         child = rng.integers(0, 2**63 - 1, size=3)
@@ -172,6 +178,11 @@ class RoadEnv(gym.Env):
         self._key = int(rng.integers(0, 2**63 - 1))
         self._cfg = constants(cfg, self._wind)
         self._st = initial_state(cfg, rng)
+        start = self.stream.episode_start()
+        if start is not None:  # the ego replaces a recorded vehicle: its place, speed, lane
+            self._st[core.S_S], self._st[core.S_EY], self._st[core.S_VX] = start[:3]
+            self._cfg[core.C_VREF] = start[3]
+            self._cfg[core.C_EREF] = cfg.road.lane_center(cfg.road.lane_of(start[1]))
         self._st[core.S_TURB] = self._wind.turbulence
         self.stream.advance(0.0, self._st[:6])
         self._plan = None
@@ -182,7 +193,7 @@ class RoadEnv(gym.Env):
         clearance = core.observe(self._st, self._cfg, self._ks, self._kv, self._wtab, fr.pos,
                                  fr.vel, fr.heading, fr.half, fr.active, fr.sigma_rate,
                                  self._det_off, self._key, self._obs, self._lo, self._hi,
-                                 self._rtab)
+                                 self._rtab, self._etab)
         info = {"clearance": float(clearance), "wind": float(core.true_lateral_wind(
             self._st, self._cfg, self._wtab)), "state": self._st[:6].copy(),
             "obstacles": fr.truth()}
@@ -209,7 +220,7 @@ class RoadEnv(gym.Env):
         reason = core.env_step(self._st, a, self._cfg, self._p, self._ks, self._kv, self._wtab,
                                fr.pos, fr.vel, fr.heading, fr.half, fr.active, fr.sigma_rate,
                                self._det_off, self._key, self._obs, self._lo, self._hi,
-                               self._out, self._rtab)
+                               self._out, self._rtab, self._etab)
         self.stream.advance(t_next, self._st[:6])
         o = self._out
         truth = fr.truth()
@@ -236,7 +247,12 @@ class RoadEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         self._terminated = reason != 0
-        return (self._obs.astype(np.float32), float(o[core.R_REWARD]), reason != 0, False, info)
+        horizon = self.stream.horizon
+        truncated = reason == 0 and horizon is not None and t_next >= horizon - 1e-9
+        if truncated:
+            info["recording_end"] = True
+        return (self._obs.astype(np.float32), float(o[core.R_REWARD]), reason != 0, truncated,
+                info)
 
     def render(self):
         if self.render_mode is None:
@@ -261,6 +277,12 @@ class RoadEnv(gym.Env):
         """Give the renderer an agent's planned trajectory: (T, >= 2) rows (s, e_y[, std of
         e_y]); a third column is drawn as a band."""
         self._plan = None if plan is None else np.asarray(plan, dtype=float).copy()
+
+    @property
+    def e_ref(self) -> float:
+        """e_y of this episode's reference lane centre (m): the scenario's, or that of the lane
+        the ego starts in where the stream sets the start (a replaced recorded vehicle)."""
+        return float(self._cfg[core.C_EREF]) if self._wind is not None else self.config.e_ref
 
     @property
     def obstacle_frame(self):

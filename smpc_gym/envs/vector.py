@@ -71,6 +71,7 @@ class RoadVectorEnv(VectorEnv):
         self._ks, self._kv = cfg.road.knots()
         self._wtab = cfg.wind.table()
         self._rtab = cfg.road.world_table()
+        self._etab = cfg.road.edge_table()
         self._centres = np.array([cfg.road.lane_center(i) for i in range(cfg.road.n_lanes)])
         self._ego_size = (float(cfg.params.length), float(cfg.params.width))
         self._base_cfg = constants(cfg, WindState(spec=cfg.wind, dt=cfg.dt))
@@ -133,7 +134,7 @@ class RoadVectorEnv(VectorEnv):
         t0 = time.perf_counter()
         loop(self._st, actions, self._cfg, self._base_cfg, self._p, self._ks, self._kv,
              self._wtab, self._tables, self._nwp, self._half, self._active, self._det,
-             self._keys, self._lo, self._hi, self._rtab, self._steps,
+             self._keys, self._lo, self._hi, self._rtab, self._etab, self._steps,
              -1 if self.max_episode_steps is None else int(self.max_episode_steps), start,
              self._p_st, self._p_wind, self._p_tables, self._p_nwp, self._p_det, self._p_keys,
              self._pos, self._vel, self._head, self._rate, self._obs64, obs, out, flags, truth)
