@@ -227,22 +227,35 @@ def main(argv: list[str] | None = None) -> int:
     return 2
 
 
-def _train(args: argparse.Namespace) -> int:
+def _rl_scenario(cmd: str, env: str) -> tuple[str, str, dict] | None:
+    """(short name, env id, kwargs) of ``--env``, or None after printing why not (a bad name,
+    or the rl extra missing)."""
     import smpc_gym  # noqa: F401
 
     from .benchmark.suite import resolve_scenario, scenario_presets
 
     try:
         presets = scenario_presets()
-        name = resolve_scenario(args.env, presets)
-        from .agents.training import TrainingRun, train_many
+        name = resolve_scenario(env, presets)
+        from .agents.rl import require_sb3
+
+        require_sb3()
     except ValueError as exc:
-        print(f"train: --env: {exc}", file=sys.stderr)
-        return 2
+        print(f"{cmd}: --env: {exc}", file=sys.stderr)
+        return None
     except ImportError as exc:
         print(exc, file=sys.stderr)
+        return None
+    return name, presets[name]["id"], dict(presets[name].get("kwargs") or {})
+
+
+def _train(args: argparse.Namespace) -> int:
+    found = _rl_scenario("train", args.env)
+    if found is None:
         return 2
-    env_id, env_kwargs = presets[name]["id"], dict(presets[name].get("kwargs") or {})
+    from .agents.training import TrainingRun, train_many
+
+    name, env_id, env_kwargs = found
     common = dict(timesteps=args.timesteps, n_envs=args.n_envs, eval_freq=args.eval_freq,
                   hyperparams=args.hyperparams, env_kwargs=env_kwargs)
     if args.cost_budget is not None:
@@ -268,26 +281,19 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    import smpc_gym  # noqa: F401
-
-    from .benchmark.suite import resolve_scenario, scenario_presets
-
+    found = _rl_scenario("tune", args.env)
+    if found is None:
+        return 2
     try:
-        presets = scenario_presets()
-        name = resolve_scenario(args.env, presets)
         import optuna  # noqa: F401
 
         from .agents.tuning import tune
-    except ValueError as exc:
-        print(f"tune: --env: {exc}", file=sys.stderr)
-        return 2
     except ImportError as exc:
-        print(f"tune needs optuna and the rl extra: pip install 'smpc-gym[rl]' ({exc})",
-              file=sys.stderr)
+        print(f"tune needs optuna: pip install 'smpc-gym[rl]' ({exc})", file=sys.stderr)
         return 2
-    res = tune(args.algo, presets[name]["id"], args.trials, args.timesteps,
-               args.out or f"runs/tune_{args.algo}_{name}",
-               env_kwargs=dict(presets[name].get("kwargs") or {}))
+    name, env_id, env_kwargs = found
+    res = tune(args.algo, env_id, args.trials, args.timesteps,
+               args.out or f"runs/tune_{args.algo}_{name}", env_kwargs=env_kwargs)
     print(json.dumps({k: v for k, v in res.items() if k != "entry"}, indent=1))
     return 0
 

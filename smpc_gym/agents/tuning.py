@@ -82,7 +82,7 @@ def tune(algo: str, env_id: str, trials: int, timesteps: int, out: str | Path,
          env_kwargs: dict | None = None, seed: int = 0) -> dict[str, Any]:
     """Run trials of the study in ``out`` until it holds ``trials`` finished or pruned ones
     (other processes may share it); write ``out/best.yaml`` and return the best entry."""
-    import optuna
+    import optuna  # imported here: the module loads without it, tune() needs it
     from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileBackend
 
