@@ -9,6 +9,7 @@ import pytest
 
 import smpc_gym  # noqa: F401 - registers the envs
 from smpc_gym.envs.layout import ROAD0, obstacle_slots
+from smpc_gym.obstacles.highway_ramps import RampScene
 
 pytest.importorskip("highway_env")
 
@@ -121,7 +122,7 @@ def test_lane_drop_vehicles_leave_the_dropped_lane():
     highway-env's IDM stops them at its barrier and MOBIL moves them over."""
     env = gym.make(REPLAY["lane_drop"])
     rec = env.unwrapped.stream.rec
-    drop_s = env.unwrapped.config.road.edges_s[0]
+    drop_s = RampScene.from_options(rec.meta["scene"]).lane_end()  # the barrier
     pos, act = rec.pos, rec.active
     beyond = act & (pos[..., 0] > drop_s + 2.0)
     assert beyond.any()
