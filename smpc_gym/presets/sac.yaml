@@ -1,9 +1,9 @@
 # SAC hyperparameters in rl-zoo format (hyperparams/sac.yml): one key per env id plus default.
 # Read by `smpc-gym train --algo sac` and by rl_zoo3 (`--conf-file agents/sac.yaml`).
-# Replay ratio chosen by measured throughput on 2 cores (1 torch thread; benchmarks/bench_rl.py
-# --throughput): one gradient step costs about 10 ms here, so SAC's usual ratio of 1 gives
-# ~100 env steps/s. n_envs 4 x train_freq 4 with 2 gradient steps (1 per 8 transitions) gives
-# ~550 env steps/s. No Optuna search was run for SAC (see docs/rl/README.md).
+# Replay ratio chosen by measured throughput on 2 cores (1 torch thread; python
+# benchmarks/bench_rl.py): one gradient step costs about 10 ms here, so SAC's usual ratio of 1
+# gives 88 env steps/s. n_envs 4 x train_freq 4 with 2 gradient steps (1 per 8 transitions)
+# gives 631. No Optuna search was run for SAC (see docs/rl/README.md).
 default: &sac_default
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
