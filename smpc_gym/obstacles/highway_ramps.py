@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..options import refuse_unknown
-from .highway_scene import _require_highway_env
+from .highway_scene import RoadSim, _require_highway_env
 
 KINDS = ("merge", "lane_drop")
 MERGE_START, MERGE_END = 230.0, 310.0
@@ -231,28 +231,11 @@ def _populate(env, scene: RampScene) -> None:
                 add((*first, 2), x, -3.0)
 
 
-class RampSim:
-    """A reset ramp scene stepped through its ``Road`` (the co-simulation's interface: reset,
-    road, ego, x0, y_ref, others, step, close)."""
+class RampSim(RoadSim):
+    """A reset ramp scene stepped through its ``Road`` (:class:`RoadSim`)."""
 
     def __init__(self, scene: RampScene):
         self.scene = scene
         self.env = make_ramp_env(scene)
         self.y_ref = scene.y_ref
         self.x0 = scene.ego_x
-
-    def reset(self, seed: int) -> None:
-        self.env.reset(seed=int(seed))
-        self.road = self.env.unwrapped.road
-        self.ego = self.env.unwrapped.vehicle
-        self.x0 = float(self.ego.position[0])
-
-    def others(self) -> list:
-        return [v for v in self.road.vehicles if v is not self.ego]
-
-    def step(self, dt: float) -> None:
-        self.road.act()
-        self.road.step(dt)
-
-    def close(self) -> None:
-        self.env.close()

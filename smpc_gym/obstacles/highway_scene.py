@@ -204,15 +204,14 @@ def populate(env, scene: HighwayScene) -> None:
                 x += direction * gap * rng.uniform(0.7, 1.3)
 
 
-class _Scene:
-    """A reset highway-env scene, stepped directly through its ``Road`` (no highway-env
-    observation or reward: the Kinematics observation alone costs milliseconds)."""
+class RoadSim:
+    """A highway-env env stepped directly through its ``Road`` (no highway-env observation or
+    reward: the Kinematics observation alone costs milliseconds). The co-simulation's
+    interface: reset, road, ego, x0, y_ref, others, step, close; subclasses build ``env``."""
 
-    def __init__(self, scene: HighwayScene, ego_lane: int, reference_lane: int):
-        self.scene = scene
-        self.env = make_highway_env(scene, scene.lanes_count - 1 - ego_lane)
-        self.y_ref = (scene.lanes_count - 1 - reference_lane) * scene.lane_width
-        self.x0 = 0.0
+    env: Any
+    y_ref: float
+    x0: float
 
     def reset(self, seed: int) -> None:
         self.env.reset(seed=int(seed))
@@ -229,6 +228,16 @@ class _Scene:
 
     def close(self) -> None:
         self.env.close()
+
+
+class _Scene(RoadSim):
+    """A reset straight highway scene (:class:`HighwayScene`)."""
+
+    def __init__(self, scene: HighwayScene, ego_lane: int, reference_lane: int):
+        self.scene = scene
+        self.env = make_highway_env(scene, scene.lanes_count - 1 - ego_lane)
+        self.y_ref = (scene.lanes_count - 1 - reference_lane) * scene.lane_width
+        self.x0 = 0.0
 
 
 def make_highway_env(scene: HighwayScene, ego_lane_hw: int, **config: Any):
