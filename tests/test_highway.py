@@ -270,3 +270,27 @@ def test_unknown_lane_choice_option_is_refused_by_name():
 
     with pytest.raises(ValueError, match="unknown lane_choice option.*'gap'.*allowed"):
         SMPCAgent(gym.make(REPLAY), lane_choice={"gap": 3.0})
+
+
+def test_train_and_heldout_scenes_partition_the_recording_and_seeds_cover_each_split():
+    n = TrafficRecording.load(default_recording_path()).n_episodes
+    played = {}
+    for split in ("train", "heldout", "all"):
+        env = gym.make(REPLAY, episodes=split)
+        k = env.unwrapped.stream.episodes.size
+        # any k consecutive seeds play each scene of the split once (the evaluation seeds)
+        played[split] = [(env.reset(seed=10000 + i), env.unwrapped.stream.episode)[1]
+                         for i in range(k)]
+        assert sorted(played[split]) == sorted(set(played[split]))
+        # seedless resets draw inside the split too
+        env.reset()
+        draws = {(env.reset(), env.unwrapped.stream.episode)[1] for _ in range(30)}
+        assert draws <= set(played[split])
+    assert not set(played["train"]) & set(played["heldout"])
+    assert sorted(played["train"] + played["heldout"]) == list(range(n)) == sorted(played["all"])
+    assert len(played["heldout"]) == n // 5
+    with pytest.raises(ValueError, match=r"episodes must be one of \('all', 'train', "
+                                         r"'heldout'\).*'test'"):
+        gym.make(REPLAY, episodes="test")
+    with pytest.raises(ValueError, match=rf"indices in \[0, {n - 1}\].*\[3, {n}\]"):
+        gym.make(REPLAY, episodes=[3, n])

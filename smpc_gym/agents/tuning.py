@@ -49,6 +49,7 @@ def sample_sac(trial) -> dict[str, Any]:
         "batch_size": trial.suggest_categorical("batch_size", [128, 256, 512]),
         "gamma": trial.suggest_categorical("gamma", [0.98, 0.99, 0.995]),
         "tau": trial.suggest_categorical("tau", [0.005, 0.01, 0.02]),
+        "ent_coef": trial.suggest_categorical("ent_coef", ["auto", "auto_0.1", "0.01"]),
         "policy_kwargs": "dict(net_arch=[{0}, {0}], log_std_init={1})".format(
             trial.suggest_categorical("width", [64, 128, 256]),
             trial.suggest_categorical("log_std_init", [-3.0, -1.0, 0.0])),

@@ -8,6 +8,7 @@ stream differs. The road must be highway-env's straight network: ``n_lanes`` =
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -65,12 +66,14 @@ def make_highway_traffic_env(traffic: dict[str, Any] | HighwayScene | None = Non
 
 
 def make_highway_replay_env(recording: str | Path | TrafficRecording | None = None,
-                            render_mode: str | None = None, **overrides: Any) -> RoadEnv:
+                            render_mode: str | None = None,
+                            episodes: str | Sequence[int] = "all", **overrides: Any) -> RoadEnv:
     """``smpc_gym/HighwayReplay-v0``: recorded highway-env traffic, played back (non-reactive).
 
     ``recording`` is a file written by ``smpc-gym record-traffic`` (default: the set shipped in
     ``smpc_gym/data``). ``reset(options={"episode": i})`` picks a recorded episode; otherwise
-    the seed draws one.
+    the seed picks one (``seed mod N``) among ``episodes``: "all", "train" (the first four
+    fifths: what the RL baselines train on), "heldout" (the last fifth) or a list of indices.
     """
     if isinstance(recording, TrafficRecording):
         rec = recording
@@ -92,5 +95,6 @@ def make_highway_replay_env(recording: str | Path | TrafficRecording | None = No
                          f"and the ego starting in lane {meta['ego_lane']}; the scenario has "
                          f"{cfg.road.reference_lane} and {start_lane(cfg)}")
     stream = ReplayStream(rec, cfg.dt, sigma_rate=float(scene.get("sigma_rate",
-                                                                 HighwayScene.sigma_rate)))
+                                                                 HighwayScene.sigma_rate)),
+                          episodes=episodes)
     return RoadEnv(cfg, render_mode=render_mode, obstacle_stream=stream)

@@ -12,6 +12,7 @@ The seed picks the episode: ``seed mod N`` (N episodes, :meth:`ReplayStream.epis
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -61,10 +62,12 @@ def scenario_for(rec: TrafficRecording, base: ScenarioConfig = NGSIM,
 
 
 def make_ngsim_env(recording: str | Path | TrafficRecording | None = None,
-                   render_mode: str | None = None, **overrides: Any) -> RoadEnv:
+                   render_mode: str | None = None, episodes: str | Sequence[int] = "all",
+                   **overrides: Any) -> RoadEnv:
     """``smpc_gym/NGSIM-v0``: a recording of ``smpc-gym import-commonroad`` (default: the
     shipped US-101 scene), the ego in place of a recorded vehicle. ``reset(options={"episode":
-    i})`` picks an episode; otherwise the seed does (``seed mod N``)."""
+    i})`` picks an episode; otherwise the seed does (``seed mod N`` among ``episodes``:
+    "all", "train", "heldout" or indices, see :func:`~smpc_gym.obstacles.replay.split_episodes`)."""
     rec = recording if isinstance(recording, TrafficRecording) else TrafficRecording.load(
         recording or ngsim_recording_path())
     if rec.ego_start is None:
@@ -75,5 +78,5 @@ def make_ngsim_env(recording: str | Path | TrafficRecording | None = None,
                          "overridden")
     cfg = scenario_for(rec, **overrides)
     stream = ReplayStream(rec, cfg.dt, sigma_rate=float(rec.meta.get("sigma_rate", 0.35)),
-                          end_with_recording=True)
+                          end_with_recording=True, episodes=episodes)
     return RoadEnv(cfg, render_mode=render_mode, obstacle_stream=stream)

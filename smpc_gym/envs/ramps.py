@@ -70,8 +70,9 @@ def _replay(kind: str, recording: str | Path | TrafficRecording | None,
     if scene.kind != kind:
         raise ValueError(f"the recording is of the {scene.kind!r} scene; this id replays "
                          f"{kind!r}")
+    episodes = overrides.pop("episodes", "all")
     cfg = ramp_scenario(scene, **overrides)
-    stream = ReplayStream(rec, cfg.dt, sigma_rate=scene.sigma_rate)
+    stream = ReplayStream(rec, cfg.dt, sigma_rate=scene.sigma_rate, episodes=episodes)
     return RoadEnv(cfg, render_mode=render_mode, obstacle_stream=stream)
 
 

@@ -3,29 +3,62 @@ for every agent, so comparisons use common random numbers; needs no highway-env.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from .highway_scene import HighwayScene
 from .recording import TrafficRecording
 from .streams import ObstacleFrame, ObstacleStream
 
+SCENE_SPLITS = ("all", "train", "heldout")
+"""Named subsets of a recording's episodes: ``heldout`` is the last fifth (at least one),
+``train`` the rest; RL trains on ``train`` and the shift suite evaluates on ``heldout``."""
+
+
+def split_episodes(n_episodes: int, episodes: str | Sequence[int] = "all") -> np.ndarray:
+    """The recording episodes (indices in ``[0, n_episodes)``) a replay env plays.
+
+    ``episodes``: one of :data:`SCENE_SPLITS` or an explicit list of episode indices.
+    """
+    if isinstance(episodes, str):
+        if episodes not in SCENE_SPLITS:
+            raise ValueError(f"episodes must be one of {SCENE_SPLITS} or a list of episode "
+                             f"indices, got {episodes!r}")
+        n_held = max(1, n_episodes // 5) if n_episodes > 1 else 0
+        cut = n_episodes - n_held
+        if episodes == "all" or n_held == 0:
+            return np.arange(n_episodes)
+        return np.arange(cut) if episodes == "train" else np.arange(cut, n_episodes)
+    idx = np.asarray(list(episodes), dtype=int)
+    if idx.ndim != 1 or idx.size == 0 or idx.min() < 0 or idx.max() >= n_episodes:
+        raise ValueError(f"episodes must be a non-empty list of indices in [0, "
+                         f"{n_episodes - 1}], got {list(episodes)!r}")
+    if np.unique(idx).size != idx.size:
+        raise ValueError(f"episodes has repeated indices: {list(episodes)!r}")
+    return idx
+
 
 class ReplayStream(ObstacleStream):
     """Recorded highway-env traffic, played back (non-reactive).
 
-    ``reset(rng)`` draws the episode from ``rng`` unless :meth:`select` fixed it (the env
-    fixes it from the reset seed: :meth:`episode_for_seed`). Past the recorded end the
+    ``reset(rng)`` draws the episode (among ``episodes``, see :func:`split_episodes`) from
+    ``rng`` unless :meth:`select` fixed it (the env fixes it from the reset seed:
+    :meth:`episode_for_seed`). Past the recorded end the
     vehicles continue at their last velocity. Recordings with ``ego_start`` (imported
     CommonRoad traffic) also give the ego's start per episode (:meth:`episode_start`).
     """
 
     def __init__(self, recording: TrafficRecording, dt: float,
-                 sigma_rate: float = HighwayScene.sigma_rate, end_with_recording: bool = False):
+                 sigma_rate: float = HighwayScene.sigma_rate, end_with_recording: bool = False,
+                 episodes: str | Sequence[int] = "all"):
         if abs(float(recording.meta["dt"]) - dt) > 1e-12:
             raise ValueError(f"recording was made at dt = {recording.meta['dt']} s; the env "
                              f"steps at dt = {dt} s")
         self.rec = recording
         self.dt = dt
+        self.episodes = split_episodes(recording.n_episodes, episodes)
+        """Indices of the recording episodes this stream plays (seeds and draws map to them)."""
         self.end_with_recording = bool(end_with_recording)
         """True: the episode ends (truncation) at its recorded end (:attr:`horizon`)."""
         self.max_obstacles = recording.pos.shape[2]
@@ -38,10 +71,10 @@ class ReplayStream(ObstacleStream):
         self._half = self.rec.half[0].astype(float)
 
     def episode_for_seed(self, seed: int) -> int:
-        """The episode a reset with ``seed`` plays: ``seed mod N`` (N episodes), so any N
-        consecutive seeds (the evaluation seeds 10000.. among them) play N distinct
-        episodes."""
-        return int(seed) % self.rec.n_episodes
+        """The episode a reset with ``seed`` plays: ``episodes[seed mod N]`` (N episodes in
+        the split), so any N consecutive seeds (the evaluation seeds 10000.. among them) play
+        N distinct episodes."""
+        return int(self.episodes[int(seed) % self.episodes.size])
 
     @property
     def horizon(self) -> float | None:
@@ -56,14 +89,15 @@ class ReplayStream(ObstacleStream):
         return None if es is None else np.asarray(es[self.episode], float)
 
     def select(self, episode: int | None) -> None:
-        """Fix the episode index used by the next reset (None: draw it from the rng)."""
+        """Fix the episode index used by the next reset (None: draw it from the rng). Any
+        recorded episode may be picked, also one outside :attr:`episodes`."""
         if episode is not None and not 0 <= episode < self.rec.n_episodes:
             raise ValueError(f"recording episode must be in [0, {self.rec.n_episodes - 1}], "
                              f"got {episode}")
         self._fixed = episode
 
     def reset(self, rng: np.random.Generator) -> None:
-        draw = int(rng.integers(0, self.rec.n_episodes))
+        draw = int(self.episodes[rng.integers(0, self.episodes.size)])
         self.episode = draw if self._fixed is None else self._fixed
         self._fixed = None
         self._half = self.rec.half[self.episode].astype(float)

@@ -10,6 +10,13 @@ CurvedRoad:
   id: smpc_gym/CurvedRoad-v0
 HighwayReplay:
   id: smpc_gym/HighwayReplay-v0
+# the recording's first 40 scenes (RL trains and is evaluated nominally on them) and the last 10
+HighwayReplay_train:
+  id: smpc_gym/HighwayReplay-v0
+  kwargs: {episodes: train}
+HighwayReplay_heldout:
+  id: smpc_gym/HighwayReplay-v0
+  kwargs: {episodes: heldout}
 HighwayTraffic:
   id: smpc_gym/HighwayTraffic-v0
 NGSIM:
