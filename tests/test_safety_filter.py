@@ -73,6 +73,9 @@ def test_an_action_into_the_obstacle_is_modified_into_a_feasible_plan():
     modified = [k for k, (a, p) in enumerate(zip(out.proposals, lk.proposals, strict=True))
                 if not np.array_equal(a, p)]
     assert len(modified) == sf.stats["filtered"] + sf.stats["fallback"] > 0
+    # discarded trial plans leave no trace: one plan status per step, the kept plan's
+    assert sum(sf.status_counts.values()) == ep.length
+    assert sf.status_counts.get("optimal", 0) == sum(p.status == "optimal" for p in ep.plans)
     s, n_checked = sf.settings, 0
     for k in modified:
         plan = ep.plans[k]
