@@ -6,7 +6,10 @@ chosen from, and the plateau test of the training curves under a folder.
     python benchmarks/bench_rl.py --plateau runs/rl   # plateau of every */*/curve.csv
 
 Plateau (issue 14): a run has plateaued when the mean evaluation return over the last 20% of
-its budget is within 2% of its best evaluation (of the best's magnitude).
+its budget is within 2% of its best evaluation (of the best's magnitude). The best of many
+noisy evaluations sits above the policy's true return, so the table also gives the gap in
+standard errors of one evaluation (return std / sqrt(episodes), averaged over the last 20%):
+a gap of one or two is what evaluation noise alone produces with a dozen evaluations.
 """
 
 from __future__ import annotations
@@ -47,15 +50,20 @@ def throughput(algo: str, steps: int, env_id: str = "smpc_gym/Crosswind-v0",
     return steps / (time.perf_counter() - t)
 
 
-def plateau(curve: Path) -> dict[str, float]:
+def plateau(curve: Path, eval_episodes: int = 10) -> dict[str, float]:
+    """The plateau test of one ``curve.csv`` (evaluations of ``eval_episodes`` episodes)."""
     rows = list(csv.DictReader(curve.open()))
     ts = np.array([float(r["timesteps"]) for r in rows])
     ret = np.array([float(r["return"]) for r in rows])
-    tail = ret[ts >= 0.8 * ts[-1]]
+    std = np.array([float(r["return_std"]) for r in rows])
+    last = ts >= 0.8 * ts[-1]
+    tail = ret[last]
     best = float(ret.max())
     gap = (best - tail.mean()) / max(abs(best), 1e-9)
+    se = float(std[last].mean()) / np.sqrt(eval_episodes)
     return {"steps": ts[-1], "wall_s": float(rows[-1]["wall_time"]), "best": best,
             "last20": float(tail.mean()), "gap": float(gap), "plateau": bool(gap <= 0.02),
+            "gap_se": float((best - tail.mean()) / max(se, 1e-9)),
             "steps_to_best": float(ts[int(np.argmax(ret))])}
 
 
@@ -64,14 +72,15 @@ def main() -> None:
     ap.add_argument("--plateau", default=None, help="folder of <scenario>/<run>/curve.csv")
     args = ap.parse_args()
     if args.plateau:
-        print("| run | env steps | wall time (min) | best return | mean of last 20% | gap | "
-              "plateau (gap <= 2%) | steps to best |")
-        print("|---|---|---|---|---|---|---|---|")
+        print("| folder / run | env steps | wall time (min) | best return | mean of last 20% | "
+              "gap | plateau (gap <= 2%) | gap in eval SEs | steps to best |")
+        print("|---|---|---|---|---|---|---|---|---|")
         for c in sorted(Path(args.plateau).glob("*/*/curve.csv")):
             p = plateau(c)
-            print(f"| {c.parent.name} | {p['steps']:,.0f} | {p['wall_s'] / 60:.0f} | "
-                  f"{p['best']:.1f} | {p['last20']:.1f} | {p['gap']:.1%} | "
-                  f"{'yes' if p['plateau'] else 'no'} | {p['steps_to_best']:,.0f} |")
+            print(f"| {c.parent.parent.name} / {c.parent.name} | {p['steps']:,.0f} | "
+                  f"{p['wall_s'] / 60:.0f} | {p['best']:.1f} | {p['last20']:.1f} | "
+                  f"{p['gap']:.1%} | {'yes' if p['plateau'] else 'no'} | {p['gap_se']:.1f} | "
+                  f"{p['steps_to_best']:,.0f} |")
         return
     print("| algorithm | settings | env steps/s (Crosswind-v0, 1 torch thread) |")
     print("|---|---|---|")
