@@ -43,16 +43,22 @@ def sample_ppo(trial) -> dict[str, Any]:
 
 def sample_sac(trial) -> dict[str, Any]:
     """SAC search space; the replay ratio (n_envs, train_freq, gradient_steps) is fixed by the
-    preset from measured throughput, so the search cannot buy return with compute."""
+    preset from measured throughput, so the search cannot buy return with compute. The action
+    is an absolute steering / acceleration command behind rate limits and the reward prices
+    steering rate and jerk, so white exploration noise is expensive here: the space includes
+    gSDE (state-dependent, temporally correlated noise) and a lower entropy target."""
+    target = trial.suggest_categorical("target_entropy", ["auto", "-4", "-8"])
     return {
         "learning_rate": trial.suggest_float("learning_rate", 1e-4, 1e-3, log=True),
-        "batch_size": trial.suggest_categorical("batch_size", [128, 256, 512]),
-        "gamma": trial.suggest_categorical("gamma", [0.98, 0.99, 0.995]),
-        "tau": trial.suggest_categorical("tau", [0.005, 0.01, 0.02]),
-        "ent_coef": trial.suggest_categorical("ent_coef", ["auto", "auto_0.1", "0.01"]),
+        "batch_size": trial.suggest_categorical("batch_size", [128, 256]),
+        "gamma": trial.suggest_categorical("gamma", [0.98, 0.99]),
+        "tau": trial.suggest_categorical("tau", [0.005, 0.02]),
+        "ent_coef": trial.suggest_categorical("ent_coef", ["auto", "auto_0.1"]),
+        "target_entropy": target if target == "auto" else float(target),
+        "use_sde": trial.suggest_categorical("use_sde", [False, True]),
         "policy_kwargs": "dict(net_arch=[{0}, {0}], log_std_init={1})".format(
-            trial.suggest_categorical("width", [64, 128, 256]),
-            trial.suggest_categorical("log_std_init", [-3.0, -1.0, 0.0])),
+            trial.suggest_categorical("width", [64, 128]),
+            trial.suggest_categorical("log_std_init", [-3.0, -1.0])),
     }
 
 
