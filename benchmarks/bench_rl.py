@@ -9,7 +9,8 @@ Plateau (issue 14): a run has plateaued when the mean evaluation return over the
 its budget is within 2% of its best evaluation (of the best's magnitude). The best of many
 noisy evaluations sits above the policy's true return, so the table also gives the gap in
 standard errors of one evaluation (return std / sqrt(episodes), averaged over the last 20%):
-a gap of one or two is what evaluation noise alone produces with a dozen evaluations.
+a gap of one or two is what evaluation noise alone produces with a dozen evaluations; and the
+mean of the 20% before the last (60-80% of the budget): a flat curve has the two means equal.
 """
 
 from __future__ import annotations
@@ -58,11 +59,14 @@ def plateau(curve: Path, eval_episodes: int = 10) -> dict[str, float]:
     std = np.array([float(r["return_std"]) for r in rows])
     last = ts >= 0.8 * ts[-1]
     tail = ret[last]
+    before = ret[(ts >= 0.6 * ts[-1]) & ~last]
     best = float(ret.max())
     gap = (best - tail.mean()) / max(abs(best), 1e-9)
     se = float(std[last].mean()) / np.sqrt(eval_episodes)
     return {"steps": ts[-1], "wall_s": float(rows[-1]["wall_time"]), "best": best,
-            "last20": float(tail.mean()), "gap": float(gap), "plateau": bool(gap <= 0.02),
+            "last20": float(tail.mean()), "gap": float(gap),
+            "prev20": float(before.mean()) if before.size else float("nan"),
+            "plateau": bool(gap <= 0.02),
             "gap_se": float((best - tail.mean()) / max(se, 1e-9)),
             "steps_to_best": float(ts[int(np.argmax(ret))])}
 
@@ -73,14 +77,14 @@ def main() -> None:
     args = ap.parse_args()
     if args.plateau:
         print("| folder / run | env steps | wall time (min) | best return | mean of last 20% | "
-              "gap | plateau (gap <= 2%) | gap in eval SEs | steps to best |")
-        print("|---|---|---|---|---|---|---|---|---|")
+              "gap | plateau (gap <= 2%) | gap in eval SEs | mean of 60-80% | steps to best |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         for c in sorted(Path(args.plateau).glob("*/*/curve.csv")):
             p = plateau(c)
             print(f"| {c.parent.parent.name} / {c.parent.name} | {p['steps']:,.0f} | "
                   f"{p['wall_s'] / 60:.0f} | {p['best']:.1f} | {p['last20']:.1f} | "
                   f"{p['gap']:.1%} | {'yes' if p['plateau'] else 'no'} | {p['gap_se']:.1f} | "
-                  f"{p['steps_to_best']:,.0f} |")
+                  f"{p['prev20']:.1f} | {p['steps_to_best']:,.0f} |")
         return
     print("| algorithm | settings | env steps/s (Crosswind-v0, 1 torch thread) |")
     print("|---|---|---|")
