@@ -3,22 +3,27 @@
 # Replay ratio chosen by measured throughput on 2 cores (1 torch thread; python
 # benchmarks/bench_rl.py): one gradient step costs about 10 ms here, so SAC's usual ratio of 1
 # gives 88 env steps/s. n_envs 4 x train_freq 4 with 2 gradient steps (1 per 8 transitions)
-# gives 631. No Optuna search was run for SAC (see docs/rl/README.md).
+# gives 631. The rest from `smpc-gym tune --algo sac --env Crosswind --trials 7 --timesteps
+# 60000` (Optuna TPE + median pruner, 7 trials of 60k env steps on Crosswind-v0, validation
+# seeds 20000-20009; best trial 5 against -73 to 5 for the others: a weak signal, every trial
+# was still near the start of its curve). It chose gSDE with an entropy target of -4.
 default: &sac_default
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
   n_envs: 4
-  learning_rate: !!float 7.3e-4
+  learning_rate: !!float 2.33e-4
   buffer_size: 300000
   batch_size: 256
   learning_starts: 2000
   gamma: 0.98
-  tau: 0.02
+  tau: 0.005
   train_freq: 4
   gradient_steps: 2
   ent_coef: 'auto'
+  target_entropy: -4.0
+  use_sde: true
   normalize: "dict(norm_obs=True, norm_reward=False)"
-  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
 smpc_gym/StaticObstacle-v0:
   <<: *sac_default
 smpc_gym/Crosswind-v0:
