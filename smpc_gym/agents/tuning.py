@@ -85,10 +85,29 @@ class _PrunedRun(TrainingRun):
         return res
 
 
+def trials_table(study) -> str:
+    """The study's trials as a markdown table: state, objective (a pruned trial: its last
+    report), env steps reached and the sampled parameters."""
+    keys = sorted({k for t in study.trials for k in t.params})
+    lines = ["| trial | state | objective | env steps reached | " + " | ".join(keys) + " |",
+             "|" + "---|" * (4 + len(keys))]
+    for t in study.trials:
+        step = max(t.intermediate_values) if t.intermediate_values else 0
+        value = "" if t.value is None else f"{t.value:.1f}"
+        if t.state.name == "PRUNED" and t.intermediate_values:
+            value = f"{t.intermediate_values[step]:.1f} (last report)"
+        params = [f"{v:.3g}" if isinstance(v, float) else str(v)
+                  for v in (t.params.get(k, "") for k in keys)]
+        lines.append(f"| {t.number} | {t.state.name.lower()} | {value} | {step:,} | "
+                     + " | ".join(params) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def tune(algo: str, env_id: str, trials: int, timesteps: int, out: str | Path,
          env_kwargs: dict | None = None, seed: int = 0) -> dict[str, Any]:
     """Run trials of the study in ``out`` until it holds ``trials`` finished or pruned ones
-    (other processes may share it); write ``out/best.yaml`` and return the best entry."""
+    (other processes may share it); write ``out/best.yaml``, ``out/best.json`` and
+    ``out/trials.md`` and return the best entry."""
     import optuna  # imported here: the module loads without it, tune() needs it
     from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileBackend
@@ -124,4 +143,5 @@ def tune(algo: str, env_id: str, trials: int, timesteps: int, out: str | Path,
                "validation_seeds": list(VALIDATION_SEEDS)}
     (out / "best.json").write_text(json.dumps(summary, indent=1))
     (out / "best.yaml").write_text(yaml.safe_dump(entry))
+    (out / "trials.md").write_text(trials_table(study))
     return {**summary, "entry": entry[env_id]}
