@@ -1,6 +1,6 @@
 """The side-by-side table of the RL comparison (docs/rl/README.md) from bench results folders:
-return, collision rate and episode-violation rate with Wilson 95% intervals, mean cost
-(violating steps per episode), min clearance, comfort (RMS lateral acceleration and jerk),
+return, collision rate (all and at fault) and episode-violation rate with Wilson 95% intervals,
+mean cost (violating steps per episode), min clearance, comfort (RMS lateral acceleration and jerk),
 control-step time, the safety filter's intervention rate, and for RL agents the training
 budget (env steps, wall time) of the checkpoint used.
 
@@ -43,10 +43,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+", help="smpc-gym bench results folders")
     args = ap.parse_args()
-    print("| scenario | agent | n | return | collision | any violation | cost / episode | "
-          "min clearance m | a_lat rms | jerk rms | step ms median / p95 | filter modified | "
-          "RL training (steps / wall) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| scenario | agent | n | return | collision | at fault | any violation | "
+          "cost / episode | min clearance m | a_lat rms | jerk rms | step ms median / p95 | "
+          "filter modified | RL training (steps / wall) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for folder in args.folders:
         rows = list(csv.DictReader((Path(folder) / "episodes.csv").open()))
         manifest = json.loads((Path(folder) / "manifest.json").read_text())
@@ -57,8 +57,8 @@ def main() -> None:
                 cells[(r["scenario"], r["agent"])].append(r)
         for (scen, agent), rs in cells.items():
             f = {k: np.array([float(r[k]) for r in rs]) for k in (
-                "return", "collision", "any_violation", "violation_rate", "steps",
-                "min_clearance", "a_lat_rms", "jerk_rms", "step_time_median", "step_time_p95")}
+                "return", "collision", "collision_at_fault", "any_violation", "violation_rate",
+                "steps",                "min_clearance", "a_lat_rms", "jerk_rms", "step_time_median", "step_time_p95")}
             cost = f["violation_rate"] * f["steps"]
             mod = "-"
             counts = [json.loads(r["plan_status"]) for r in rs if r["plan_status"]]
@@ -69,7 +69,8 @@ def main() -> None:
                               for c in fc)
                 mod = f"{changed / max(total, 1):.1%}"
             print(f"| {scen} | {agent} | {len(rs)} | {f['return'].mean():.1f} | "
-                  f"{_rate(list(f['collision']))} | {_rate(list(f['any_violation']))} | "
+                  f"{_rate(list(f['collision']))} | {_rate(list(f['collision_at_fault']))} | "
+                  f"{_rate(list(f['any_violation']))} | "
                   f"{cost.mean():.2f} | {f['min_clearance'].mean():.2f} | "
                   f"{f['a_lat_rms'].mean():.2f} | {f['jerk_rms'].mean():.2f} | "
                   f"{np.median(f['step_time_median']):.2f} / {np.median(f['step_time_p95']):.2f}"
