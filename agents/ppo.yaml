@@ -21,8 +21,12 @@ default: &ppo_default
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.0)"
 smpc_gym/StaticObstacle-v0:
   <<: *ppo_default
+# Crosswind: the constant rate oscillated between about 140 and 280 after peaking at 100k-150k
+# (3 seeds, docs/rl/Crosswind); a linear decay to zero (rl-zoo's lin_<rate>) settles near 310
+# (3 seeds, docs/rl/Crosswind_lrdecay; 2M steps on seed 0 gave no more than 1M).
 smpc_gym/Crosswind-v0:
   <<: *ppo_default
+  learning_rate: lin_1.78e-4
 smpc_gym/CurvedRoad-v0:
   <<: *ppo_default
 smpc_gym/HighwayReplay-v0:

@@ -58,7 +58,8 @@ def main() -> None:
         for (scen, agent), rs in cells.items():
             f = {k: np.array([float(r[k]) for r in rs]) for k in (
                 "return", "collision", "collision_at_fault", "any_violation", "violation_rate",
-                "steps",                "min_clearance", "a_lat_rms", "jerk_rms", "step_time_median", "step_time_p95")}
+                "steps", "min_clearance", "a_lat_rms", "jerk_rms", "step_time_median",
+                "step_time_p95")}
             cost = f["violation_rate"] * f["steps"]
             mod = "-"
             counts = [json.loads(r["plan_status"]) for r in rs if r["plan_status"]]
