@@ -11,6 +11,8 @@ noisy evaluations sits above the policy's true return, so the table also gives t
 standard errors of one evaluation (return std / sqrt(episodes), averaged over the last 20%):
 a gap of one or two is what evaluation noise alone produces with a dozen evaluations; and the
 mean of the 20% before the last (60-80% of the budget): a flat curve has the two means equal.
+"To the final level": env steps and wall time of the first evaluation from which the mean over
+the next 20% of the budget is within 2% of the last 20%'s.
 """
 
 from __future__ import annotations
@@ -63,12 +65,22 @@ def plateau(curve: Path, eval_episodes: int = 10) -> dict[str, float]:
     best = float(ret.max())
     gap = (best - tail.mean()) / max(abs(best), 1e-9)
     se = float(std[last].mean()) / np.sqrt(eval_episodes)
+    # to the final level: the first evaluation from which the mean over the next 20% of the
+    # budget reaches 98% of the last 20%'s mean
+    wall = np.array([float(r["wall_time"]) for r in rows])
+    reach = len(ts) - 1
+    for i in range(len(ts)):
+        window = ret[(ts >= ts[i]) & (ts <= ts[i] + 0.2 * ts[-1])]
+        if window.mean() >= tail.mean() - 0.02 * abs(tail.mean()):
+            reach = i
+            break
     return {"steps": ts[-1], "wall_s": float(rows[-1]["wall_time"]), "best": best,
             "last20": float(tail.mean()), "gap": float(gap),
             "prev20": float(before.mean()) if before.size else float("nan"),
             "plateau": bool(gap <= 0.02),
             "gap_se": float((best - tail.mean()) / max(se, 1e-9)),
-            "steps_to_best": float(ts[int(np.argmax(ret))])}
+            "steps_to_best": float(ts[int(np.argmax(ret))]),
+            "steps_to_final": float(ts[reach]), "wall_to_final": float(wall[reach])}
 
 
 def main() -> None:
@@ -77,14 +89,16 @@ def main() -> None:
     args = ap.parse_args()
     if args.plateau:
         print("| folder / run | env steps | wall time (min) | best return | mean of last 20% | "
-              "gap | plateau (gap <= 2%) | gap in eval SEs | mean of 60-80% | steps to best |")
-        print("|---|---|---|---|---|---|---|---|---|---|")
+              "gap | plateau (gap <= 2%) | gap in eval SEs | mean of 60-80% | steps to best | "
+              "to the final level: steps / min |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         for c in sorted(Path(args.plateau).glob("*/*/curve.csv")):
             p = plateau(c)
             print(f"| {c.parent.parent.name} / {c.parent.name} | {p['steps']:,.0f} | "
                   f"{p['wall_s'] / 60:.0f} | {p['best']:.1f} | {p['last20']:.1f} | "
                   f"{p['gap']:.1%} | {'yes' if p['plateau'] else 'no'} | {p['gap_se']:.1f} | "
-                  f"{p['prev20']:.1f} | {p['steps_to_best']:,.0f} |")
+                  f"{p['prev20']:.1f} | {p['steps_to_best']:,.0f} | "
+                  f"{p['steps_to_final']:,.0f} / {p['wall_to_final'] / 60:.0f} |")
         return
     print("| algorithm | settings | env steps/s (Crosswind-v0, 1 torch thread) |")
     print("|---|---|---|")
