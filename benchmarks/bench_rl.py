@@ -7,12 +7,12 @@ chosen from, and the plateau test of the training curves under a folder.
 
 Plateau (issue 14): a run has plateaued when the mean evaluation return over the last 20% of
 its budget is within 2% of its best evaluation (of the best's magnitude). The best of many
-noisy evaluations sits above the policy's true return, so the table also gives the gap in
-standard errors of one evaluation (return std / sqrt(episodes), averaged over the last 20%):
-a gap of one or two is what evaluation noise alone produces with a dozen evaluations; and the
-mean of the 20% before the last (60-80% of the budget): a flat curve has the two means equal.
-"To the final level": env steps and wall time of the first evaluation from which the mean over
-the next 20% of the budget is within 2% of the last 20%'s.
+evaluations sits above the level the curve settles at, so the table also gives the gap in
+units of the episodes' spread (return std / sqrt(episodes), averaged over the last 20%; every
+evaluation uses the same seeds, so this is a scale, not the evaluation-to-evaluation noise),
+and the mean of the 20% before the last (60-80% of the budget): a flat curve has the two
+means equal. "To the final level": env steps and wall time of the first evaluation from which
+every mean over the next 20% of the budget stays within 2% of the last 20%'s.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 import smpc_gym  # noqa: F401
-from smpc_gym.agents.training import TrainingRun
+from smpc_gym.agents.training import EVAL_SEEDS, TrainingRun
 
 SAC_RATIOS = ({"n_envs": 1, "train_freq": 1, "gradient_steps": 1},
               {"n_envs": 1, "train_freq": 8, "gradient_steps": 4},
@@ -53,7 +53,7 @@ def throughput(algo: str, steps: int, env_id: str = "smpc_gym/Crosswind-v0",
     return steps / (time.perf_counter() - t)
 
 
-def plateau(curve: Path, eval_episodes: int = 10) -> dict[str, float]:
+def plateau(curve: Path, eval_episodes: int = len(EVAL_SEEDS)) -> dict[str, float]:
     """The plateau test of one ``curve.csv`` (evaluations of ``eval_episodes`` episodes)."""
     rows = list(csv.DictReader(curve.open()))
     ts = np.array([float(r["timesteps"]) for r in rows])
@@ -65,20 +65,20 @@ def plateau(curve: Path, eval_episodes: int = 10) -> dict[str, float]:
     best = float(ret.max())
     gap = (best - tail.mean()) / max(abs(best), 1e-9)
     se = float(std[last].mean()) / np.sqrt(eval_episodes)
-    # to the final level: the first evaluation from which the mean over the next 20% of the
-    # budget reaches 98% of the last 20%'s mean
+    # to the final level: the first evaluation from which every mean over the next 20% of
+    # the budget stays within 2% of the last 20%'s mean
     wall = np.array([float(r["wall_time"]) for r in rows])
+    level = tail.mean()
+    near = [abs(ret[(ts >= t) & (ts <= t + 0.2 * ts[-1])].mean() - level) <= 0.02 * abs(level)
+            for t in ts]
     reach = len(ts) - 1
-    for i in range(len(ts)):
-        window = ret[(ts >= ts[i]) & (ts <= ts[i] + 0.2 * ts[-1])]
-        if window.mean() >= tail.mean() - 0.02 * abs(tail.mean()):
-            reach = i
-            break
+    while reach > 0 and near[reach - 1]:
+        reach -= 1
     return {"steps": ts[-1], "wall_s": float(rows[-1]["wall_time"]), "best": best,
             "last20": float(tail.mean()), "gap": float(gap),
             "prev20": float(before.mean()) if before.size else float("nan"),
             "plateau": bool(gap <= 0.02),
-            "gap_se": float((best - tail.mean()) / max(se, 1e-9)),
+            "gap_se": float((best - tail.mean()) / se) if se > 0 else float("nan"),
             "steps_to_best": float(ts[int(np.argmax(ret))]),
             "steps_to_final": float(ts[reach]), "wall_to_final": float(wall[reach])}
 
@@ -89,7 +89,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.plateau:
         print("| folder / run | env steps | wall time (min) | best return | mean of last 20% | "
-              "gap | plateau (gap <= 2%) | gap in eval SEs | mean of 60-80% | steps to best | "
+              "gap | plateau (gap <= 2%) | gap / (std / sqrt(n)) | mean of 60-80% | "
+              "steps to best | "
               "to the final level: steps / min |")
         print("|---|---|---|---|---|---|---|---|---|---|---|")
         for c in sorted(Path(args.plateau).glob("*/*/curve.csv")):

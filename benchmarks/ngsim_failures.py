@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ import numpy as np
 from smpc_gym.benchmark.metrics import wilson_ci
 from smpc_gym.envs.ngsim import ngsim_recording_path
 from smpc_gym.obstacles.recording import TrafficRecording
+from smpc_gym.obstacles.replay import ReplayStream
 
 
 def _rect(ax, s, e_y, length, width, heading=0.0, **kw):
@@ -47,7 +49,10 @@ def main(folder: Path, agent: str = "smpc_p0.9") -> None:
     coll = sum(float(r["collision"]) > 0 for r in rows)
     fault = sum(float(r["collision_at_fault"]) > 0 for r in rows)
     cost = sum(float(r["any_violation"]) > 0 for r in rows)
-    episodes = {int(r["seed"]) % rec.n_episodes for r in rows}
+    manifest = json.loads((folder / "manifest.json").read_text())
+    kwargs = manifest["suite"]["scenarios"].get("NGSIM", {}).get("kwargs") or {}
+    stream = ReplayStream(rec, float(meta["dt"]), episodes=kwargs.get("episodes", "all"))
+    episodes = {stream.episode_for_seed(int(r["seed"])) for r in rows}
     print(f"{agent} on NGSIM-v0: {n} episodes ({len(episodes)} distinct scenes)")
     for what, k in (("collision", coll), ("at-fault collision", fault),
                     ("any violation (cost)", cost)):
@@ -67,7 +72,7 @@ def main(folder: Path, agent: str = "smpc_p0.9") -> None:
         if not (float(r["collision"]) > 0 or float(r["any_violation"]) > 0):
             continue
         seed = int(r["seed"])
-        e = seed % rec.n_episodes
+        e = stream.episode_for_seed(seed)
         z = np.load(folder / "trajectories" / f"NGSIM__{agent}__{seed}.npz")
         s, ey, obst, half = z["s"], z["e_y"], z["obstacles"], z["obstacle_half"]
         ego_w, ego_l = 1.9, 4.8

@@ -292,5 +292,23 @@ def test_train_and_heldout_scenes_partition_the_recording_and_seeds_cover_each_s
     with pytest.raises(ValueError, match=r"episodes must be one of \('all', 'train', "
                                          r"'heldout'\).*'test'"):
         gym.make(REPLAY, episodes="test")
-    with pytest.raises(ValueError, match=rf"indices in \[0, {n - 1}\].*\[3, {n}\]"):
+    with pytest.raises(ValueError, match=rf"indices in \[0, {n - 1}\].*not allowed: \[{n}\]"):
         gym.make(REPLAY, episodes=[3, n])
+    env = gym.make(REPLAY, episodes=[5, 2])  # an explicit list plays in its order
+    assert [(env.reset(seed=k), env.unwrapped.stream.episode)[1] for k in range(4)] == [5, 2, 5, 2]
+
+
+def test_split_sizes_for_small_recordings_and_refused_index_lists():
+    from smpc_gym.obstacles.replay import split_episodes
+
+    for n in range(2, 12):
+        train, held = split_episodes(n, "train"), split_episodes(n, "heldout")
+        assert held.size == max(1, n // 5) and train.size + held.size == n
+        assert train.max() < held.min()  # the held-out scenes come last, no overlap
+    assert split_episodes(1, "all").tolist() == [0]
+    with pytest.raises(ValueError, match="at least 2 episodes.*has 1"):
+        split_episodes(1, "heldout")
+    for bad, says in (([1.7], r"not allowed: \[1.7\]"), ([True], "not allowed: \\[True"),
+                      (3, "got 3"), ([], "empty"), ([1, 1, 2], r"repeated: \[1\]")):
+        with pytest.raises(ValueError, match=says):
+            split_episodes(10, bad)

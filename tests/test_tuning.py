@@ -38,3 +38,28 @@ def test_search_samples_the_space_resumes_and_reports_its_best_trial(tmp_path):
     assert yaml.safe_load((out / "best.yaml").read_text())[ENV] == entries[best["best_trial"]]
     table = (out / "trials.md").read_text().splitlines()
     assert len(table) == 2 + 3 and all("complete" in r for r in table[2:])
+
+
+def test_sac_space_reaches_sb3_sac():
+    """SAC choices build an SB3 SAC whose entropy target, exploration noise and network are the
+    sampled ones (a key SB3 does not know would fail here too)."""
+    import gymnasium as gym
+    import optuna
+    from stable_baselines3 import SAC
+
+    from smpc_gym.agents.rl import load_hyperparams, split_hyperparams
+    from smpc_gym.agents.tuning import sample_sac
+
+    env = gym.make("smpc_gym/Crosswind-v0")
+    for target, sde in (("auto", False), ("-4", True), ("-8", False)):
+        hp = sample_sac(optuna.trial.FixedTrial({
+            "target_entropy": target, "learning_rate": 3e-4, "batch_size": 128, "gamma": 0.98,
+            "tau": 0.005, "ent_coef": "auto", "use_sde": sde, "width": 64,
+            "log_std_init": -1.0}))
+        entry = {**load_hyperparams("sac", "smpc_gym/Crosswind-v0"), **hp}
+        kwargs = split_hyperparams(entry)[0]
+        policy = kwargs.pop("policy")
+        model = SAC(policy, env, device="cpu", **{**kwargs, "buffer_size": 1000})
+        assert model.use_sde is sde and model.actor.use_sde is sde
+        assert model.target_entropy == (-2.0 if target == "auto" else float(target))
+        assert model.policy_kwargs["net_arch"] == [64, 64]

@@ -13,30 +13,42 @@ from .streams import ObstacleFrame, ObstacleStream
 
 SCENE_SPLITS = ("all", "train", "heldout")
 """Named subsets of a recording's episodes: ``heldout`` is the last fifth (at least one),
-``train`` the rest; RL trains on ``train`` and the shift suite evaluates on ``heldout``."""
+``train`` the rest (recordings of 2 episodes or more). The RL baselines on HighwayReplay-v0
+train on ``train`` (preset ``HighwayReplay_train``); the shift suite evaluates on ``heldout``."""
 
 
 def split_episodes(n_episodes: int, episodes: str | Sequence[int] = "all") -> np.ndarray:
     """The recording episodes (indices in ``[0, n_episodes)``) a replay env plays.
 
-    ``episodes``: one of :data:`SCENE_SPLITS` or an explicit list of episode indices.
+    ``episodes``: one of :data:`SCENE_SPLITS` or an explicit list of distinct episode indices
+    (played in the given order: seed k plays ``episodes[k mod len(episodes)]``).
     """
+    allowed = (f"one of {SCENE_SPLITS} or a list of distinct episode indices in "
+               f"[0, {n_episodes - 1}]")
     if isinstance(episodes, str):
         if episodes not in SCENE_SPLITS:
-            raise ValueError(f"episodes must be one of {SCENE_SPLITS} or a list of episode "
-                             f"indices, got {episodes!r}")
-        n_held = max(1, n_episodes // 5) if n_episodes > 1 else 0
-        cut = n_episodes - n_held
-        if episodes == "all" or n_held == 0:
+            raise ValueError(f"episodes must be {allowed}, got {episodes!r}")
+        if episodes == "all":
             return np.arange(n_episodes)
+        if n_episodes < 2:
+            raise ValueError(f"episodes={episodes!r} needs a recording of at least 2 episodes "
+                             f"(train and held-out must not overlap); this one has "
+                             f"{n_episodes}: use 'all' or a list of indices")
+        cut = n_episodes - max(1, n_episodes // 5)
         return np.arange(cut) if episodes == "train" else np.arange(cut, n_episodes)
-    idx = np.asarray(list(episodes), dtype=int)
-    if idx.ndim != 1 or idx.size == 0 or idx.min() < 0 or idx.max() >= n_episodes:
-        raise ValueError(f"episodes must be a non-empty list of indices in [0, "
-                         f"{n_episodes - 1}], got {list(episodes)!r}")
-    if np.unique(idx).size != idx.size:
-        raise ValueError(f"episodes has repeated indices: {list(episodes)!r}")
-    return idx
+    try:
+        values = list(episodes)
+    except TypeError:
+        raise ValueError(f"episodes must be {allowed}, got {episodes!r}") from None
+    bad = [v for v in values if isinstance(v, bool) or not isinstance(v, int | np.integer)
+           or not 0 <= v < n_episodes]
+    if not values or bad:
+        raise ValueError(f"episodes must be {allowed}, got {values!r}"
+                         + (f" (not allowed: {bad!r})" if bad else " (empty)"))
+    repeated = sorted({int(v) for v in values if values.count(v) > 1})
+    if repeated:
+        raise ValueError(f"episodes must be {allowed}; repeated: {repeated}")
+    return np.asarray(values, dtype=int)
 
 
 class ReplayStream(ObstacleStream):

@@ -5,8 +5,9 @@
 # gives 88 env steps/s. n_envs 4 x train_freq 4 with 2 gradient steps (1 per 8 transitions)
 # gives 631. The rest from `smpc-gym tune --algo sac --env Crosswind --trials 7 --timesteps
 # 60000` (Optuna TPE + median pruner, 7 trials of 60k env steps on Crosswind-v0, validation
-# seeds 20000-20009; best trial 5 against -73 to 5 for the others: a weak signal, every trial
-# was still near the start of its curve). It chose gSDE with an entropy target of -4.
+# seeds 20000-20009; docs/rl/tuning/sac_Crosswind.md): best trial 1 at 5.1 against -81 to 3.6
+# for the other complete ones (3 were pruned), a weak signal: every trial was still near the
+# start of its curve. It chose gSDE with an entropy target of -4.
 default: &sac_default
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
