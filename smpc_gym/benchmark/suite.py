@@ -173,7 +173,33 @@ def _checkpoint_for(ref: str, scenario: str, entry: dict[str, Any], agent: str,
         check_checkpoint(meta, str(prefix), entry["id"])
     except (ValueError, FileNotFoundError) as exc:
         raise ValueError(f"{where}: agent {agent!r} on scenario {scenario!r}: {exc}") from None
+    seen = _scenes_seen_in_training(meta, entry)
+    if seen:
+        raise ValueError(f"{where}: agent {agent!r} on scenario {scenario!r}: checkpoint {ref!r} "
+                         f"was trained on recorded scenes {seen} that this scenario evaluates "
+                         f"on (its episodes={entry['kwargs']['episodes']!r}); train on a "
+                         f"disjoint split, e.g. the HighwayReplay_train preset")
     return ref
+
+
+def _scenes_seen_in_training(meta: dict[str, Any], entry: dict[str, Any]) -> list[int]:
+    """Recording episodes a replay scenario with its own ``episodes`` split (e.g. held-out
+    scenes) evaluates on that the checkpoint's training env also played; [] when the scenario
+    has no split or plays exactly the training scenes (a nominal evaluation)."""
+    if "episodes" not in entry["kwargs"]:
+        return []
+    import gymnasium as gym
+
+    def played(kwargs: dict[str, Any]) -> set[int]:
+        env = gym.make(entry["id"], **kwargs)
+        try:
+            return {int(e) for e in env.unwrapped.stream.episodes}
+        finally:
+            env.close()
+
+    trained = played(dict(meta.get("env_kwargs") or {}))
+    evaluated = played({k: v for k, v in entry["kwargs"].items() if k != "max_episode_steps"})
+    return [] if trained == evaluated else sorted(trained & evaluated)
 
 
 def _resolve_rl(name: str, algo: str, path: str, scenarios: dict[str, Any],
