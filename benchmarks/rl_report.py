@@ -4,7 +4,10 @@ mean cost (violating steps per episode), min clearance, comfort (RMS lateral acc
 control-step time, the safety filter's intervention rate, and for RL agents the training
 budget (env steps, wall time) of the checkpoint used.
 
-    python benchmarks/rl_report.py out/rl_Crosswind out/rl_StaticObstacle [--shift]
+    python benchmarks/rl_report.py out/rl_Crosswind out/rl_StaticObstacle
+
+A later folder's cell (scenario, agent) replaces an earlier folder's: re-run some agents into
+a new folder and list it last.
 """
 
 from __future__ import annotations
@@ -47,35 +50,39 @@ def main() -> None:
           "cost / episode | min clearance m | a_lat rms | jerk rms | step ms median / p95 | "
           "filter modified | RL training (steps / wall) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    # a later folder's (scenario, agent) cell replaces an earlier one's (re-runs of some agents)
+    cells: dict[tuple[str, str], tuple[list[dict], dict]] = {}
     for folder in args.folders:
         rows = list(csv.DictReader((Path(folder) / "episodes.csv").open()))
         manifest = json.loads((Path(folder) / "manifest.json").read_text())
         specs = (manifest.get("suite") or {}).get("agents") or {}
-        cells: dict[tuple[str, str], list[dict]] = defaultdict(list)
+        found: dict[tuple[str, str], list[dict]] = defaultdict(list)
         for r in rows:
             if r["status"] == "ok":
-                cells[(r["scenario"], r["agent"])].append(r)
-        for (scen, agent), rs in cells.items():
-            f = {k: np.array([float(r[k]) for r in rs]) for k in (
-                "return", "collision", "collision_at_fault", "any_violation", "violation_rate",
-                "steps", "min_clearance", "a_lat_rms", "jerk_rms", "step_time_median",
-                "step_time_p95")}
-            cost = f["violation_rate"] * f["steps"]
-            mod = "-"
-            counts = [json.loads(r["plan_status"]) for r in rs if r["plan_status"]]
-            fc = [c for c in counts if "filter_pass" in c]
-            if fc:
-                total = sum(sum(v for k, v in c.items() if k.startswith("filter_")) for c in fc)
-                changed = sum(c.get("filter_filtered", 0) + c.get("filter_fallback", 0)
-                              for c in fc)
-                mod = f"{changed / max(total, 1):.1%}"
-            print(f"| {scen} | {agent} | {len(rs)} | {f['return'].mean():.1f} | "
-                  f"{_rate(list(f['collision']))} | {_rate(list(f['collision_at_fault']))} | "
-                  f"{_rate(list(f['any_violation']))} | "
-                  f"{cost.mean():.2f} | {f['min_clearance'].mean():.2f} | "
-                  f"{f['a_lat_rms'].mean():.2f} | {f['jerk_rms'].mean():.2f} | "
-                  f"{np.median(f['step_time_median']):.2f} / {np.median(f['step_time_p95']):.2f}"
-                  f" | {mod} | {_budget(specs.get(agent, {}), scen)} |")
+                found[(r["scenario"], r["agent"])].append(r)
+        for key, rs in found.items():
+            cells[key] = (rs, specs.get(key[1], {}))
+    for (scen, agent), (rs, spec) in cells.items():
+        f = {k: np.array([float(r[k]) for r in rs]) for k in (
+            "return", "collision", "collision_at_fault", "any_violation", "violation_rate",
+            "steps", "min_clearance", "a_lat_rms", "jerk_rms", "step_time_median",
+            "step_time_p95")}
+        cost = f["violation_rate"] * f["steps"]
+        mod = "-"
+        counts = [json.loads(r["plan_status"]) for r in rs if r["plan_status"]]
+        fc = [c for c in counts if "filter_pass" in c]
+        if fc:
+            total = sum(sum(v for k, v in c.items() if k.startswith("filter_")) for c in fc)
+            changed = sum(c.get("filter_filtered", 0) + c.get("filter_fallback", 0)
+                          for c in fc)
+            mod = f"{changed / max(total, 1):.1%}"
+        print(f"| {scen} | {agent} | {len(rs)} | {f['return'].mean():.1f} | "
+              f"{_rate(list(f['collision']))} | {_rate(list(f['collision_at_fault']))} | "
+              f"{_rate(list(f['any_violation']))} | "
+              f"{cost.mean():.2f} | {f['min_clearance'].mean():.2f} | "
+              f"{f['a_lat_rms'].mean():.2f} | {f['jerk_rms'].mean():.2f} | "
+              f"{np.median(f['step_time_median']):.2f} / {np.median(f['step_time_p95']):.2f}"
+              f" | {mod} | {_budget(spec, scen)} |")
 
 
 if __name__ == "__main__":
