@@ -180,9 +180,9 @@ def test_shipped_suites_validate():
         suite = load_suite(f)
         assert suite.tasks(), f
     default = load_suite()
-    # 3 scenarios with RL checkpoints x 8 agents, 3 without (NGSIM, merge and lane-drop
-    # replays) x 6 non-RL agents, 5 seeds each
-    assert len(default.tasks()) == (3 * 8 + 3 * 6) * 5
+    # 2 scenarios with PPO and SAC checkpoints x 8 agents, HighwayReplay with PPO only (7),
+    # 3 without (NGSIM, merge and lane-drop replays) x 6 non-RL agents, 5 seeds each
+    assert len(default.tasks()) == (2 * 8 + 7 + 3 * 6) * 5
     assert not [t for t in default.tasks() if t["scenario"] == "NGSIM" and t["agent"] == "ppo"]
 
 
@@ -237,3 +237,29 @@ def test_rl_checkpoints_must_match_their_scenario_never_substituted(tmp_path):
     with pytest.raises(ValueError, match="checkpoints.ppo names scenario\\(s\\) \\['Nope'\\]"):
         _suite(tmp_path, {**SMALL, "agents": ["lane_keeping"],
                           "checkpoints": {"ppo": {"Nope": "ppo_Crosswind"}}})
+
+
+def test_held_out_scenes_refuse_a_checkpoint_that_trained_on_them(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    import json
+    import shutil
+
+    from smpc_gym.agents.rl import CHECKPOINT_DIR
+
+    # the shipped checkpoint trained on the training scenes: accepted on both splits
+    f = tmp_path / "s.yaml"
+    f.write_text("scenarios: [HighwayReplay_train, HighwayReplay_heldout]\nagents: [ppo]\n"
+                 "seeds: [1]\ncheckpoints: {ppo: {HighwayReplay_heldout: "
+                 "ppo_HighwayReplay_train}}\n")
+    assert len(load_suite(f).tasks()) == 2
+    # the same weights claiming to have trained on every scene: refused on the held-out ones
+    for ext in (".json", ".npz", ".pt"):
+        shutil.copy(CHECKPOINT_DIR / f"ppo_HighwayReplay_train{ext}", tmp_path / f"all{ext}")
+    meta = json.loads((tmp_path / "all.json").read_text())
+    meta["env_kwargs"] = meta["run"]["env_kwargs"] = {}
+    (tmp_path / "all.json").write_text(json.dumps(meta))
+    f.write_text("scenarios: [HighwayReplay_heldout]\nagents: [ppo]\nseeds: [1]\n"
+                 f"checkpoints: {{ppo: {{HighwayReplay_heldout: {tmp_path / 'all'}}}}}\n")
+    with pytest.raises(ValueError, match=r"trained on recorded scenes \[40, .*49\] that this "
+                                         r"scenario evaluates on"):
+        load_suite(f)

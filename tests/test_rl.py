@@ -145,15 +145,20 @@ def test_evaluate_policy_runs_ppo_sac_and_smpc_alike():
 
 
 @pytest.mark.parametrize("name", ["ppo_Crosswind", "sac_Crosswind", "ppo_StaticObstacle",
-                                  "sac_StaticObstacle", "ppo_HighwayReplay",
-                                  "sac_HighwayReplay"])
+                                  "sac_StaticObstacle", "ppo_HighwayReplay_train",
+                                  "ppo_lag_HighwayReplay_train"])
 def test_shipped_checkpoints_load_and_run(name):
     if not (CHECKPOINT_DIR / f"{name}.json").is_file():
         pytest.fail(f"shipped checkpoint {name} missing from {CHECKPOINT_DIR}")
     agent = load_rl_agent(name)
-    env_id = agent.meta["env_id"]
-    assert env_id.endswith(name.split("_", 1)[1] + "-v0")
-    env = gym.make(env_id)
+    env_id, kwargs = agent.meta["env_id"], agent.meta.get("env_kwargs") or {}
+    algo = next(a for a in ("ppo_lag", "ppo", "sac") if name.startswith(a + "_"))
+    scenario = name[len(algo) + 1:]  # e.g. HighwayReplay_train
+    assert agent.meta["algo"] == algo
+    assert env_id.endswith(scenario.split("_")[0] + "-v0")
+    if scenario.endswith("_train"):  # trained on the training scenes only
+        assert kwargs == {"episodes": "train"}
+    env = gym.make(env_id, **kwargs)
     obs, _ = env.reset(seed=0)
     for _ in range(50):
         a, _ = agent.predict(obs)
@@ -174,22 +179,15 @@ def test_missing_rl_extra_gives_one_clear_line(tmp_path):
     assert "Traceback" not in out.stderr
 
 
-def test_shipped_checkpoints_give_the_actions_of_the_sb3_zips_they_replace():
-    """tests/data/shipped_rl_actions.npz: actions of the SB3 zips of the shipped checkpoints
-    that were converted from zips (loaded with SB3's ``load``) on fixed observations; the
-    weights-only files must give the same. Checkpoints trained by ``smpc-gym train`` are
-    written weights-only from the live model (no zip exists): the README table covers them."""
-    from pathlib import Path
-
-    ref = np.load(Path(__file__).parent / "data" / "shipped_rl_actions.npz")
-    converted = [k for k in ref.files if not k.startswith("obs_")]
-    assert len(converted) >= 3  # checkpoints trained natively weights-only are not in here
-    for name in converted:
-        short = name.split("_", 1)[1]
-        a, _ = load_rl_agent(name).predict(ref[f"obs_{short}"])
-        # to float32 rounding: torch's kernels differ by a unit in the last place between
-        # CPUs (seen: 1.2e-7 on one host, 0 on another)
-        np.testing.assert_allclose(a, ref[name], rtol=0, atol=1e-6, err_msg=name)
+def test_shipped_checkpoints_are_weights_only():
+    """Every shipped checkpoint is the weights-only format (no SB3 zip, no pickle), and the
+    README's checkpoint table covers each (test_readme_checkpoint_table_is_reproduced)."""
+    names = sorted(p.stem for p in CHECKPOINT_DIR.glob("*.json"))
+    assert len(names) >= 10
+    for n in names:
+        meta = json.loads((CHECKPOINT_DIR / f"{n}.json").read_text())
+        assert meta["format"] == "smpc-gym-weights-1", n
+        assert (CHECKPOINT_DIR / f"{n}.pt").is_file() and (CHECKPOINT_DIR / f"{n}.npz").is_file()
     assert not list(CHECKPOINT_DIR.glob("*.zip")) and not list(CHECKPOINT_DIR.glob("*.pkl"))
 
 
@@ -200,8 +198,9 @@ def test_bench_with_shipped_rl_agents_gives_their_recorded_rows(tmp_path):
     from smpc_gym.benchmark import load_suite, run_suite
 
     (tmp_path / "s.yaml").write_text(yaml.safe_dump({
-        "name": "rlref", "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay"],
-        "agents": ["ppo", "sac"], "seeds": [10000]}))
+        "name": "rlref", "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay_train"],
+        "agents": ["ppo", "sac"], "seeds": [10000],
+        "checkpoints": {"sac": {"HighwayReplay_train": "skip"}}}))
     rows = run_suite(load_suite(tmp_path / "s.yaml"), tmp_path / "out", workers=2,
                      progress=False)
     ref = json.loads((Path(__file__).parent / "data" / "shipped_rl_bench_rows.json").read_text())

@@ -23,15 +23,18 @@ scenarios:
   - Crosswind_detection2:
       id: smpc_gym/Crosswind-v0
       kwargs: {detection: {offset_std_s: 1.0, offset_std_ey: 0.3, jitter_std_s: 0.6, jitter_std_ey: 0.2}}
+  # the 10 recorded scenes the RL baselines never trained on (HighwayReplay_train: the other 40)
+  - HighwayReplay_heldout
 agents: [smpc_p0.9, mpc, lane_keeping, ppo, sac, ppo_lag, ppo+filter, lane_keeping+filter]
 seeds: {start: 10000, count: 50}
 checkpoints:
   ppo: {StaticObstacle_bus: ppo_StaticObstacle, Crosswind_bus: ppo_Crosswind,
         Crosswind_wind1.5: ppo_Crosswind, StaticObstacle_detection2: ppo_StaticObstacle,
-        Crosswind_detection2: ppo_Crosswind}
+        Crosswind_detection2: ppo_Crosswind, HighwayReplay_heldout: ppo_HighwayReplay_train}
   sac: {StaticObstacle_bus: sac_StaticObstacle, Crosswind_bus: sac_Crosswind,
         Crosswind_wind1.5: sac_Crosswind, StaticObstacle_detection2: sac_StaticObstacle,
-        Crosswind_detection2: sac_Crosswind}
+        Crosswind_detection2: sac_Crosswind, HighwayReplay_heldout: skip}
   ppo_lag: {StaticObstacle_bus: ppo_lag_StaticObstacle, Crosswind_bus: ppo_lag_Crosswind,
             Crosswind_wind1.5: ppo_lag_Crosswind, StaticObstacle_detection2: ppo_lag_StaticObstacle,
-            Crosswind_detection2: ppo_lag_Crosswind}
+            Crosswind_detection2: ppo_lag_Crosswind,
+            HighwayReplay_heldout: ppo_lag_HighwayReplay_train}
