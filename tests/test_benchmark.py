@@ -180,9 +180,9 @@ def test_shipped_suites_validate():
         suite = load_suite(f)
         assert suite.tasks(), f
     default = load_suite()
-    # 2 scenarios with PPO and SAC checkpoints x 8 agents, HighwayReplay with PPO only (7),
-    # 3 without (NGSIM, merge and lane-drop replays) x 6 non-RL agents, 5 seeds each
-    assert len(default.tasks()) == (2 * 8 + 7 + 3 * 6) * 5
+    # 3 scenarios with RL checkpoints x 8 agents, 3 without (NGSIM, merge and lane-drop
+    # replays) x 6 non-RL agents, 5 seeds each
+    assert len(default.tasks()) == (3 * 8 + 3 * 6) * 5
     assert not [t for t in default.tasks() if t["scenario"] == "NGSIM" and t["agent"] == "ppo"]
 
 

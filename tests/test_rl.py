@@ -146,7 +146,7 @@ def test_evaluate_policy_runs_ppo_sac_and_smpc_alike():
 
 @pytest.mark.parametrize("name", ["ppo_Crosswind", "sac_Crosswind", "ppo_StaticObstacle",
                                   "sac_StaticObstacle", "ppo_HighwayReplay_train",
-                                  "ppo_lag_HighwayReplay_train"])
+                                  "sac_HighwayReplay_train", "ppo_lag_HighwayReplay_train"])
 def test_shipped_checkpoints_load_and_run(name):
     if not (CHECKPOINT_DIR / f"{name}.json").is_file():
         pytest.fail(f"shipped checkpoint {name} missing from {CHECKPOINT_DIR}")
@@ -199,8 +199,7 @@ def test_bench_with_shipped_rl_agents_gives_their_recorded_rows(tmp_path):
 
     (tmp_path / "s.yaml").write_text(yaml.safe_dump({
         "name": "rlref", "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay_train"],
-        "agents": ["ppo", "sac"], "seeds": [10000],
-        "checkpoints": {"sac": {"HighwayReplay_train": "skip"}}}))
+        "agents": ["ppo", "sac"], "seeds": [10000]}))
     rows = run_suite(load_suite(tmp_path / "s.yaml"), tmp_path / "out", workers=2,
                      progress=False)
     ref = json.loads((Path(__file__).parent / "data" / "shipped_rl_bench_rows.json").read_text())

@@ -9,10 +9,10 @@ seeds: {start: 10000, count: 20}
 # No checkpoint was trained on the bus: the car policies are run on it, explicitly (a transfer
 # test, not a like-for-like comparison). RL checkpoints are per env id and none was trained on
 # the NGSIM, merge or lane-drop ids: the RL agents skip them. On HighwayReplay PPO is the one
-# trained on the recording's 40 training scenes (so 10 of the 50 scenes are new to it); SAC
-# has no HighwayReplay checkpoint this round.
+# and SAC are the ones trained on the recording's 40 training scenes (so 10 of the 50 scenes
+# are new to them).
 checkpoints:
   ppo: {Crosswind_bus: ppo_Crosswind, HighwayReplay: ppo_HighwayReplay_train, NGSIM: skip, HighwayMerge: skip, HighwayMergeReplay: skip,
         HighwayLaneDrop: skip, HighwayLaneDropReplay: skip}
-  sac: {Crosswind_bus: sac_Crosswind, HighwayReplay: skip, NGSIM: skip, HighwayMerge: skip, HighwayMergeReplay: skip,
+  sac: {Crosswind_bus: sac_Crosswind, HighwayReplay: sac_HighwayReplay_train, NGSIM: skip, HighwayMerge: skip, HighwayMergeReplay: skip,
         HighwayLaneDrop: skip, HighwayLaneDropReplay: skip}

@@ -8,6 +8,3 @@ name: rl
 scenarios: [StaticObstacle, Crosswind, HighwayReplay_train]
 agents: [smpc_p0.9, mpc, lane_keeping, ppo, sac, ppo_lag, ppo+filter, lane_keeping+filter]
 seeds: {start: 10000, count: 50}
-checkpoints:
-  # SAC was not retrained on the recording this round (docs/rl/README.md)
-  sac: {HighwayReplay_train: skip}

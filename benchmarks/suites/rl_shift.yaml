@@ -33,7 +33,7 @@ checkpoints:
         Crosswind_detection2: ppo_Crosswind, HighwayReplay_heldout: ppo_HighwayReplay_train}
   sac: {StaticObstacle_bus: sac_StaticObstacle, Crosswind_bus: sac_Crosswind,
         Crosswind_wind1.5: sac_Crosswind, StaticObstacle_detection2: sac_StaticObstacle,
-        Crosswind_detection2: sac_Crosswind, HighwayReplay_heldout: skip}
+        Crosswind_detection2: sac_Crosswind, HighwayReplay_heldout: sac_HighwayReplay_train}
   ppo_lag: {StaticObstacle_bus: ppo_lag_StaticObstacle, Crosswind_bus: ppo_lag_Crosswind,
             Crosswind_wind1.5: ppo_lag_Crosswind, StaticObstacle_detection2: ppo_lag_StaticObstacle,
             Crosswind_detection2: ppo_lag_Crosswind,

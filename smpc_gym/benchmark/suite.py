@@ -54,11 +54,11 @@ DEFAULT_SUITE: dict[str, Any] = {
     "agents": ["smpc_p0.9", "smpc_p0.99", "smpc_blind", "smpc_realtime", "mpc", "lane_keeping",
                "ppo", "sac"],
     "seeds": list(EVAL_SEEDS[:5]),
-    # RL on HighwayReplay: PPO trained on the recording's 40 training scenes (the 5 default
-    # seeds play scenes 0-4 of them); SAC has no checkpoint for the 50-scene recording
+    # RL on HighwayReplay: the checkpoints trained on the recording's 40 training scenes (the
+    # 5 default seeds play scenes 0-4 of them)
     "checkpoints": {algo: {s: SKIP for s in ("NGSIM", "HighwayMergeReplay",
                                              "HighwayLaneDropReplay")}
-                    | {"HighwayReplay": "ppo_HighwayReplay_train" if algo == "ppo" else SKIP}
+                    | {"HighwayReplay": f"{algo}_HighwayReplay_train"}
                     for algo in ("ppo", "sac")},
 }
 """What ``smpc-gym bench`` (and ``make demo``) runs without a suite file: a few minutes here."""
