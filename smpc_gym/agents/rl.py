@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..envs.layout import DS_ROAD, H_FORECAST, K_OBSTACLES, OBS_DIM, OBSTACLE_FIELDS, R_ROAD
+from ..envs.wrappers import InputRates, rate_to_command
 from ..presets import PRESET_DIR  # packaged copies of agents/<algo>.yaml
 
 ALGOS = ("ppo", "sac", "ppo_lag")
@@ -87,9 +88,28 @@ class LinearSchedule:
         return f"lin_{self.value:g}"
 
 
+ENV_WRAPPERS = ("smpc_gym.envs.wrappers.InputRateAction",)
+"""The ``env_wrapper`` values a preset may name (rl-zoo's key); the agent applies the same
+action conversion at evaluation (:class:`RLAgent`)."""
+
+
+def uses_rate_action(hp: dict[str, Any]) -> bool:
+    """Whether an rl-zoo entry trains on :class:`~smpc_gym.envs.wrappers.InputRateAction`;
+    refuses any other ``env_wrapper``, naming the allowed ones."""
+    w = hp.get("env_wrapper")
+    if w is None:
+        return False
+    if w not in ENV_WRAPPERS:
+        raise ValueError(f"env_wrapper {w!r} is not supported; allowed: {list(ENV_WRAPPERS)} "
+                         "(or none)")
+    return True
+
+
 def split_hyperparams(hp: dict[str, Any]) -> tuple[dict[str, Any], int, int, dict | None]:
-    """rl-zoo entry -> (algorithm kwargs, n_timesteps, n_envs, VecNormalize kwargs or None)."""
-    hp = dict(hp)
+    """rl-zoo entry -> (algorithm kwargs, n_timesteps, n_envs, VecNormalize kwargs or None);
+    ``env_wrapper`` is checked and dropped (:func:`uses_rate_action`)."""
+    uses_rate_action(hp)
+    hp = {k: v for k, v in hp.items() if k != "env_wrapper"}
     n_timesteps = int(float(hp.pop("n_timesteps", 1e5)))
     n_envs = int(hp.pop("n_envs", 1))
     norm = hp.pop("normalize", False)
@@ -156,16 +176,18 @@ def evaluate_on_seeds(predict: Callable, env_id: str, seeds: Iterable[int],
 class RLAgent:
     """A trained SB3 model or policy behind the same ``predict`` protocol as the SMPC agents,
     with its observation normalisation applied (so it runs on a raw env, e.g. in
-    ``evaluate_policy``)."""
+    ``evaluate_policy``). ``input_rates``: the policy acts on input rates
+    (:class:`~smpc_gym.envs.wrappers.InputRateAction`); ``predict`` returns the env's command."""
 
     def __init__(self, model, obs_mean: np.ndarray | None = None,
                  obs_var: np.ndarray | None = None, clip_obs: float = 10.0,
                  epsilon: float = 1e-8, meta: dict | None = None,
-                 obs_count: float | None = None):
+                 obs_count: float | None = None, input_rates: InputRates | None = None):
         self.model = model
         self.obs_mean, self.obs_var, self.obs_count = obs_mean, obs_var, obs_count
         self.clip_obs, self.epsilon = clip_obs, epsilon
         self.meta = meta or {}
+        self.input_rates = input_rates
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         if self.obs_mean is None:
@@ -175,9 +197,13 @@ class RLAgent:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3 ``PolicyPredictor`` protocol (single or batched observations)."""
-        obs = self.normalize(np.asarray(observation, dtype=np.float32))
-        return self.model.predict(obs, state=state, episode_start=episode_start,
-                                  deterministic=deterministic)
+        raw = np.asarray(observation, dtype=np.float32)
+        action, state = self.model.predict(self.normalize(raw), state=state,
+                                           episode_start=episode_start,
+                                           deterministic=deterministic)
+        if self.input_rates is not None:
+            action = rate_to_command(raw, action, self.input_rates)
+        return action, state
 
     def reset(self) -> None:
         """Stateless (MLP policies)."""
@@ -193,6 +219,8 @@ class RLAgent:
             if self.obs_count is not None:
                 stats["count"] = self.obs_count
         full = {**meta, "obs_dim": OBS_DIM, "layout": layout_signature()}
+        if self.input_rates is not None:
+            full["input_rates"] = self.input_rates.as_dict()
         path = save_checkpoint(Path(prefix), meta["algo"], self.model, stats, full)
         self.meta = json.loads(path.read_text())
         return path
@@ -247,9 +275,10 @@ def check_checkpoint(meta: dict[str, Any], name: str, env_id: str | None) -> Non
 
 
 def load_rl_agent(name_or_path: str | Path, env_id: str | None = None,
-                  device: str = "cpu") -> RLAgent:
+                  device: str = "cpu", env: gym.Env | None = None) -> RLAgent:
     """Load a weights-only checkpoint (nothing is unpickled); refuse one trained for another
-    env id or observation layout."""
+    env id or observation layout. A policy on input rates converts them with ``env``'s
+    actuator limits when given (e.g. another vehicle), else with its training env's."""
     require_sb3()
     from .weights import load_checkpoint
 
@@ -257,7 +286,11 @@ def load_rl_agent(name_or_path: str | Path, env_id: str | None = None,
     check_checkpoint(meta, prefix.name, env_id)
     policy, meta, stats = load_checkpoint(prefix)
     policy = policy.to(device)
+    rates = None
+    if "input_rates" in meta:
+        rates = InputRates.of_env(env) if env is not None else \
+            InputRates.from_dict(meta["input_rates"])
     if stats is None:
-        return RLAgent(policy, meta=meta)
+        return RLAgent(policy, meta=meta, input_rates=rates)
     return RLAgent(policy, stats["mean"], stats["var"], float(stats["clip_obs"]),
-                   float(stats["epsilon"]), meta)
+                   float(stats["epsilon"]), meta, input_rates=rates)

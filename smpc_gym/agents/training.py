@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..envs.config import EVAL_SEEDS
+from ..envs.wrappers import InputRateAction
 from .rl import (
     EpisodeCost,
     RLAgent,
@@ -24,6 +25,7 @@ from .rl import (
     load_hyperparams,
     require_sb3,
     split_hyperparams,
+    uses_rate_action,
 )
 
 CURVE_FIELDS = ("timesteps", "wall_time", "return", "return_std", "cost", "collision_rate",
@@ -111,6 +113,7 @@ class TrainingRun:
         self.progress = progress
         self.extend = bool(extend)
         self.hp = hp
+        self.rate_action = uses_rate_action(hp)
         self._writer = None
         self._t_wall = 0.0
         self._t0 = 0.0
@@ -124,6 +127,7 @@ class TrainingRun:
 
         venv = make_vec_env(_CostEnvFactory(self.env_id), n_envs=self.n_envs, seed=self.seed,
                             env_kwargs=self.env_kwargs,
+                            wrapper_class=InputRateAction if self.rate_action else None,
                             monitor_kwargs={"info_keywords": ("episode_cost",
                                                               "episode_collision")})
         self.penalty_env = None
@@ -136,8 +140,10 @@ class TrainingRun:
         return venv
 
     def agent_view(self, model) -> RLAgent:
-        mean, var, clip, eps, count = _obs_stats(model.get_env())
-        return RLAgent(model, mean, var, clip, eps, obs_count=count)
+        venv = model.get_env()
+        mean, var, clip, eps, count = _obs_stats(venv)
+        rates = venv.get_attr("rates", [0])[0] if self.rate_action else None
+        return RLAgent(model, mean, var, clip, eps, obs_count=count, input_rates=rates)
 
     def evaluate(self, model) -> dict[str, float]:
         res = evaluate_on_seeds(self.agent_view(model).predict, self.env_id, self.eval_seeds,

@@ -53,7 +53,7 @@ def make_agent(spec: dict[str, Any], env, scenario: str):
         from ..agents.rl import load_rl_agent
 
         return load_rl_agent(spec["checkpoints"][scenario], env_id=env.spec.id if env.spec
-                             else None)
+                             else None, env=env)
     if kind == "factory":
         mod, _, fn = spec["factory"].partition(":")
         return getattr(importlib.import_module(mod), fn)(env)

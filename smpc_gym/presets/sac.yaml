@@ -8,6 +8,11 @@
 # seeds 20000-20009; docs/rl/tuning/sac_Crosswind.md): best trial 1 at 5.1 against -81 to 3.6
 # for the other complete ones (3 were pruned), a weak signal: every trial was still near the
 # start of its curve. It chose gSDE with an entropy target of -4.
+# The action is the input *rate* (env_wrapper, smpc_gym/envs/wrappers.py): on the env's
+# absolute commands, which the actuator rate-limits, the return is flat in the action outside
+# one step's rate, SAC's actor gets no gradient there and learnt bang-bang steering (42-70 on
+# Crosswind after 300k, 3 seeds: docs/rl/Crosswind_sac_command); the rate action gave 255 at
+# 75k on the same seed.
 default: &sac_default
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
@@ -23,6 +28,7 @@ default: &sac_default
   ent_coef: 'auto'
   target_entropy: -4.0
   use_sde: true
+  env_wrapper: smpc_gym.envs.wrappers.InputRateAction
   normalize: "dict(norm_obs=True, norm_reward=False)"
   policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
 smpc_gym/StaticObstacle-v0:

@@ -1,0 +1,101 @@
+"""Gymnasium wrappers over the road envs for learning agents.
+
+:class:`InputRateAction` re-parameterises the action as the *rate* of the inputs. The env's
+action is the commanded input (delta_f, a_x) normalised to [-1, 1], which the actuator then
+rate-limits (eq. 3.9): only commands within one step's rate of the last input (for the car
++-0.075 of the steering range and +-0.125 of the throttle range) change anything, so the
+return is flat in the action almost everywhere and an off-policy actor (SAC), which climbs
+dQ/da, gets no gradient there and learns bang-bang steering. With the wrapper, the action is
+the fraction of the rate limit, so every action is reachable in one step and the plant, the
+reachable inputs and the reward are unchanged. The conversion is a pure function of the
+observation (the last applied input is in it), so a trained agent applies it outside the
+wrapper too (:class:`~smpc_gym.agents.rl.RLAgent`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .layout import EGO
+
+DELTA_OBS, AX_OBS = EGO.start + 5, EGO.start + 6
+"""Observation indices of the last applied delta_f (rad) and a_x (m/s^2)."""
+
+
+@dataclass(frozen=True)
+class InputRates:
+    """The actuator limits that map a rate action to the env's normalised command."""
+
+    delta_max: float
+    """Steering limit (rad)."""
+    delta_rate_max: float
+    """Steering rate limit (rad/s)."""
+    a_min: float
+    """Braking limit (m/s^2, negative)."""
+    a_max: float
+    """Acceleration limit (m/s^2)."""
+    a_rate_max: float
+    """Longitudinal jerk limit (m/s^3)."""
+    dt: float
+    """Control step (s)."""
+
+    @classmethod
+    def of_env(cls, env: gym.Env) -> InputRates:
+        """The limits of a road env (its vehicle and control step)."""
+        cfg = env.unwrapped.config
+        p = cfg.params
+        return cls(float(p.delta_max), float(p.delta_rate_max), float(p.a_min),
+                   float(p.a_max), float(p.a_rate_max), float(cfg.dt))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> InputRates:
+        """Inverse of :meth:`as_dict` (checkpoint metadata); names a missing or extra key."""
+        want = set(cls.__dataclass_fields__)
+        if set(d) != want:
+            raise ValueError(f"input rates need the keys {sorted(want)}, got {sorted(d)}")
+        return cls(**{k: float(v) for k, v in d.items()})
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def rate_to_command(obs: np.ndarray, rate_action: np.ndarray, rates: InputRates) -> np.ndarray:
+    """The env action (normalised command in [-1, 1]) that moves the last applied input (read
+    from ``obs``) by ``rate_action`` x the rate limit x dt, clipped to the input limits; single
+    or batched (..., 2)."""
+    obs = np.asarray(obs, dtype=np.float64)
+    a = np.clip(np.asarray(rate_action, dtype=np.float64), -1.0, 1.0)
+    delta = np.clip(obs[..., DELTA_OBS] + a[..., 0] * rates.delta_rate_max * rates.dt,
+                    -rates.delta_max, rates.delta_max)
+    ax = np.clip(obs[..., AX_OBS] + a[..., 1] * rates.a_rate_max * rates.dt,
+                 rates.a_min, rates.a_max)
+    c_ax = np.where(ax >= 0.0, ax / rates.a_max, ax / -rates.a_min)
+    return np.stack([delta / rates.delta_max, c_ax], axis=-1).astype(np.float32)
+
+
+class InputRateAction(gym.Wrapper):
+    """``InputRateAction(env)``: the action is the rate of (delta_f, a_x) as a fraction of the
+    actuator's rate limits, in [-1, 1]^2 (0 holds the last input). For rl-zoo:
+    ``env_wrapper: smpc_gym.envs.wrappers.InputRateAction``."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.rates = InputRates.of_env(env)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        self._obs = obs
+        return obs, info
+
+    def step(self, action):
+        if self._obs is None:
+            raise RuntimeError("InputRateAction: call reset() before step()")
+        obs, r, term, trunc, info = self.env.step(rate_to_command(self._obs, action, self.rates))
+        self._obs = obs
+        return obs, r, term, trunc, info
