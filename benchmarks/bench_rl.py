@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import time
 from pathlib import Path
 
@@ -83,6 +84,15 @@ def plateau(curve: Path, eval_episodes: int = len(EVAL_SEEDS)) -> dict[str, floa
             "steps_to_final": float(ts[reach]), "wall_to_final": float(wall[reach])}
 
 
+def finished(run: Path) -> bool:
+    """Whether a run folder's checkpoint has spent its budget (else no plateau verdict)."""
+    meta = run / "checkpoint" / "model.json"
+    if not meta.is_file():
+        return (run / "final.json").is_file()
+    m = json.loads(meta.read_text())
+    return int(m.get("timesteps", 0)) >= int(m.get("budget", 1 << 62))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plateau", default=None, help="folder of <scenario>/<run>/curve.csv")
@@ -95,9 +105,10 @@ def main() -> None:
         print("|---|---|---|---|---|---|---|---|---|---|---|")
         for c in sorted(Path(args.plateau).glob("*/*/curve.csv")):
             p = plateau(c)
+            verdict = ("yes" if p["plateau"] else "no") if finished(c.parent) else "running"
             print(f"| {c.parent.parent.name} / {c.parent.name} | {p['steps']:,.0f} | "
                   f"{p['wall_s'] / 60:.0f} | {p['best']:.1f} | {p['last20']:.1f} | "
-                  f"{p['gap']:.1%} | {'yes' if p['plateau'] else 'no'} | {p['gap_se']:.1f} | "
+                  f"{p['gap']:.1%} | {verdict} | {p['gap_se']:.1f} | "
                   f"{p['prev20']:.1f} | {p['steps_to_best']:,.0f} | "
                   f"{p['steps_to_final']:,.0f} / {p['wall_to_final'] / 60:.0f} |")
         return
