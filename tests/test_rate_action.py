@@ -2,6 +2,9 @@
 applied input by exactly action x rate limit x dt, 0 holds it), the reward untouched, the
 agent applying the same conversion outside the wrapper, and the checkpoint round trip."""
 
+import json
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -15,6 +18,7 @@ from smpc_gym.envs.wrappers import (
     InputRates,
     rate_to_command,
 )
+from smpc_gym.vehicle.params import VehicleParams
 
 ENV = "smpc_gym/Crosswind-v0"
 
@@ -73,12 +77,17 @@ def test_input_rates_of_another_vehicle_and_bad_metadata():
         InputRates.from_dict({"delta_max": 0.4})
     with pytest.raises(RuntimeError, match="reset"):
         InputRateAction(gym.make(ENV)).step(np.zeros(2))
+    with pytest.raises(ValueError, match="observation's bounds .*a_min -12"):
+        InputRates.of_env(gym.make(ENV, vehicle=VehicleParams(a_min=-12.0)))
+    from gymnasium.utils.env_checker import check_env
 
-
-pytest.importorskip("stable_baselines3")
+    with warnings.catch_warnings():  # "different from the unwrapped version": intended
+        warnings.simplefilter("ignore")
+        check_env(InputRateAction(gym.make(ENV)), skip_render_check=True)
 
 
 def test_unknown_env_wrapper_is_refused(tmp_path):
+    pytest.importorskip("stable_baselines3")
     from smpc_gym.agents.training import TrainingRun
 
     path = tmp_path / "sac.yaml"
@@ -92,6 +101,8 @@ def test_unknown_env_wrapper_is_refused(tmp_path):
 def test_rate_policy_checkpoint_round_trip(tmp_path):
     """A SAC trained on rate actions: the loaded agent returns env commands equal to the
     wrapper's conversion of the policy's rate, with the loading env's limits."""
+    pytest.importorskip("stable_baselines3")
+    from smpc_gym.agents import SafetyFilterAgent
     from smpc_gym.agents.rl import load_rl_agent
     from smpc_gym.agents.training import TrainingRun
 
@@ -118,5 +129,18 @@ def test_rate_policy_checkpoint_round_trip(tmp_path):
     np.testing.assert_allclose(cmd[0] * 0.4, obs[DELTA_OBS] + rate[0] * 0.6 * 0.05, atol=1e-6)
     ax = obs[AX_OBS] + rate[1] * 5.0 * 0.05
     np.testing.assert_allclose(cmd[1], ax / 2.0 if ax >= 0 else ax / 6.0, atol=1e-6)
-    on_bus = load_rl_agent(tmp_path / "run" / "final", env=gym.make(ENV, vehicle="bus"))
+    # batched observations convert row by row
+    batch, _ = agent.predict(np.stack([obs, obs]))
+    np.testing.assert_allclose(batch, np.stack([cmd, cmd]), atol=1e-6)
+    bus = gym.make(ENV, vehicle="bus")
+    on_bus = load_rl_agent(tmp_path / "run" / "final", env=bus)
     assert on_bus.input_rates.delta_rate_max == 0.3 and on_bus.input_rates.delta_max == 0.5
+    # the safety filter binds a policy loaded without an env to its own env's limits
+    filtered = SafetyFilterAgent(load_rl_agent(tmp_path / "run" / "final"), bus)
+    assert filtered.policy.input_rates == InputRates.of_env(bus)
+    # a checkpoint that names the wrapper but lost its rates is refused
+    meta = json.loads((tmp_path / "run" / "final.json").read_text())
+    del meta["input_rates"]
+    (tmp_path / "run" / "final.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="trained on input rates .* no 'input_rates'"):
+        load_rl_agent(tmp_path / "run" / "final")

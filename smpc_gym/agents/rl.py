@@ -99,9 +99,10 @@ def uses_rate_action(hp: dict[str, Any]) -> bool:
     w = hp.get("env_wrapper")
     if w is None:
         return False
-    if w not in ENV_WRAPPERS:
-        raise ValueError(f"env_wrapper {w!r} is not supported; allowed: {list(ENV_WRAPPERS)} "
-                         "(or none)")
+    if not isinstance(w, str) or w not in ENV_WRAPPERS:
+        raise ValueError(f"env_wrapper {w!r} is not supported; allowed: one of "
+                         f"{list(ENV_WRAPPERS)} as a single string (no list or keyword form), "
+                         "or none")
     return True
 
 
@@ -205,6 +206,13 @@ class RLAgent:
             action = rate_to_command(raw, action, self.input_rates)
         return action, state
 
+    def for_env(self, env: gym.Env) -> RLAgent:
+        """Convert input rates with ``env``'s actuator limits (another vehicle, say); no-op for a
+        policy on the env's own commands. Returns ``self``."""
+        if self.input_rates is not None:
+            self.input_rates = InputRates.of_env(env)
+        return self
+
     def reset(self) -> None:
         """Stateless (MLP policies)."""
 
@@ -283,7 +291,13 @@ def load_rl_agent(name_or_path: str | Path, env_id: str | None = None,
     from .weights import load_checkpoint
 
     prefix, meta = checkpoint_meta(name_or_path)
+    if env_id is None and env is not None and env.spec is not None:
+        env_id = env.spec.id
     check_checkpoint(meta, prefix.name, env_id)
+    if uses_rate_action(meta.get("hyperparams") or {}) and "input_rates" not in meta:
+        raise ValueError(f"checkpoint {prefix.name} was trained on input rates (env_wrapper) "
+                         "but its JSON has no 'input_rates': refusing to run it as a command "
+                         "policy")
     policy, meta, stats = load_checkpoint(prefix)
     policy = policy.to(device)
     rates = None

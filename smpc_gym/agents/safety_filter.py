@@ -78,6 +78,9 @@ class SafetyFilterAgent(SMPCAgent):
             raise ValueError("the safety filter re-weights the first input in the sparse QP: "
                              "solver must be 'hybrid', 'osqp' or 'piqp', not 'daqp'")
         super().__init__(env, **config)
+        bind = getattr(policy, "for_env", None)  # a policy on input rates: this env's limits
+        if callable(bind) and env is not None:
+            bind(env)
         self.policy = policy
         prm = self.params
         scale = np.array([prm.delta_max, max(prm.a_max, -prm.a_min)])

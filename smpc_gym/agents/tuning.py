@@ -43,10 +43,11 @@ def sample_ppo(trial) -> dict[str, Any]:
 
 def sample_sac(trial) -> dict[str, Any]:
     """SAC search space; the replay ratio (n_envs, train_freq, gradient_steps) is fixed by the
-    preset from measured throughput, so the search cannot buy return with compute. The action
-    is an absolute steering / acceleration command behind rate limits and the reward prices
-    steering rate and jerk, so white exploration noise is expensive here: the space includes
-    gSDE (state-dependent, temporally correlated noise) and a lower entropy target."""
+    preset from measured throughput, so the search cannot buy return with compute. The reward
+    prices steering rate and jerk, so white exploration noise is expensive here: the space
+    includes gSDE (state-dependent, temporally correlated noise) and a lower entropy target.
+    Trials keep the preset's ``env_wrapper`` (the input-rate action); the shipped search ran
+    before it, on the env's absolute commands."""
     target = trial.suggest_categorical("target_entropy", ["auto", "-4", "-8"])
     return {
         "learning_rate": trial.suggest_float("learning_rate", 1e-4, 1e-3, log=True),

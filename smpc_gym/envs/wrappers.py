@@ -3,7 +3,8 @@
 :class:`InputRateAction` re-parameterises the action as the *rate* of the inputs. The env's
 action is the commanded input (delta_f, a_x) normalised to [-1, 1], which the actuator then
 rate-limits (eq. 3.9): only commands within one step's rate of the last input (for the car
-+-0.075 of the steering range and +-0.125 of the throttle range) change anything, so the
++-0.075 in normalised steering units, +-0.125 in throttle and +-0.042 in braking units) change
+anything, so the
 return is flat in the action almost everywhere and an off-policy actor (SAC), which climbs
 dQ/da, gets no gradient there and learns bang-bang steering. With the wrapper, the action is
 the fraction of the rate limit, so every action is reachable in one step and the plant, the
@@ -48,6 +49,10 @@ class InputRates:
         """The limits of a road env (its vehicle and control step)."""
         cfg = env.unwrapped.config
         p = cfg.params
+        if p.delta_max > 1.0 or p.a_max > 10.0 or p.a_min < -10.0:
+            raise ValueError(f"input rates need the inputs inside the observation's bounds "
+                             f"(|delta_f| <= 1 rad, |a_x| <= 10 m/s^2); this vehicle has "
+                             f"delta_max {p.delta_max}, a_min {p.a_min}, a_max {p.a_max}")
         return cls(float(p.delta_max), float(p.delta_rate_max), float(p.a_min),
                    float(p.a_max), float(p.a_rate_max), float(cfg.dt))
 
@@ -77,12 +82,15 @@ def rate_to_command(obs: np.ndarray, rate_action: np.ndarray, rates: InputRates)
     return np.stack([delta / rates.delta_max, c_ax], axis=-1).astype(np.float32)
 
 
-class InputRateAction(gym.Wrapper):
+class InputRateAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """``InputRateAction(env)``: the action is the rate of (delta_f, a_x) as a fraction of the
-    actuator's rate limits, in [-1, 1]^2 (0 holds the last input). For rl-zoo:
-    ``env_wrapper: smpc_gym.envs.wrappers.InputRateAction``."""
+    actuator's rate limits, in [-1, 1]^2 (0 holds the last input, to float32 rounding). For
+    rl-zoo: ``env_wrapper: smpc_gym.envs.wrappers.InputRateAction``. The observation's input
+    bounds (|delta_f| <= 1 rad, |a_x| <= 10 m/s^2) hold every vehicle preset; a custom vehicle
+    beyond them is refused."""
 
     def __init__(self, env: gym.Env):
+        gym.utils.RecordConstructorArgs.__init__(self)
         super().__init__(env)
         self.rates = InputRates.of_env(env)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
