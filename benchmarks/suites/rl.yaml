@@ -6,5 +6,5 @@
 # (the other 10 are the shift suite's held-out scenes). Write-up: docs/rl/README.md.
 name: rl
 scenarios: [StaticObstacle, Crosswind, HighwayReplay_train]
-agents: [smpc_p0.9, mpc, lane_keeping, ppo, sac, ppo_lag, ppo+filter, lane_keeping+filter]
+agents: [smpc_p0.9, mpc, lane_keeping, ppo, sac, ppo_lag, ppo+filter, sac+filter, lane_keeping+filter]
 seeds: {start: 10000, count: 50}
