@@ -27,7 +27,7 @@ import numpy as np
 
 import smpc_gym  # noqa: F401
 from smpc_gym.agents import SMPCAgent, decode_observation
-from smpc_gym.agents.smpc_agent import physical_to_action
+from smpc_gym.envs.actuators import input_to_command
 from smpc_gym.planning import PlannerSettings
 
 OBST1 = [{"s0": 70.0}]
@@ -161,7 +161,7 @@ class CasadiNMPC:
             self.failures += 1  # IPOPT's last iterate is used, counted
         z = np.asarray(sol["x"]).ravel()
         self._prev = (z, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
-        return physical_to_action(z[n_x:n_x + 2], p)
+        return input_to_command(z[n_x:n_x + 2], p)
 
 
 def episode(make_controller, steps: int) -> tuple[np.ndarray, float, int]:

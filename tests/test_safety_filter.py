@@ -8,7 +8,7 @@ import pytest
 
 import smpc_gym  # noqa: F401
 from smpc_gym.agents import LaneKeepingAgent, SafetyFilterAgent, SMPCAgent, rollout
-from smpc_gym.agents.safety_filter import action_to_physical
+from smpc_gym.envs.actuators import actuate, command_to_input, input_to_command
 from smpc_gym.envs.layout import EGO
 
 
@@ -47,18 +47,25 @@ class Recorder:
         return a, s
 
 
-def test_action_to_physical_matches_the_env_actuators():
+def test_the_python_actuator_map_matches_the_env_actuators():
     env = gym.make("smpc_gym/StaticObstacle-v0")
     cfg = env.unwrapped.config
     obs, info = env.reset(seed=3)
     rng = np.random.default_rng(0)
     for _ in range(30):  # large commands: clipping and rate limits both act
         a = rng.uniform(-1.3, 1.3, size=2).astype(np.float32) * [0.05, 1.0]
-        u = action_to_physical(a, np.asarray(obs[EGO][5:7], float), cfg.params, cfg.dt)
+        u = actuate(a, np.asarray(obs[EGO][5:7], float), cfg.params, cfg.dt)
         obs, _, terminated, _, _ = env.step(a)
         assert not terminated
         # the env's own record of the applied input (steering angle and a_x states)
         np.testing.assert_allclose(obs[EGO][5:7], u, atol=1e-6)
+        # commanding the applied input back holds it: input_to_command inverts the env's map
+        held = input_to_command(obs[EGO][5:7], cfg.params)
+        np.testing.assert_allclose(command_to_input(held, cfg.params), obs[EGO][5:7], atol=1e-6)
+    for _ in range(5):
+        u0 = obs[EGO][5:7].copy()
+        obs, _, _, _, _ = env.step(input_to_command(u0, cfg.params))
+        np.testing.assert_allclose(obs[EGO][5:7], u0, atol=1e-6)
 
 
 def test_an_action_into_the_obstacle_is_modified_into_a_feasible_plan():

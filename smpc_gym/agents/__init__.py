@@ -1,12 +1,12 @@
 """Agents: SMPCAgent, MPCAgent, the lane-keeping baseline and the PPO / SAC checkpoints, all
 with SB3's ``predict`` protocol; :func:`rollout` runs any of them for one seeded episode."""
 
+from ..envs.actuators import input_to_command as physical_to_action
 from ..envs.rollout import Episode, rollout
 from .baseline import LaneKeepingAgent
 from .rl import RLAgent, load_rl_agent
 from .safety_filter import SafetyFilterAgent
 from .smpc_agent import MPCAgent, SMPCAgent, decode_observation, load_agent_presets
-from .smpc_agent import physical_to_action as physical_to_action
 
 __all__ = ["Episode", "LaneKeepingAgent", "MPCAgent", "RLAgent", "SafetyFilterAgent", "SMPCAgent",
            "decode_observation", "load_agent_presets", "load_rl_agent", "physical_to_action",

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..envs.actuators import input_to_command
+from ..envs.config import config_of
 from ..envs.layout import EGO, road_info
 from ..planning.uncertainty import lqr_gain
 from ..vehicle.dynamics import lpv_matrices
-from .smpc_agent import _env_config, physical_to_action
 
 
 class LaneKeepingAgent:
@@ -15,7 +16,7 @@ class LaneKeepingAgent:
     curvature feed-forward steering ``L kappa``. Ignores obstacles and wind forecasts."""
 
     def __init__(self, env, q=(1.0, 1.0, 1.0, 20.0, 2.0), r=(200.0, 1.0)):
-        cfg = _env_config(env)
+        cfg = config_of(env)
         self.params, self.dt = cfg.params, cfg.dt
         self._p = self.params.as_array()
         self.Q = np.diag([*q, 1e-3])
@@ -41,7 +42,7 @@ class LaneKeepingAgent:
         u[0] += self.params.wheelbase * kappa[0]
         u[1] = np.clip(u[1], self.params.a_min, self.params.a_max)
         u[0] = np.clip(u[0], -self.params.delta_max, self.params.delta_max)
-        return physical_to_action(u, self.params)
+        return input_to_command(u, self.params)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3 ``PolicyPredictor`` protocol."""

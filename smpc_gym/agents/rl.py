@@ -300,11 +300,10 @@ def load_rl_agent(name_or_path: str | Path, env_id: str | None = None,
                          "policy")
     policy, meta, stats = load_checkpoint(prefix)
     policy = policy.to(device)
-    rates = None
-    if "input_rates" in meta:
-        rates = InputRates.of_env(env) if env is not None else \
-            InputRates.from_dict(meta["input_rates"])
+    rates = InputRates.from_dict(meta["input_rates"]) if "input_rates" in meta else None
     if stats is None:
-        return RLAgent(policy, meta=meta, input_rates=rates)
-    return RLAgent(policy, stats["mean"], stats["var"], float(stats["clip_obs"]),
-                   float(stats["epsilon"]), meta, input_rates=rates)
+        agent = RLAgent(policy, meta=meta, input_rates=rates)
+    else:
+        agent = RLAgent(policy, stats["mean"], stats["var"], float(stats["clip_obs"]),
+                        float(stats["epsilon"]), meta, input_rates=rates)
+    return agent.for_env(env) if env is not None else agent

@@ -26,26 +26,14 @@ from typing import Any
 
 import numpy as np
 
+from ..envs.actuators import actuate, input_to_command
 from ..envs.layout import EGO
-from ..vehicle.params import VehicleParams
-from .smpc_agent import SMPCAgent, physical_to_action
+from .smpc_agent import SMPCAgent
 
 DEFAULT_FILTER_WEIGHT = (100.0, 100.0)
 """Weight W on the normalised action distance (delta_f / delta_max, a_x / a_range)^2: 100
 makes the distance dominate the first input's own weight R (50 rad^-2 on delta_f) while the
 exact slack penalty (1e3 per metre) still prevails over it for moves of a few hundredths."""
-
-
-def action_to_physical(action: np.ndarray, u_prev: np.ndarray, params: VehicleParams,
-                       dt: float) -> np.ndarray:
-    """The input (delta_f [rad], a_x [m/s^2]) the env applies for a normalised ``action`` after
-    the previous input ``u_prev``: clipped to [-1, 1], scaled, then rate-limited (eq. 3.9), as in
-    :func:`smpc_gym.envs.core.env_step`."""
-    a0 = min(max(float(action[0]), -1.0), 1.0)
-    a1 = min(max(float(action[1]), -1.0), 1.0)
-    cmd = np.array([a0 * params.delta_max, a1 * params.a_max if a1 >= 0 else -a1 * params.a_min])
-    rate = np.array([params.delta_rate_max, params.a_rate_max]) * dt
-    return u_prev + np.clip(cmd - u_prev, -rate, rate)
 
 
 class SafetyFilterAgent(SMPCAgent):
@@ -120,7 +108,7 @@ class SafetyFilterAgent(SMPCAgent):
         pl = self._planner(i)
         inp = self._planner_input(i, obs)
         proposed = self._proposals[i]
-        u_prop = action_to_physical(proposed, np.asarray(obs[EGO][5:7], float), self.params,
+        u_prop = actuate(proposed, np.asarray(obs[EGO][5:7], float), self.params,
                                     self.dt)
         start = pl.warm_state()
         try:
@@ -143,6 +131,6 @@ class SafetyFilterAgent(SMPCAgent):
             pl.set_first_input()
         self.stats[kind] += 1
         self.plans[i] = plan
-        action = physical_to_action(plan.inputs[0], self.params)
+        action = input_to_command(plan.inputs[0], self.params)
         self.distances.append(float(np.max(np.abs(action - np.clip(proposed, -1, 1)))))
         return action

@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from ..envs.actuators import input_to_command
+from ..envs.config import config_of
 from ..envs.layout import (
     DS_ROAD,
     EGO,
@@ -44,24 +46,6 @@ def forecast_error_model(wind, dt: float) -> np.ndarray:
     forecast at control step ``dt`` (s): what :class:`~smpc_gym.planning.PlannerInput` takes."""
     return np.array([wind.forecast_bias_std, wind.forecast_error_growth, wind.turbulence_std,
                      float(np.exp(-dt / wind.turbulence_time))])
-
-
-def physical_to_action(u: np.ndarray, params: VehicleParams) -> np.ndarray:
-    """Inverse of the env's action scaling: (delta_f, a_x) -> normalised [-1, 1]^2."""
-    a0 = float(u[0]) / params.delta_max
-    a1 = float(u[1]) / params.a_max if u[1] >= 0 else float(u[1]) / -params.a_min
-    return np.array([min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)], dtype=np.float32)
-
-
-def _env_config(env):
-    base = env.unwrapped if hasattr(env, "unwrapped") else env
-    cfg = getattr(base, "config", None)
-    if cfg is None and hasattr(env, "get_attr"):  # SB3 VecEnv
-        cfg = env.get_attr("config")[0]
-    if cfg is None:
-        raise ValueError("SMPCAgent needs an smpc_gym env (or its ScenarioConfig) to read dt "
-                         "and the action scaling")
-    return cfg
 
 
 def settings_from(config: dict[str, Any]) -> PlannerSettings:
@@ -123,7 +107,7 @@ class SMPCAgent:
     def __init__(self, env=None, vehicle: str | VehicleParams | None = None,
                  algorithm: str = "receding", dt: float | None = None,
                  lane_choice: LaneChoiceSettings | dict | None = None, **config: Any):
-        scenario = _env_config(env) if env is not None else None
+        scenario = config_of(env) if env is not None else None
         params = scenario.params if scenario is not None else None
         env_dt = scenario.dt if scenario is not None else None
         if scenario is not None and "traffic" not in config:
@@ -233,12 +217,12 @@ class SMPCAgent:
                 self._step_in_plan[i] = 0
             k = min(self._step_in_plan[i], pl.T - 1)
             self._step_in_plan[i] += 1
-            return physical_to_action(self.plans[i].inputs[k], self.params)
+            return input_to_command(self.plans[i].inputs[k], self.params)
         plan = pl.step(inp)
         self.plans[i] = plan
         if i == 0 and self._show_plan is not None:
             self._show_plan(plan.states[:, [5, 4]])
-        return physical_to_action(plan.inputs[0], self.params)
+        return input_to_command(plan.inputs[0], self.params)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3 ``PolicyPredictor`` protocol; returns (actions, state) with state passed through."""

@@ -373,6 +373,7 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import EngFormatter
 
     from ..benchmark.figures import agent_color, legend_outside
 
@@ -424,6 +425,8 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
                     ax.legend(handles=[h for h in ax.get_lines()
                                        if "budget" in str(h.get_label())], fontsize=8)
             ax.set_xlabel(xlabel)
+            if xkey == "timesteps":  # 200k, 1M: readable on every budget
+                ax.xaxis.set_major_formatter(EngFormatter(sep=""))
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
         legend_outside(axes[-1])

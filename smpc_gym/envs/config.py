@@ -122,6 +122,21 @@ class ScenarioConfig:
         return dataclasses.replace(self, **changes)
 
 
+def config_of(env: Any) -> ScenarioConfig:
+    """The :class:`ScenarioConfig` of an smpc_gym env, a wrapped one, an SB3 VecEnv of them, or
+    the config itself."""
+    if isinstance(env, ScenarioConfig):
+        return env
+    base = env.unwrapped if hasattr(env, "unwrapped") else env
+    cfg = getattr(base, "config", None)
+    if cfg is None and hasattr(env, "get_attr"):  # SB3 VecEnv
+        cfg = env.get_attr("config")[0]
+    if not isinstance(cfg, ScenarioConfig):
+        raise ValueError(f"expected an smpc_gym env, a VecEnv of them or a ScenarioConfig; got "
+                         f"{type(env).__name__} (no ScenarioConfig at .unwrapped.config)")
+    return cfg
+
+
 _NESTED = {"road": RoadSpec, "wind": WindSpec, "detection": DetectionNoise,
            "reward": RewardWeights}
 

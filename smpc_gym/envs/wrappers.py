@@ -21,6 +21,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from .actuators import input_to_command
 from .layout import EGO
 
 DELTA_OBS, AX_OBS = EGO.start + 5, EGO.start + 6
@@ -78,8 +79,9 @@ def rate_to_command(obs: np.ndarray, rate_action: np.ndarray, rates: InputRates)
                     -rates.delta_max, rates.delta_max)
     ax = np.clip(obs[..., AX_OBS] + a[..., 1] * rates.a_rate_max * rates.dt,
                  rates.a_min, rates.a_max)
-    c_ax = np.where(ax >= 0.0, ax / rates.a_max, ax / -rates.a_min)
-    return np.stack([delta / rates.delta_max, c_ax], axis=-1).astype(np.float32)
+    u = np.stack([delta, ax], axis=-1)
+    rows = [input_to_command(row, rates) for row in u.reshape(-1, 2)]
+    return np.asarray(rows, dtype=np.float32).reshape(u.shape)
 
 
 class InputRateAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
