@@ -416,3 +416,18 @@ def test_forecast_std_covers_every_error_the_env_draws():
     z, _ = _forecast_vs_applied(range(120), (0, 5, 20, 39))
     assert 0.9 <= np.std(z) <= 1.1, np.std(z)
     assert np.mean(np.abs(z) > 3) < 0.02
+
+
+def test_config_of_reads_envs_vector_envs_and_configs_and_names_anything_else():
+    make_vec_env = pytest.importorskip("stable_baselines3.common.env_util").make_vec_env
+    from smpc_gym.envs.config import ScenarioConfig, config_of
+
+    env = gym.make("smpc_gym/Crosswind-v0", vehicle="bus")
+    cfg = config_of(env)
+    assert isinstance(cfg, ScenarioConfig) and cfg.params.name == "bus"
+    assert config_of(cfg) is cfg
+    venv = make_vec_env("smpc_gym/Crosswind-v0", n_envs=2, env_kwargs={"vehicle": "bus"})
+    assert config_of(venv).params.name == "bus"
+    for bad in (gym.make("CartPole-v1"), make_vec_env("CartPole-v1", n_envs=1), None):
+        with pytest.raises(ValueError, match="smpc_gym env, a VecEnv of them or a ScenarioConfig"):
+            config_of(bad)

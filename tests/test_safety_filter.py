@@ -8,7 +8,12 @@ import pytest
 
 import smpc_gym  # noqa: F401
 from smpc_gym.agents import LaneKeepingAgent, SafetyFilterAgent, SMPCAgent, rollout
-from smpc_gym.envs.actuators import actuate, command_to_input, input_to_command
+from smpc_gym.envs.actuators import (
+    actuate,
+    command_to_input,
+    input_to_command,
+    inputs_to_commands,
+)
 from smpc_gym.envs.layout import EGO
 
 
@@ -62,6 +67,10 @@ def test_the_python_actuator_map_matches_the_env_actuators():
         # commanding the applied input back holds it: input_to_command inverts the env's map
         held = input_to_command(obs[EGO][5:7], cfg.params)
         np.testing.assert_allclose(command_to_input(held, cfg.params), obs[EGO][5:7], atol=1e-6)
+    us = rng.uniform([-0.7, -12.0], [0.7, 6.0], size=(4, 3, 2))  # beyond the limits too
+    np.testing.assert_array_equal(
+        inputs_to_commands(us, cfg.params),
+        np.reshape([input_to_command(u, cfg.params) for u in us.reshape(-1, 2)], us.shape))
     for _ in range(5):
         u0 = obs[EGO][5:7].copy()
         obs, _, _, _, _ = env.step(input_to_command(u0, cfg.params))

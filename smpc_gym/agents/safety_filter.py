@@ -108,8 +108,7 @@ class SafetyFilterAgent(SMPCAgent):
         pl = self._planner(i)
         inp = self._planner_input(i, obs)
         proposed = self._proposals[i]
-        u_prop = actuate(proposed, np.asarray(obs[EGO][5:7], float), self.params,
-                                    self.dt)
+        u_prop = actuate(proposed, np.asarray(obs[EGO][5:7], float), self.params, self.dt)
         start = pl.warm_state()
         try:
             pl.set_first_input(pin=u_prop)

@@ -6,7 +6,8 @@ below, then rate-limited by the actuators (thesis eq. 3.9). :func:`smpc_gym.envs
 applies it inside the compiled step; these are its Python twins for the agents (the SMPC's
 plan -> action, the safety filter's action -> input, the rate wrapper), pinned to the env by
 ``tests/test_safety_filter.py`` and ``tests/test_rate_action.py``. Scalar on purpose: they
-sit on the agents' per-step path (a few microseconds, against tens for numpy's vector calls).
+sit on the agents' per-step path (a few microseconds, against tens for numpy's vector calls);
+:func:`inputs_to_commands` is the vectorised form for batches.
 """
 
 from __future__ import annotations
@@ -33,6 +34,15 @@ def input_to_command(u: np.ndarray, limits: ActuatorLimits) -> np.ndarray:
     a0 = float(u[0]) / limits.delta_max
     a1 = float(u[1]) / limits.a_max if u[1] >= 0 else float(u[1]) / -limits.a_min
     return np.array([min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)], dtype=np.float32)
+
+
+def inputs_to_commands(u: np.ndarray, limits: ActuatorLimits) -> np.ndarray:
+    """:func:`input_to_command` over a batch of inputs (..., 2) (float32, same shape)."""
+    u = np.asarray(u, dtype=np.float64)
+    ax = u[..., 1]
+    c = np.stack([u[..., 0] / limits.delta_max,
+                  np.where(ax >= 0.0, ax / limits.a_max, ax / -limits.a_min)], axis=-1)
+    return np.clip(c, -1.0, 1.0).astype(np.float32)
 
 
 def command_to_input(action: np.ndarray, limits: ActuatorLimits) -> np.ndarray:

@@ -129,8 +129,13 @@ def config_of(env: Any) -> ScenarioConfig:
         return env
     base = env.unwrapped if hasattr(env, "unwrapped") else env
     cfg = getattr(base, "config", None)
-    if cfg is None and hasattr(env, "get_attr"):  # SB3 VecEnv
-        cfg = env.get_attr("config")[0]
+    if cfg is None and hasattr(env, "get_attr"):  # SB3 VecEnv, Gymnasium VectorEnv
+        # SB3's has_attr asks the workers first, so a missing attribute never kills one
+        if getattr(env, "has_attr", lambda name: True)("config"):
+            try:
+                cfg = env.get_attr("config")[0]
+            except AttributeError:
+                cfg = None
     if not isinstance(cfg, ScenarioConfig):
         raise ValueError(f"expected an smpc_gym env, a VecEnv of them or a ScenarioConfig; got "
                          f"{type(env).__name__} (no ScenarioConfig at .unwrapped.config)")

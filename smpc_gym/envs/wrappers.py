@@ -21,7 +21,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .actuators import input_to_command
+from .actuators import inputs_to_commands
+from .config import config_of
 from .layout import EGO
 
 DELTA_OBS, AX_OBS = EGO.start + 5, EGO.start + 6
@@ -46,9 +47,10 @@ class InputRates:
     """Control step (s)."""
 
     @classmethod
-    def of_env(cls, env: gym.Env) -> InputRates:
-        """The limits of a road env (its vehicle and control step)."""
-        cfg = env.unwrapped.config
+    def of_env(cls, env: Any) -> InputRates:
+        """The limits of a road env, a VecEnv of them or a ScenarioConfig (its vehicle and
+        control step)."""
+        cfg = config_of(env)
         p = cfg.params
         if p.delta_max > 1.0 or p.a_max > 10.0 or p.a_min < -10.0:
             raise ValueError(f"input rates need the inputs inside the observation's bounds "
@@ -79,9 +81,7 @@ def rate_to_command(obs: np.ndarray, rate_action: np.ndarray, rates: InputRates)
                     -rates.delta_max, rates.delta_max)
     ax = np.clip(obs[..., AX_OBS] + a[..., 1] * rates.a_rate_max * rates.dt,
                  rates.a_min, rates.a_max)
-    u = np.stack([delta, ax], axis=-1)
-    rows = [input_to_command(row, rates) for row in u.reshape(-1, 2)]
-    return np.asarray(rows, dtype=np.float32).reshape(u.shape)
+    return inputs_to_commands(np.stack([delta, ax], axis=-1), rates)
 
 
 class InputRateAction(gym.Wrapper, gym.utils.RecordConstructorArgs):
