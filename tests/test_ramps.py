@@ -131,3 +131,14 @@ def test_lane_drop_vehicles_leave_the_dropped_lane():
     before = act & (pos[..., 0] < drop_s - 50.0) & (pos[..., 1] < 1.0)
     assert before.any()
     env.close()
+
+
+@pytest.mark.parametrize("kind", sorted(REPLAY))
+def test_ramp_replay_takes_the_episode_splits_of_highway_replay(kind):
+    env = gym.make(REPLAY[kind], episodes=[4, 1])  # an explicit list plays in its order
+    assert [(env.reset(seed=k), env.unwrapped.stream.episode)[1] for k in range(4)] == [4, 1, 4, 1]
+    n = env.unwrapped.stream.rec.n_episodes
+    held = gym.make(REPLAY[kind], episodes="heldout").unwrapped.stream.episodes
+    assert held.tolist() == list(range(n - n // 5, n))
+    with pytest.raises(ValueError, match="episodes must be one of"):
+        gym.make(REPLAY[kind], episodes="test")

@@ -11,6 +11,7 @@ show them. Scenes: :mod:`smpc_gym.obstacles.highway_ramps`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -63,14 +64,14 @@ def _live(kind: str, traffic: dict[str, Any] | RampScene | None, render_mode: st
 
 
 def _replay(kind: str, recording: str | Path | TrafficRecording | None,
-            render_mode: str | None, overrides: dict[str, Any]) -> RoadEnv:
+            render_mode: str | None, episodes: str | Sequence[int],
+            overrides: dict[str, Any]) -> RoadEnv:
     rec = recording if isinstance(recording, TrafficRecording) else TrafficRecording.load(
         recording or ramp_recording_path(kind))
     scene = RampScene.from_options(rec.meta.get("scene"))
     if scene.kind != kind:
         raise ValueError(f"the recording is of the {scene.kind!r} scene; this id replays "
                          f"{kind!r}")
-    episodes = overrides.pop("episodes", "all")
     cfg = ramp_scenario(scene, **overrides)
     stream = ReplayStream(rec, cfg.dt, sigma_rate=scene.sigma_rate, episodes=episodes)
     return RoadEnv(cfg, render_mode=render_mode, obstacle_stream=stream)
@@ -98,11 +99,15 @@ def make_lane_drop_env(traffic=None, render_mode=None, **overrides) -> RoadEnv:
     return _live("lane_drop", traffic, render_mode, overrides)
 
 
-def make_merge_replay_env(recording=None, render_mode=None, **overrides) -> RoadEnv:
-    """``smpc_gym/HighwayMergeReplay-v0``: recorded merge scenes (seed mod N picks one)."""
-    return _replay("merge", recording, render_mode, overrides)
+def make_merge_replay_env(recording=None, render_mode=None,
+                          episodes: str | Sequence[int] = "all", **overrides) -> RoadEnv:
+    """``smpc_gym/HighwayMergeReplay-v0``: recorded merge scenes (seed mod N picks one among
+    ``episodes``, as for ``HighwayReplay-v0``)."""
+    return _replay("merge", recording, render_mode, episodes, overrides)
 
 
-def make_lane_drop_replay_env(recording=None, render_mode=None, **overrides) -> RoadEnv:
-    """``smpc_gym/HighwayLaneDropReplay-v0``: recorded lane-drop scenes."""
-    return _replay("lane_drop", recording, render_mode, overrides)
+def make_lane_drop_replay_env(recording=None, render_mode=None,
+                              episodes: str | Sequence[int] = "all", **overrides) -> RoadEnv:
+    """``smpc_gym/HighwayLaneDropReplay-v0``: recorded lane-drop scenes (``episodes`` as for
+    ``HighwayReplay-v0``)."""
+    return _replay("lane_drop", recording, render_mode, episodes, overrides)
