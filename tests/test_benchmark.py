@@ -202,6 +202,18 @@ def test_skip_leaves_an_rl_agent_out_on_that_scenario(tmp_path):
     assert [(t["scenario"], t["agent"]) for t in only.tasks()] == [("NGSIM", "lane_keeping")]
 
 
+def test_envs_picks_a_suites_inline_scenarios_by_name(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("scenarios: [Crosswind, {Crosswind_windy: {id: smpc_gym/Crosswind-v0, "
+                 "kwargs: {wind: {mean: 9.0}}}}]\nagents: [lane_keeping]\nseeds: [1]\n")
+    only = load_suite(f, None, ["crosswind_WINDY"], None)
+    assert list(only.scenarios) == ["Crosswind_windy"]
+    assert only.scenarios["Crosswind_windy"]["kwargs"] == {"wind": {"mean": 9.0}}
+    with pytest.raises(ValueError, match=r"unknown scenario 'Gusty'.*this suite's own "
+                                         r"\['Crosswind_windy'\]"):
+        load_suite(f, None, ["Gusty"], None)
+
+
 def test_rl_agent_without_the_rl_extra_is_refused_before_running(tmp_path):
     import subprocess
     import sys

@@ -300,8 +300,10 @@ def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
                              "bench --help`), or leave it out for the suite's own list")
     if agents is not None:
         raw["agents"] = agents
-    if envs is not None:
-        raw["scenarios"] = envs
+    inline_names = {n.lower(): {n: e} for s in raw.get("scenarios") or [] if isinstance(s, dict)
+                    for n, e in s.items()}
+    if envs is not None:  # a suite's inline scenario is picked by its name (any case)
+        raw["scenarios"] = [inline_names.get(str(e).lower(), e) for e in envs]
     for key in ("scenarios", "agents"):
         if not isinstance(raw.get(key), list) or not raw[key]:
             raise ValueError(f"{where}: {key!r} must be a non-empty list")
@@ -330,7 +332,9 @@ def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
             try:
                 name = resolve_scenario(s, presets)
             except ValueError as exc:
-                raise ValueError(f"{where}: {exc}") from None
+                own = sorted(next(iter(v)) for v in inline_names.values())
+                own = f" or this suite's own {own}" if own else ""
+                raise ValueError(f"{where}: {exc}{own}") from None
             entry = {"id": presets[name]["id"],
                      "kwargs": dict(presets[name].get("kwargs") or {})}
         if name in scenarios:
