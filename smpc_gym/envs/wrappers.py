@@ -77,10 +77,9 @@ def rate_to_command(obs: np.ndarray, rate_action: np.ndarray, rates: InputRates)
     or batched (..., 2)."""
     obs = np.asarray(obs, dtype=np.float64)
     a = np.clip(np.asarray(rate_action, dtype=np.float64), -1.0, 1.0)
-    delta = np.clip(obs[..., DELTA_OBS] + a[..., 0] * rates.delta_rate_max * rates.dt,
-                    -rates.delta_max, rates.delta_max)
-    ax = np.clip(obs[..., AX_OBS] + a[..., 1] * rates.a_rate_max * rates.dt,
-                 rates.a_min, rates.a_max)
+    delta = obs[..., DELTA_OBS] + a[..., 0] * rates.delta_rate_max * rates.dt
+    ax = obs[..., AX_OBS] + a[..., 1] * rates.a_rate_max * rates.dt
+    # inputs_to_commands clips the command to [-1, 1], i.e. the input to its limits
     return inputs_to_commands(np.stack([delta, ax], axis=-1), rates)
 
 

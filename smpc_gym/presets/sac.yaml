@@ -12,7 +12,8 @@
 # absolute commands, which the actuator rate-limits, the return is flat in the action outside
 # one step's rate, SAC's actor gets no gradient there and learnt bang-bang steering (42-70 on
 # Crosswind after 300k, 3 seeds: docs/rl/Crosswind_sac_command); on rates the same 3 seeds
-# end at 248-302 over the last 20% of 300k (docs/rl/Crosswind).
+# end at 248-302 over the last 20% of 300k, and at 266-344 when continued to 600k with
+# `--timesteps 600000 --extend` (the shipped checkpoints; docs/rl/Crosswind).
 default: &sac_default
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
