@@ -322,3 +322,16 @@ def test_readme_checkpoint_table_is_reproduced():
         else:  # ended by a crash: the step it happens at may move with an ulp
             assert abs(k - steps) <= 0.1 * steps and abs(r - ret) <= 0.1 * abs(ret) + 5, (
                 name, seed, r, ret, k, steps)
+
+
+def test_learning_curve_band_runs_to_the_longest_seed_and_drops_the_short_ones():
+    from smpc_gym.agents.training import seed_band
+
+    short = {"timesteps": np.array([0.0, 100.0]), "return": np.array([0.0, 10.0])}
+    long = {"timesteps": np.array([0.0, 100.0, 300.0]), "return": np.array([2.0, 12.0, 30.0])}
+    grid, mu, lo, hi, n = seed_band([short, long], "timesteps", "return", points=7)
+    assert grid[-1] == 300.0 and n.tolist() == [2, 2, 2, 1, 1, 1, 1]
+    np.testing.assert_allclose(mu[:3], [1.0, 6.0, 11.0])  # both seeds up to the short end
+    np.testing.assert_allclose(mu[3:], [16.5, 21.0, 25.5, 30.0])  # the long seed alone after
+    np.testing.assert_allclose(lo[:3], [0.0, 5.0, 10.0])
+    np.testing.assert_allclose(hi[:3], [2.0, 7.0, 12.0])

@@ -365,9 +365,21 @@ def reference_lines(env_id: str, eval_seeds=EVAL_SEEDS, env_kwargs: dict | None 
     return out
 
 
+def seed_band(runs: list[dict[str, np.ndarray]], xkey: str, metric: str, points: int = 50
+              ) -> tuple[np.ndarray, ...]:
+    """(x grid, mean, min, max, number of seeds) of ``metric`` over seeds on a grid up to the
+    longest run; each point uses the runs that reached it (a shorter run's seeds drop out)."""
+    grid = np.linspace(0.0, max(r[xkey][-1] for r in runs), points)
+    ys = np.array([np.where(grid <= r[xkey][-1], np.interp(grid, r[xkey], r[metric]), np.nan)
+                   for r in runs])
+    n = np.sum(~np.isnan(ys), axis=0)
+    return grid, np.nanmean(ys, 0), np.nanmin(ys, 0), np.nanmax(ys, 0), n
+
+
 def plot_learning_curves(folder: str | Path) -> list[Path]:
     """Figures of every ``*/curve.csv`` under ``folder``: return, cost and collision rate vs
-    env steps and vs wall time, mean and spread over seeds, SMPC/MPC as horizontal lines
+    env steps and vs wall time, mean and range over the seeds that reached each point (up to
+    the longest run, :func:`seed_band`), SMPC/MPC as horizontal lines
     (``references.json``). Also writes ``curves_summary.csv``."""
     import matplotlib
 
@@ -404,12 +416,11 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
         fig, axes = plt.subplots(1, 3, figsize=(15, 4))
         for ax, (m, label) in zip(axes, metrics, strict=True):
             for algo, runs in groups.items():
-                grid = np.linspace(0, min(r[xkey][-1] for r in runs), 50)
-                ys = np.array([np.interp(grid, r[xkey], r[m]) for r in runs])
-                mu = ys.mean(0)
-                ax.plot(grid, mu, label=f"{algo} ({len(runs)} seeds)", color=agent_color(algo))
-                ax.fill_between(grid, ys.min(0), ys.max(0), alpha=0.25, color=agent_color(algo),
-                                lw=0)
+                grid, mu, lo, hi, n = seed_band(runs, xkey, m)
+                seeds = f"{len(runs)} seeds" + (f", {n[-1]} to the end" if n[-1] < len(runs)
+                                                  else "")
+                ax.plot(grid, mu, label=f"{algo} ({seeds})", color=agent_color(algo))
+                ax.fill_between(grid, lo, hi, alpha=0.25, color=agent_color(algo), lw=0)
                 if xkey == "timesteps":
                     summary.append({"algo": algo, "metric": m, "seeds": len(runs),
                                     "final_mean": float(np.mean([r[m][-1] for r in runs])),
