@@ -168,11 +168,28 @@ def _varies_within(lo, hi, table, shift):
 
 
 @njit(cache=True)
+def _forecast_point(sj, t, q, base, table, sign, bias, shift, turb, sigma_u, bias_std, growth,
+                    trend, location_std):
+    """(mean, std) of the forecast for the wind met at ``sj`` (m), ``t`` s ahead, with the
+    present turbulence decayed by ``q`` = phi^(t / dt) (module docstring)."""
+    pf = sign * mean_profile(sj, base, table, shift)
+    mean = pf + bias + trend * t + q * turb
+    loc = 0.0
+    if location_std > 0.0 and _varies_within(sj + location_std * _GH_Z[0],
+                                             sj + location_std * _GH_Z[4], table, shift):
+        for i in range(5):
+            d = sign * mean_profile(sj + location_std * _GH_Z[i], base, table, shift) - pf
+            loc += _GH_W[i] * d * d
+    std = sqrt(bias_std * bias_std + (growth * t) ** 2 + sigma_u * sigma_u * (1.0 - q * q) + loc)
+    return mean, std
+
+
+@njit(cache=True)
 def forecast_along(out_mean, out_std, s, vx, dt, base, table, sign, bias, shift, turb, phi,
                    sigma_u, bias_std, growth, trend, location_std):
     """Fill the forecast of the lateral wind the plant applies during each of the next H
     control steps (H = len(out_mean)): step j starts at t_j = j dt, where the ego is assumed at
-    s_j = s + vx t_j (it keeps its speed).
+    s_j = s + vx t_j (it keeps its speed). Observation layout v0.
 
     mean_j = sign * profile(s_j; features shifted) + bias + trend t_j + phi^j turbulence now;
     std_j^2 = bias_std^2 + (growth t_j)^2 + sigma_u^2 (1 - phi^(2j)) + location term (module
@@ -181,18 +198,27 @@ def forecast_along(out_mean, out_std, s, vx, dt, base, table, sign, bias, shift,
     q = 1.0
     for j in range(out_mean.shape[0]):
         t = j * dt
-        sj = s + vx * t
-        pf = sign * mean_profile(sj, base, table, shift)
-        out_mean[j] = pf + bias + trend * t + q * turb
-        loc = 0.0
-        if location_std > 0.0 and _varies_within(sj + location_std * _GH_Z[0],
-                                                 sj + location_std * _GH_Z[4], table, shift):
-            for i in range(5):
-                d = sign * mean_profile(sj + location_std * _GH_Z[i], base, table, shift) - pf
-                loc += _GH_W[i] * d * d
-        out_std[j] = sqrt(bias_std * bias_std + (growth * t) ** 2
-                          + sigma_u * sigma_u * (1.0 - q * q) + loc)
+        out_mean[j], out_std[j] = _forecast_point(s + vx * t, t, q, base, table, sign, bias,
+                                                  shift, turb, sigma_u, bias_std, growth,
+                                                  trend, location_std)
         q *= phi
+
+
+@njit(cache=True)
+def forecast_ahead(out_mean, out_std, s, vx, ds, dt, base, table, sign, bias, shift, turb, phi,
+                   sigma_u, bias_std, growth, trend, location_std):
+    """Fill the forecast of the lateral wind the ego meets at s + i ds, i = 0 .. N - 1
+    (N = len(out_mean)), indexed by position (observation layout v1). The time-dependent
+    parts (trend, turbulence decay, error growth) are taken at the arrival time
+    t_i = i ds / max(vx, 1 m/s); the profile, bias and location error depend on position only.
+    """
+    v = max(vx, 1.0)
+    for i in range(out_mean.shape[0]):
+        t = i * ds / v
+        q = phi ** (t / dt)
+        out_mean[i], out_std[i] = _forecast_point(s + i * ds, t, q, base, table, sign, bias,
+                                                  shift, turb, sigma_u, bias_std, growth,
+                                                  trend, location_std)
 
 
 @dataclass

@@ -13,13 +13,15 @@ import numpy as np
 from ..envs.actuators import input_to_command
 from ..envs.config import config_of
 from ..envs.layout import (
-    DS_ROAD,
+    DS_AHEAD,
     EGO,
     K_OBSTACLES,
-    OBS_DIM,
+    LAYOUT_V1,
+    LAYOUTS,
     OBSTACLE_FIELDS,
+    layout_of,
     obstacle_slots,
-    road_info,
+    road_ahead,
     wind_forecast,
 )
 from ..options import refuse_unknown
@@ -29,16 +31,24 @@ from .lane_choice import LaneChoiceSettings, LaneChooser
 
 
 def decode_observation(obs: np.ndarray) -> PlannerInput:
-    """Planner input from one observation vector (layout.py)."""
+    """Planner input from one observation vector of either layout (layout.py). Layout v1
+    gives the forecast by position and the e_y bounds along the road ahead; layout v0 the
+    forecast by control step and the bounds at the ego."""
     o = np.asarray(obs, dtype=float)
+    lay = layout_of(o)
     ego = o[EGO]
     x0 = np.array([ego[0], ego[1], ego[2], ego[3], ego[4], 0.0])
     slots = obstacle_slots(o).reshape(K_OBSTACLES, OBSTACLE_FIELDS).copy()
     wm, ws = wind_forecast(o)
-    ey_min, ey_max, ey_ref, v_ref, kappa = road_info(o)
-    return PlannerInput(x0=x0, u_prev=ego[5:7].copy(), obstacles=slots, wind_mean=wm.copy(),
-                        wind_std=ws.copy(), ey_min=ey_min, ey_max=ey_max, ey_ref=ey_ref,
-                        v_ref=v_ref, curvature=kappa.copy(), curvature_ds=DS_ROAD)
+    road = road_ahead(o)
+    inp = PlannerInput(x0=x0, u_prev=ego[5:7].copy(), obstacles=slots, wind_mean=wm.copy(),
+                       wind_std=ws.copy(), ey_min=float(road.ey_min[0]),
+                       ey_max=float(road.ey_max[0]), ey_ref=road.ey_ref, v_ref=road.v_ref,
+                       curvature=road.curvature, curvature_ds=road.ds)
+    if lay.code == LAYOUT_V1:
+        inp.wind_ds = DS_AHEAD
+        inp.ey_min_ahead, inp.ey_max_ahead, inp.road_ds = road.ey_min, road.ey_max, road.ds
+    return inp
 
 
 def forecast_error_model(wind, dt: float) -> np.ndarray:
@@ -95,7 +105,8 @@ class SMPCAgent:
     "single": plan once per episode with the single-horizon algorithm and follow that plan).
 
     ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``
-    accepts one observation (161,) or a batch (n, 161), finite (else ValueError); each batch
+    accepts one observation (379,) in layout v1 or (161,) in v0, or a batch (n, 379) / (n, 161),
+    finite (else ValueError); each batch
     row has its own planner and warm start, reset where ``episode_start`` is True, and all are
     reset when the env the agent was built on has been reset since (so an episode never
     depends on the last one, even without ``reset()``). ``last_plan`` is the latest
@@ -169,6 +180,16 @@ class SMPCAgent:
         return self._total("counts")
 
     @property
+    def below_p_share(self) -> dict[str, float]:
+        """Share of planning steps (all rows) whose plan was not run at the requested p:
+        {"lower_p": share, "brake": share, "total": share}; zeros before the first step."""
+        counts = self.status_counts
+        steps = sum(counts.values())
+        out = {k: (counts.get(k, 0) / steps if steps else 0.0) for k in ("lower_p", "brake")}
+        out["total"] = out["lower_p"] + out["brake"]
+        return out
+
+    @property
     def solver_counts(self) -> dict[str, int]:
         """Solver events ("refined", "inexact", "pattern_miss"), over all rows."""
         return self._total("solver_counts")
@@ -231,13 +252,16 @@ class SMPCAgent:
         except (TypeError, ValueError):
             raise ValueError(f"observation must be numeric, got {type(observation).__name__}"
                              ) from None
-        if obs.ndim not in (1, 2) or obs.shape[-1] != OBS_DIM:
-            raise ValueError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), "
-                             f"got {obs.shape}")
+        dims = sorted(lay.dim for lay in LAYOUTS.values())
+        if obs.ndim not in (1, 2) or obs.shape[-1] not in dims:
+            raise ValueError(f"observation must have shape (d,) or (n, d) with d one of the "
+                             f"layouts' lengths {dims}, got {obs.shape}")
         if not np.all(np.isfinite(obs)):
-            bad = np.flatnonzero(~np.isfinite(obs.reshape(-1, OBS_DIM)).all(axis=0))
+            dim = obs.shape[-1]
+            bad = np.flatnonzero(~np.isfinite(obs.reshape(-1, dim)).all(axis=0))
             raise ValueError(f"observation must be finite; NaN or inf at index "
-                             f"{bad[:10].tolist()} (layout: smpc_gym/envs/layout.py)")
+                             f"{bad[:10].tolist()} (layout {layout_of(dim).name}: "
+                             "smpc_gym/envs/layout.py)")
         single = obs.ndim == 1
         batch = obs[None] if single else obs
         if self._env_base is not None and self._env_base.episode_count != self._episode_seen:

@@ -72,6 +72,57 @@ def status_counts(rows: list[dict[str, Any]]) -> dict[tuple[str, str], tuple[int
     return out
 
 
+PLAN_STATUSES = ("optimal", "soft", "lower_p", "brake", "failed")
+"""The statuses of one planning call (smpc_gym.planning.SMPCPlanner.counts)."""
+BELOW_P = ("lower_p", "brake")
+"""Statuses of a plan not run at the requested p: re-solved at p = 0.5, or the braking plan."""
+
+
+def below_p_shares(rows: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, float]]:
+    """Per (scenario, agent) with plan statuses: the share of planning steps and of episodes
+    run below the requested p (:data:`BELOW_P`), each also split by status:
+    {(scenario, agent): {"steps": share, "episodes": share, "lower_p_steps": ..., ...}}."""
+    acc: dict[tuple[str, str], list] = {}
+    for r in rows:
+        if r["status"] != "ok" or not r.get("plan_status"):
+            continue
+        c = json.loads(r["plan_status"])
+        steps = sum(int(c.get(k, 0)) for k in PLAN_STATUSES)
+        if steps == 0:
+            continue
+        a = acc.setdefault((r["scenario"], r["agent"]), [0, 0, 0, Counter(), Counter()])
+        below = {k: int(c.get(k, 0)) for k in BELOW_P}
+        a[0] += steps
+        a[1] += 1
+        a[2] += int(sum(below.values()) > 0)
+        a[3].update(below)
+        a[4].update({k: int(v > 0) for k, v in below.items()})
+    out = {}
+    for key, (steps, eps, eps_below, by_status, eps_by_status) in acc.items():
+        d = {"steps": sum(by_status.values()) / steps, "episodes": eps_below / eps}
+        for k in BELOW_P:
+            d[f"{k}_steps"] = by_status[k] / steps
+            d[f"{k}_episodes"] = eps_by_status[k] / eps
+        out[key] = d
+    return out
+
+
+def _below_p_table(rows: list[dict[str, Any]]) -> list[str]:
+    shares = below_p_shares(rows)
+    if not shares:
+        return []
+    lines = ["", "## Plans below the requested p", "",
+             "Share of planning steps (and of episodes with at least one such step) whose plan "
+             "was not run at the agent's p: `lower_p` re-solved at p = 0.5 because the "
+             "tightened problem needed slack, `brake` the braking fallback.", "",
+             "| scenario | agent | steps below p | episodes below p | lower_p steps | "
+             "brake steps |", "|---|---|---|---|---|---|"]
+    for (scen, agent), d in sorted(shares.items()):
+        lines.append(f"| {scen} | {agent} | {d['steps']:.1%} | {d['episodes']:.1%} | "
+                     f"{d['lower_p_steps']:.1%} | {d['brake_steps']:.1%} |")
+    return lines
+
+
 def _failures(failed: list[dict[str, Any]], total: int) -> list[str]:
     lines = ["## Failed episodes", "", f"{len(failed)} of {total} episodes failed; the tables "
              "below leave them out.", ""]
@@ -130,6 +181,7 @@ def write_report(folder: str | Path) -> list[Path]:
         lines += ["", "## Planner status counts (summed over all episodes)", ""]
         lines += [f"- {scen} / {agent} ({n} episodes): " + ", ".join(
             f"{k} {v}" for k, v in sorted(c.items())) for (scen, agent), (n, c) in counts.items()]
+    lines += _below_p_table(rows)
     lines += ["", "## Metrics", ""] + [f"- `{k}` ({INTERVAL_KIND[k]}): {v}"
                                        for k, v in METRICS.items()]
     report = folder / "report.md"

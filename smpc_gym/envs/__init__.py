@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 
 from .config import SCENARIOS, ScenarioConfig
-from .layout import OBS_DIM
+from .layout import LAYOUTS, OBS_DIM, OBS_DIM_V1
 from .road_env import RoadEnv
 from .vector import RoadVectorEnv
 
@@ -24,9 +24,20 @@ TRAFFIC_ENVS = {"HighwayTraffic": ("smpc_gym.envs.highway:make_highway_traffic_e
 NGSIM (episodes end with their recording), 20 s merge and lane drop)."""
 
 
-def make_scenario_env(scenario: str, **kwargs: Any) -> RoadEnv:
-    """Entry point: the named built-in scenario with keyword overrides."""
-    return RoadEnv(SCENARIOS[scenario], **kwargs)
+def make_scenario_env(scenario: str, observation_layout: str = "v0", **kwargs: Any) -> RoadEnv:
+    """Entry point: the named built-in scenario with keyword overrides, observing in
+    ``observation_layout`` (the id's version)."""
+    return RoadEnv(SCENARIOS[scenario], **kwargs).use_layout(observation_layout)
+
+
+def make_versioned_env(entry_point: str, observation_layout: str, **kwargs: Any) -> RoadEnv:
+    """Entry point of a traffic id: the env of the factory ``entry_point`` ("module:function"),
+    observing in ``observation_layout`` (the id's version)."""
+    from importlib import import_module
+
+    module, _, name = entry_point.partition(":")
+    env = getattr(import_module(module), name)(**kwargs)
+    return env.use_layout(observation_layout)
 
 
 def make_scenario_vector_env(scenario: str, num_envs: int = 1, **kwargs: Any) -> RoadVectorEnv:
@@ -36,23 +47,31 @@ def make_scenario_vector_env(scenario: str, num_envs: int = 1, **kwargs: Any) ->
     return RoadVectorEnv(num_envs, SCENARIOS[scenario], max_episode_steps=steps, **kwargs)
 
 
+VERSIONS = {"v0": "v0", "v1": "v1"}
+"""Env id version -> observation layout (:mod:`.layout`)."""
+
+
 def register_envs() -> None:
-    """Register the ids (idempotent)."""
-    for name, steps in MAX_EPISODE_STEPS.items():
-        env_id = f"smpc_gym/{name}-v0"
-        if env_id in gym.registry:
-            continue
-        gym.register(
-            id=env_id,
-            entry_point="smpc_gym.envs:make_scenario_env",
-            vector_entry_point="smpc_gym.envs:make_scenario_vector_env",
-            max_episode_steps=steps,
-            kwargs={"scenario": name},
-        )
-    for name, (entry, steps) in TRAFFIC_ENVS.items():
-        env_id = f"smpc_gym/{name}-v0"
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry, max_episode_steps=steps)
+    """Register the ids, every scenario in every version (idempotent)."""
+    for version, layout in VERSIONS.items():
+        for name, steps in MAX_EPISODE_STEPS.items():
+            env_id = f"smpc_gym/{name}-{version}"
+            if env_id in gym.registry:
+                continue
+            gym.register(
+                id=env_id,
+                entry_point="smpc_gym.envs:make_scenario_env",
+                vector_entry_point="smpc_gym.envs:make_scenario_vector_env",
+                max_episode_steps=steps,
+                kwargs={"scenario": name, "observation_layout": layout},
+            )
+        for name, (entry, steps) in TRAFFIC_ENVS.items():
+            env_id = f"smpc_gym/{name}-{version}"
+            if env_id not in gym.registry:
+                gym.register(id=env_id, entry_point="smpc_gym.envs:make_versioned_env",
+                             max_episode_steps=steps,
+                             kwargs={"entry_point": entry, "observation_layout": layout})
 
 
-__all__ = ["OBS_DIM", "RoadEnv", "RoadVectorEnv", "SCENARIOS", "ScenarioConfig", "register_envs"]
+__all__ = ["LAYOUTS", "OBS_DIM", "OBS_DIM_V1", "RoadEnv", "RoadVectorEnv", "SCENARIOS",
+           "ScenarioConfig", "register_envs"]

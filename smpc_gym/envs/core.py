@@ -18,17 +18,21 @@ from numba import njit
 from ..obstacles.geometry import rectangles_signed_distance
 from ..road import WORLD_DS, road_to_world
 from ..vehicle.dynamics import interp1, rk4_step
-from ..wind import forecast_along, mean_profile
+from ..wind import forecast_ahead, forecast_along, mean_profile
 from .layout import (
+    DS_AHEAD,
     DS_ROAD,
     H_FORECAST,
     K_OBSTACLES,
+    LAYOUT_V0,
+    N_AHEAD,
     OBST0,
     OBSTACLE_FIELDS,
     R_ROAD,
     ROAD0,
     SENSOR_RANGE_AHEAD,
     SENSOR_RANGE_BEHIND,
+    V1_ROAD0,
     WIND0,
 )
 
@@ -124,10 +128,11 @@ def bounds_at(s, cfg, etab):
 
 @njit(cache=True)
 def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rate, det_off, key,
-            obs, lo, hi, rtab, etab):
-    """Fill ``obs`` (layout.py) from the state and the TRUE obstacle frame; returns the true
-    clearance (m) between the bodies (:func:`body_clearance`). The e_y bounds are those of
-    the road edges at the ego's s (``etab``, road.edge_table)."""
+            obs, lo, hi, rtab, etab, lay):
+    """Fill ``obs`` (layout.py; ``lay`` LAYOUT_V0 or LAYOUT_V1) from the state and the TRUE
+    obstacle frame; returns the true clearance (m) between the bodies (:func:`body_clearance`).
+    The e_y bounds are those of the road edges (``etab``, road.edge_table): at the ego's s in
+    v0, along the road-ahead grid in v1."""
     for i in range(obs.shape[0]):
         obs[i] = 0.0
     s, ey = st[S_S], st[S_EY]
@@ -160,14 +165,26 @@ def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rat
         obs[j + 5] = o_half[i, 0] + cfg[C_HL]
         obs[j + 6] = o_half[i, 1] + cfg[C_HW]
         obs[j + 7], obs[j + 8], obs[j + 9] = cfg[C_SIG_S], cfg[C_SIG_EY], o_rate[i]
-    forecast_along(obs[WIND0:WIND0 + H_FORECAST], obs[WIND0 + H_FORECAST:ROAD0], s,
-                   st[S_VX], cfg[C_DT], cfg[C_WBASE], wtab, cfg[C_WSIGN], cfg[C_WBIAS],
-                   cfg[C_WSHIFT], st[S_TURB], cfg[C_PHI], cfg[C_SIGU], cfg[C_BIAS_STD],
-                   cfg[C_GROWTH], cfg[C_WTREND], cfg[C_WLOC])
-    obs[ROAD0], obs[ROAD0 + 1], _, _ = bounds_at(s, cfg, etab)
-    obs[ROAD0 + 2], obs[ROAD0 + 3] = cfg[C_EREF], cfg[C_VREF]
-    for j in range(R_ROAD):
-        obs[ROAD0 + 4 + j] = interp1(s + j * DS_ROAD, ks, kv)
+    if lay == LAYOUT_V0:
+        forecast_along(obs[WIND0:WIND0 + H_FORECAST], obs[WIND0 + H_FORECAST:ROAD0], s,
+                       st[S_VX], cfg[C_DT], cfg[C_WBASE], wtab, cfg[C_WSIGN], cfg[C_WBIAS],
+                       cfg[C_WSHIFT], st[S_TURB], cfg[C_PHI], cfg[C_SIGU], cfg[C_BIAS_STD],
+                       cfg[C_GROWTH], cfg[C_WTREND], cfg[C_WLOC])
+        obs[ROAD0], obs[ROAD0 + 1], _, _ = bounds_at(s, cfg, etab)
+        obs[ROAD0 + 2], obs[ROAD0 + 3] = cfg[C_EREF], cfg[C_VREF]
+        for j in range(R_ROAD):
+            obs[ROAD0 + 4 + j] = interp1(s + j * DS_ROAD, ks, kv)
+    else:
+        forecast_ahead(obs[WIND0:WIND0 + N_AHEAD], obs[WIND0 + N_AHEAD:V1_ROAD0], s,
+                       st[S_VX], DS_AHEAD, cfg[C_DT], cfg[C_WBASE], wtab, cfg[C_WSIGN],
+                       cfg[C_WBIAS], cfg[C_WSHIFT], st[S_TURB], cfg[C_PHI], cfg[C_SIGU],
+                       cfg[C_BIAS_STD], cfg[C_GROWTH], cfg[C_WTREND], cfg[C_WLOC])
+        obs[V1_ROAD0], obs[V1_ROAD0 + 1] = cfg[C_EREF], cfg[C_VREF]
+        r_lo, r_hi, r_k = V1_ROAD0 + 2, V1_ROAD0 + 2 + N_AHEAD, V1_ROAD0 + 2 + 2 * N_AHEAD
+        for j in range(N_AHEAD):
+            sj = s + j * DS_AHEAD
+            obs[r_lo + j], obs[r_hi + j], _, _ = bounds_at(sj, cfg, etab)
+            obs[r_k + j] = interp1(sj, ks, kv)
     for i in range(obs.shape[0]):
         obs[i] = min(max(obs[i], lo[i]), hi[i])
     return clearance
@@ -175,7 +192,7 @@ def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rat
 
 @njit(cache=True)
 def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rate,
-             det_off, key, obs, lo, hi, out, rtab, etab):
+             det_off, key, obs, lo, hi, out, rtab, etab, lay):
     """One control step in place: ``st`` advances, ``obs`` and ``out`` (R_* fields) are filled.
     ``o_*`` is the true obstacle frame at the END of the step."""
     dt = cfg[C_DT]
@@ -203,7 +220,7 @@ def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_a
     st[S_T] += dt
     st[S_STEP] += 1.0
     clearance = observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rate,
-                        det_off, key, obs, lo, hi, rtab, etab)
+                        det_off, key, obs, lo, hi, rtab, etab, lay)
     # Scoring on the truth: bodies overlap (collision), body over the road edge (offroad).
     ey = st[S_EY]
     collision = clearance < 0.0

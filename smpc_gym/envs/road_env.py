@@ -14,7 +14,7 @@ from ..wind import WindState
 from . import core
 from .attribution import collision_at_fault
 from .config import ScenarioConfig
-from .layout import OBS_DIM, observation_bounds
+from .layout import CURRENT_LAYOUT, ObservationLayout, layout_named
 
 
 def constants(cfg: ScenarioConfig, wind: WindState) -> np.ndarray:
@@ -70,10 +70,13 @@ class RoadEnv(gym.Env):
     applied physical input is in ``info["delta"]``, ``info["a_x"]``.
 
     ## Observation Space
-    ``Box(float32, (161,))``, see :mod:`smpc_gym.envs.layout`: ego state and last input, the 5
-    nearest detected obstacles (relative position, velocity, inflated semi-axes, detection std),
-    the lateral-wind forecast over 40 steps (mean and std), the road bounds, reference and
-    curvature ahead. Nothing else of the simulator is exposed.
+    ``Box(float32, (379,))`` in layout v1 (``-v1`` ids), ``(161,)`` in v0 (``-v0`` ids), see
+    :mod:`smpc_gym.envs.layout`: ego state and last input, the 5 nearest detected obstacles
+    (relative position, velocity, inflated semi-axes, detection std), the lateral-wind
+    forecast, the reference and the road ahead. v1 gives the wind forecast, the e_y bounds and
+    the curvature on one grid of 64 points 2.5 m apart (the whole planning horizon); v0 gives
+    the forecast over 40 control steps, the bounds at the ego and the curvature 20 x 5 m ahead.
+    Nothing else of the simulator is exposed.
 
     ## Transition Dynamics
     RK4 with ``n_substeps`` sub-steps per control step ``dt`` (default 5 x 0.01 s), input and
@@ -105,7 +108,9 @@ class RoadEnv(gym.Env):
     ``obstacles``, ``detection``, ``dt``, ``n_substeps``, ``v_ref``, ``v0``, ...).
 
     ## Version History
-    * v0: initial release.
+    * v1: observation layout v1 (the road ahead: wind forecast by position, e_y bounds and
+      curvature along the horizon); dynamics, rewards and episodes as in v0.
+    * v0: initial release (observation layout v0).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
@@ -119,10 +124,10 @@ class RoadEnv(gym.Env):
                              f"{self.metadata['render_modes']} or None")
         self.render_mode = render_mode
         self.stream = obstacle_stream or ScriptedStream(self.config.obstacles)
-        lo, hi = observation_bounds()
-        self._lo, self._hi = lo, hi
-        self.observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32),
-                                            dtype=np.float32)
+        self.layout: ObservationLayout = layout_named(CURRENT_LAYOUT)
+        """The observation layout (:mod:`smpc_gym.envs.layout`): "v0" unless set by the env
+        id's version (``-v1``: "v1") through :meth:`use_layout`."""
+        self.use_layout(CURRENT_LAYOUT)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         cfg = self.config
         self._p = cfg.params.as_array()
@@ -130,7 +135,6 @@ class RoadEnv(gym.Env):
         self._wtab = cfg.wind.table()
         self._rtab = cfg.road.world_table()
         self._etab = cfg.road.edge_table()
-        self._obs = np.zeros(OBS_DIM)
         self._out = np.zeros(core.N_OUT)
         self._act = np.zeros(2)
         self._st = initial_state(cfg, np.random.default_rng(0))
@@ -147,6 +151,17 @@ class RoadEnv(gym.Env):
         road = cfg.road
         self._centres = np.array([road.lane_center(i) for i in range(road.n_lanes)])
         self._ego_size = (float(cfg.params.length), float(cfg.params.width))
+
+    def use_layout(self, name: str) -> RoadEnv:
+        """Observe in layout ``name`` ("v0" or "v1") from the next reset on; returns the env.
+        The registered ids call it: ``-v0`` ids observe in v0, ``-v1`` ids in v1."""
+        self.layout = layout_named(name)
+        lo, hi = self.layout.bounds()
+        self._lo, self._hi = lo, hi
+        self.observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32),
+                                            dtype=np.float32)
+        self._obs = np.zeros(self.layout.dim)
+        return self
 
     # --- Gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -193,7 +208,7 @@ class RoadEnv(gym.Env):
         clearance = core.observe(self._st, self._cfg, self._ks, self._kv, self._wtab, fr.pos,
                                  fr.vel, fr.heading, fr.half, fr.active, fr.sigma_rate,
                                  self._det_off, self._key, self._obs, self._lo, self._hi,
-                                 self._rtab, self._etab)
+                                 self._rtab, self._etab, self.layout.code)
         info = {"clearance": float(clearance), "wind": float(core.true_lateral_wind(
             self._st, self._cfg, self._wtab)), "state": self._st[:6].copy(),
             "obstacles": fr.truth()}
@@ -220,7 +235,7 @@ class RoadEnv(gym.Env):
         reason = core.env_step(self._st, a, self._cfg, self._p, self._ks, self._kv, self._wtab,
                                fr.pos, fr.vel, fr.heading, fr.half, fr.active, fr.sigma_rate,
                                self._det_off, self._key, self._obs, self._lo, self._hi,
-                               self._out, self._rtab, self._etab)
+                               self._out, self._rtab, self._etab, self.layout.code)
         self.stream.advance(t_next, self._st[:6])
         o = self._out
         truth = fr.truth()

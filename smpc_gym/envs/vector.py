@@ -18,7 +18,7 @@ from ..wind import WindState
 from . import core, vector_core
 from .attribution import collision_at_fault
 from .config import ScenarioConfig
-from .layout import OBS_DIM, observation_bounds
+from .layout import CURRENT_LAYOUT, layout_named
 from .road_env import constants, initial_state
 from .threads import ThreadChoice
 
@@ -46,7 +46,8 @@ class RoadVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int, scenario: ScenarioConfig | None = None,
                  max_episode_steps: int | None = None, render_mode: str | None = None,
-                 num_threads: int | None = None, **overrides: Any):
+                 num_threads: int | None = None, observation_layout: str = CURRENT_LAYOUT,
+                 **overrides: Any):
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if render_mode is not None:
@@ -56,7 +57,9 @@ class RoadVectorEnv(VectorEnv):
         self.num_envs = n = int(num_envs)
         self.max_episode_steps = max_episode_steps
         self.threads = ThreadChoice(n, num_threads)
-        lo, hi = observation_bounds()
+        self.layout = layout_named(observation_layout)
+        """The observation layout (:mod:`smpc_gym.envs.layout`) of every sub-env."""
+        lo, hi = self.layout.bounds()
         self._lo, self._hi = lo, hi
         self.single_observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32),
                                                    dtype=np.float32)
@@ -96,7 +99,7 @@ class RoadVectorEnv(VectorEnv):
         self._pos, self._vel = np.zeros((n, m, 2)), np.zeros((n, m, 2))
         self._head = np.zeros((n, m))
         self._rate = np.zeros(m)
-        self._obs64 = np.zeros((n, OBS_DIM))
+        self._obs64 = np.zeros((n, self.layout.dim))
         self._truth = np.zeros((n, m, 5))
         self._rngs = [np.random.default_rng(i) for i in range(n)]
         self._needs_reset = np.zeros(n, dtype=bool)
@@ -121,7 +124,7 @@ class RoadVectorEnv(VectorEnv):
     def _run(self, actions: np.ndarray, start: np.ndarray):
         """One pass of the compiled loop; fresh output arrays."""
         n, m = self.num_envs, self._half.shape[1]
-        obs = np.empty((n, OBS_DIM), dtype=np.float32)
+        obs = np.empty((n, self.layout.dim), dtype=np.float32)
         out = np.empty((n, core.N_OUT))
         flags = np.empty((n, vector_core.N_FLAGS), dtype=bool)
         truth = np.empty((n, m, 5))
@@ -134,7 +137,7 @@ class RoadVectorEnv(VectorEnv):
         t0 = time.perf_counter()
         loop(self._st, actions, self._cfg, self._base_cfg, self._p, self._ks, self._kv,
              self._wtab, self._tables, self._nwp, self._half, self._active, self._det,
-             self._keys, self._lo, self._hi, self._rtab, self._etab, self._steps,
+             self._keys, self._lo, self._hi, self._rtab, self._etab, self.layout.code, self._steps,
              -1 if self.max_episode_steps is None else int(self.max_episode_steps), start,
              self._p_st, self._p_wind, self._p_tables, self._p_nwp, self._p_det, self._p_keys,
              self._pos, self._vel, self._head, self._rate, self._obs64, obs, out, flags, truth)

@@ -49,7 +49,8 @@ def _start_episode(e, st, cfg, base_cfg, tables, n_wp, det_off, keys, p_st, p_wi
 
 @njit(cache=True)
 def _one(e, st, action, cfg, base_cfg, p, ks, kv, wtab, tables, n_wp, o_half, o_active,
-         det_off, keys, lo, hi, rtab, etab, steps, max_steps, start, p_st, p_wind, p_tables, p_nwp,
+         det_off, keys, lo, hi, rtab, etab, lay, steps, max_steps, start, p_st, p_wind, p_tables,
+         p_nwp,
          p_det, p_keys, pos, vel, head, rate, obs64, obs32, out, flags, truth):
     """Sub-env e: start its pending episode (``start[e]``) or advance it one step; write its
     float32 observation, outputs, flags and obstacle truth."""
@@ -61,7 +62,7 @@ def _one(e, st, action, cfg, base_cfg, p, ks, kv, wtab, tables, n_wp, o_half, o_
         o[:] = 0.0
         o[core.R_CLEARANCE] = core.observe(
             st[e], cfg[e], ks, kv, wtab, pos[e], vel[e], head[e], o_half[e], o_active[e], rate,
-            det_off[e], keys[e], obs64[e], lo, hi, rtab, etab)
+            det_off[e], keys[e], obs64[e], lo, hi, rtab, etab, lay)
         o[core.R_WIND] = core.true_lateral_wind(st[e], cfg[e], wtab)
         o[core.R_DELTA], o[core.R_AX] = st[e, core.S_DELTA], st[e, core.S_AX]
         steps[e] = 0
@@ -72,7 +73,7 @@ def _one(e, st, action, cfg, base_cfg, p, ks, kv, wtab, tables, n_wp, o_half, o_
         _frame(e, st[e, core.S_T] + cfg[e, core.C_DT], tables, n_wp, pos, vel, head)
         reason = core.env_step(st[e], action[e], cfg[e], p, ks, kv, wtab, pos[e], vel[e],
                                head[e], o_half[e], o_active[e], rate, det_off[e], keys[e],
-                               obs64[e], lo, hi, o, rtab, etab)
+                               obs64[e], lo, hi, o, rtab, etab, lay)
         steps[e] += 1
         flags[e, F_TERMINATED] = reason != 0
         flags[e, F_TRUNCATED] = reason == 0 and 0 <= max_steps <= steps[e]
@@ -86,23 +87,27 @@ def _one(e, st, action, cfg, base_cfg, p, ks, kv, wtab, tables, n_wp, o_half, o_
 
 @njit(cache=True)
 def vector_step_serial(st, action, cfg, base_cfg, p, ks, kv, wtab, tables, n_wp, o_half,
-                       o_active, det_off, keys, lo, hi, rtab, etab, steps, max_steps, start, p_st,
+                       o_active, det_off, keys, lo, hi, rtab, etab, lay, steps, max_steps, start,
+                       p_st,
                        p_wind, p_tables, p_nwp, p_det, p_keys, pos, vel, head, rate, obs64,
                        obs32, out, flags, truth):
     """One vector step, sub-envs in order on the calling thread (arguments: :func:`_one`)."""
     for e in range(st.shape[0]):
         _one(e, st, action, cfg, base_cfg, p, ks, kv, wtab, tables, n_wp, o_half, o_active,
-             det_off, keys, lo, hi, rtab, etab, steps, max_steps, start, p_st, p_wind, p_tables,
+             det_off, keys, lo, hi, rtab, etab, lay, steps, max_steps, start, p_st, p_wind,
+             p_tables,
              p_nwp, p_det, p_keys, pos, vel, head, rate, obs64, obs32, out, flags, truth)
 
 
 @njit(cache=True, parallel=True)
 def vector_step_parallel(st, action, cfg, base_cfg, p, ks, kv, wtab, tables, n_wp, o_half,
-                         o_active, det_off, keys, lo, hi, rtab, etab, steps, max_steps, start, p_st,
+                         o_active, det_off, keys, lo, hi, rtab, etab, lay, steps, max_steps, start,
+                         p_st,
                          p_wind, p_tables, p_nwp, p_det, p_keys, pos, vel, head, rate, obs64,
                          obs32, out, flags, truth):
     """:func:`vector_step_serial` with the sub-envs spread over numba's threads."""
     for e in prange(st.shape[0]):
         _one(e, st, action, cfg, base_cfg, p, ks, kv, wtab, tables, n_wp, o_half, o_active,
-             det_off, keys, lo, hi, rtab, etab, steps, max_steps, start, p_st, p_wind, p_tables,
+             det_off, keys, lo, hi, rtab, etab, lay, steps, max_steps, start, p_st, p_wind,
+             p_tables,
              p_nwp, p_det, p_keys, pos, vel, head, rate, obs64, obs32, out, flags, truth)

@@ -1,7 +1,8 @@
-"""One compiled pass per linearise-solve iteration: prediction model along the guess, Sigma
-(eq. 3.14), tightened road bounds and obstacle half-planes (eq. 3.19, 3.21-3.23), written
-straight into the QP's CSC data and bound vectors (ARCHITECTURE: fixed sparsity, values in
-place). The Python planner only calls this and OSQP's ``update`` + ``solve``.
+"""One compiled pass per linearise-solve iteration: prediction model along the guess (or along
+the nonlinear rollout of the guessed inputs), Sigma (eq. 3.14), tightened road bounds at the
+predicted positions and obstacle half-planes (eq. 3.19, 3.21-3.23), written straight into the
+QP's CSC data and bound vectors (fixed sparsity, values in place). The Python planner only
+calls this and OSQP's ``update`` + ``solve``.
 
 The numbers are those of :mod:`.obstacle_constraints`, :mod:`.uncertainty` and the vehicle's
 LTV/LPV models; this module only strings them together without per-step numpy temporaries.
@@ -14,7 +15,7 @@ from math import sqrt
 import numpy as np
 from numba import njit
 
-from ..vehicle.dynamics import interp1, lpv_matrices, ltv_matrices, wind_force_gain
+from ..vehicle.dynamics import interp1, lpv_matrices, ltv_matrices, rk4_step, wind_force_gain
 from .obstacle_constraints import minkowski_boxes, obstacle_halfplanes
 from .uncertainty import (
     location_coefficients,
@@ -24,6 +25,32 @@ from .uncertainty import (
 
 VX, R, EY, S = 0, 2, 4, 5
 GAP_RECOVERY = 1.0  # m/s: how fast a following gap that a cut-in closed is demanded back
+ROLLOUT_SUBSTEPS = 2  # RK4 sub-steps per control step of the planner's nonlinear rollout
+
+
+@njit(cache=True)
+def _sample(x, ds, values):
+    """values[i] lies at i ds: linear between samples, held outside (ds <= 0 or one sample:
+    values[0])."""
+    n = values.shape[0]
+    if ds <= 0.0 or n == 1:
+        return values[0]
+    f = x / ds
+    if f <= 0.0:
+        return values[0]
+    if f >= n - 1:
+        return values[n - 1]
+    i = int(f)
+    w = f - i
+    return values[i] + w * (values[i + 1] - values[i])
+
+
+@njit(cache=True)
+def _wind_at(k, s, wind_ds, wind):
+    """The forecast of step k starting at s: by position (wind_ds > 0) or by step index."""
+    if wind_ds > 0.0:
+        return _sample(s, wind_ds, wind)
+    return wind[min(k, wind.shape[0] - 1)]
 
 
 @njit(cache=True)
@@ -41,33 +68,50 @@ def _gradient(y, ds):
 
 
 @njit(cache=True)
-def stage_values(ltv, exact, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean, wind_std,
-                 curv, curv_ds, ey_min, ey_max, ey_ref, v_ref, dt, p, mu, sigma_w, Kfb, zq,
+def stage_values(ltv, exact, rollout, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean,
+                 wind_std, wind_ds, curv, curv_ds, road_lo, road_hi, road_ds, ey_ref, v_ref, dt,
+                 p, mu, sigma_w, Kfb, zq,
                  theta_min, a_lat_max, sides, time_gap, order,
                  Ax, l, u, q, a_idx, b_idx, os_idx, oe_idx, r_dyn, r_rate, r_road, r_yaw,
                  r_obs, iu, du_max, qd, q_terminal, rd, big, ego_half, stretch, heading_margin,
                  forecast_error, Sigma, g_road, n, rhs, gam, centers, axes):
     """Fill the QP values for one iteration and the plan's diagnostics (Sigma, g_road, n, rhs,
     gam, centers, axes: the enclosing ellipses' semi-axes) in place. ``Xg`` (T+1, 6), ``Ug``
-    (T, 2) is the linearisation guess; the QP's obstacle slot ``qj`` gets observation slot
+    (T, 2) is the linearisation guess; with ``rollout`` the LTV model is linearised along
+    the nonlinear model rolled out from ``x0`` under ``Ug`` and the forecast mean instead,
+    each step's affine term taken from that rollout (the nominal of ``Ug`` is then the
+    nonlinear prediction), and the rollout written back into ``Xg``. The forecast
+    (``wind_mean``, ``wind_std``) is sampled at the predicted s_k when ``wind_ds`` > 0 (its
+    grid spacing, m), else by step. The e_y bounds of the state at step k + 1 are
+    ``road_lo`` / ``road_hi`` (samples ``road_ds`` m apart) at its predicted s (eq. 3.8
+    with s-varying bounds). The QP's obstacle slot ``qj`` gets observation slot
     ``order[qj]`` (-1: a void row). ``ego_half`` (2,) the planner vehicle's half length and
     width (m), ``stretch`` and ``heading_margin`` size the enclosing ellipses.
     ``forecast_error`` (bias std, trend std, turbulence std, phi) of the wind forecast: its
     errors are propagated as correlated augmented states; empty: independent per step."""
     T = Ug.shape[0]
     K = ob.shape[0]
-    H = wind_mean.shape[0]
-    # --- the model along the guess (vx kept >= 1 m/s: away from the slip singularity) ---
+    s_grid = np.arange(curv.shape[0]) * curv_ds
+    # --- the linearisation trajectory: the guess, or the nonlinear rollout of its inputs ---
+    w_mean = np.zeros(T)
+    w_std = np.zeros(T)
+    if rollout and ltv:
+        Xg[0] = x0
+        for k in range(T):
+            if wind_aware:
+                w_mean[k] = _wind_at(k, Xg[k, S], wind_ds, wind_mean)
+            Xg[k + 1] = rk4_step(Xg[k], Ug[k], dt, ROLLOUT_SUBSTEPS, s_grid, curv, 0.0,
+                                 w_mean[k], p)
+    elif wind_aware:
+        for k in range(T):
+            w_mean[k] = _wind_at(k, Xg[k, S], wind_ds, wind_mean)
+    if wind_aware:
+        for k in range(T):
+            w_std[k] = _wind_at(k, Xg[k, S], wind_ds, wind_std)
+    # --- the model along it (vx kept >= 1 m/s: away from the slip singularity) ---
     xs = Xg[:T].copy()
     for k in range(T):
         xs[k, VX] = max(xs[k, VX], 1.0)
-    w_mean = np.zeros(T)
-    w_std = np.zeros(T)
-    if wind_aware:
-        for k in range(T):
-            w_mean[k] = wind_mean[min(k, H - 1)]
-            w_std[k] = wind_std[min(k, H - 1)]
-    s_grid = np.arange(curv.shape[0]) * curv_ds
     dcurv = _gradient(curv, curv_ds)
     kappa = np.empty(T)
     dkap = np.zeros(T)
@@ -77,6 +121,15 @@ def stage_values(ltv, exact, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean
             dkap[k] = interp1(xs[k, S], s_grid, dcurv)
     if ltv:
         A, B, c, Ew = ltv_matrices(xs, Ug, kappa, dkap, np.zeros(T), w_mean, dt, p, exact)
+        if rollout:  # the affine term that makes the model exact along the rollout
+            for k in range(T):
+                for i in range(6):
+                    acc = Xg[k + 1, i]
+                    for j in range(6):
+                        acc -= A[k, i, j] * Xg[k, j]
+                    for j in range(2):
+                        acc -= B[k, i, j] * Ug[k, j]
+                    c[k, i] = acc
     else:
         vx = xs[:, VX].copy()
         A, B, E = lpv_matrices(vx, kappa, dt, p, exact)
@@ -94,7 +147,11 @@ def stage_values(ltv, exact, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean
     if zq <= 0:
         Sigma[:] = 0.0
     elif wind_aware and forecast_error.shape[0] == 4:
-        c_loc = location_coefficients(wind_mean, wind_std, dt, forecast_error, T, np.empty(T))
+        if wind_ds > 0.0:  # the forecast along the predicted positions, one value per step
+            c_loc = location_coefficients(w_mean, w_std, dt, forecast_error, T, np.empty(T))
+        else:
+            c_loc = location_coefficients(wind_mean, wind_std, dt, forecast_error, T,
+                                          np.empty(T))
         propagate_covariance_forecast(A, B, Kfb, sigma_w, Ew, dt, forecast_error, c_loc, Sigma)
     else:
         W = np.empty((T, 6, 6))
@@ -107,7 +164,9 @@ def stage_values(ltv, exact, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean
     ub = np.empty(T)
     for k in range(T):
         g_road[k] = zq * sqrt(max(Sigma[k + 1, EY, EY], 0.0))
-        lo, hi = ey_min + g_road[k], ey_max - g_road[k]
+        s_next = Xg[k + 1, S]
+        lo = _sample(s_next, road_ds, road_lo) + g_road[k]
+        hi = _sample(s_next, road_ds, road_hi) - g_road[k]
         mid = 0.5 * (lo + hi)
         lb[k], ub[k] = min(lo, mid), max(hi, mid)
     # --- obstacles: predicted centres and covariances at steps 1..T, half-planes ---

@@ -15,6 +15,7 @@ from .uncertainty import risk_quantile
 FORMS = {"linear": LINEAR, "quadratic": QUADRATIC}
 REFINE_CHUNK = 20  # ADMM iterations between two checks of the violation during refinement
 MODELS = ("ltv", "lpv", "ltv_euler", "lpv_euler")
+LINEARISATIONS = ("rollout", "guess")
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,12 @@ class PlannerSettings:
     discretise by forward Euler as the thesis's eq. 3.7 (its mean drifts from the RK4
     plant's by several planned standard deviations at dt = 0.05 s: kept to reproduce the
     thesis)."""
+    linearisation: str = "rollout"
+    """Where the LTV models are linearised: "rollout" (along the nonlinear plant model rolled
+    out from the measured state under the guessed inputs and the forecast mean, with the
+    affine term of each step taken from that rollout, so that the plan's nominal with the
+    guessed inputs is the nonlinear prediction) or "guess" (at the guessed states themselves:
+    the shifted previous plan, whose error against the plant grows along the horizon)."""
     feedback: bool = True
     """Propagate Sigma under a stabilising LQR feedback (closed-loop prediction); False is the
     thesis's open-loop eq. 3.14."""
@@ -114,6 +121,9 @@ class PlannerSettings:
             raise ValueError(f"form must be one of {list(FORMS)}, got {self.form!r}")
         if self.model not in MODELS:
             raise ValueError(f"model must be one of {list(MODELS)}, got {self.model!r}")
+        if self.linearisation not in LINEARISATIONS:
+            raise ValueError(f"linearisation must be one of {list(LINEARISATIONS)}, got "
+                             f"{self.linearisation!r}")
         if int(self.horizon) != self.horizon or not 2 <= self.horizon <= 400:
             raise ValueError(f"horizon must be an integer in [2, 400], got {self.horizon!r}")
         if int(self.iterations) != self.iterations or self.iterations < 1:
@@ -156,16 +166,32 @@ class PlannerInput:
     obstacles: np.ndarray
     """(K, 10) slots as in the observation layout, positions relative to the ego."""
     wind_mean: np.ndarray
-    """(H,) forecast lateral wind at t = dt .. H dt (m/s)."""
+    """(H,) forecast lateral wind (m/s): with ``wind_ds`` > 0 the wind met at ds = i wind_ds
+    ahead (the planner samples it at its predicted positions); with ``wind_ds`` = 0 the wind
+    of control step j (t = j dt), held after the last."""
     wind_std: np.ndarray
-    """(H,) its std (m/s)."""
+    """(H,) its std (m/s), on the same grid."""
     ey_min: float
+    """e_y lower bound of the CoG at the ego (m, eq. 3.8)."""
     ey_max: float
+    """e_y upper bound of the CoG at the ego (m)."""
     ey_ref: float
+    """e_y of the reference (m)."""
     v_ref: float
+    """Reference speed (m/s)."""
     curvature: np.ndarray
     """Curvature samples ahead (1/m) at ds = 0, curvature_ds, ..."""
     curvature_ds: float = 5.0
+    """Spacing of the curvature samples (m)."""
+    wind_ds: float = 0.0
+    """Spacing of the forecast's position grid (m); 0: the forecast is indexed by step."""
+    ey_min_ahead: np.ndarray | None = None
+    """e_y lower bounds along the road ahead at ds = i road_ds (m): the planner applies the
+    bound at each predicted s_k (eq. 3.8 with s-varying bounds); None: ``ey_min`` everywhere."""
+    ey_max_ahead: np.ndarray | None = None
+    """e_y upper bounds along the road ahead (m), as ``ey_min_ahead``."""
+    road_ds: float = 5.0
+    """Spacing of ``ey_min_ahead`` / ``ey_max_ahead`` (m)."""
     forecast_error: np.ndarray | None = None
     """Error model of the wind forecast, (bias std m/s, trend std m/s per s, turbulence std
     m/s, AR(1) coefficient phi per control step), as the forecast service publishes it (the

@@ -183,10 +183,14 @@ class SMPCPlanner:
         g_road, n = np.empty(T), np.empty((K, T, 2))
         rhs, gam, centers = np.empty((K, T)), np.empty((K, T)), np.empty((K, T, 2))
         axes = np.empty((K, T, 2))
-        miss = stage_values(cfg.model.startswith("ltv"), self.exact, cfg.wind_aware,
-                     FORMS[cfg.form], Xg, Ug, inp.x0,
-                     inp.u_prev, inp.obstacles, inp.wind_mean, inp.wind_std, inp.curvature,
-                     float(inp.curvature_ds), inp.ey_min, inp.ey_max, inp.ey_ref, inp.v_ref,
+        road_lo, road_hi = self._road_bounds(inp)
+        Xl = np.array(Xg, dtype=float)  # the linearisation trajectory (the rollout is written in)
+        miss = stage_values(cfg.model.startswith("ltv"), self.exact,
+                     cfg.linearisation == "rollout", cfg.wind_aware, FORMS[cfg.form], Xl,
+                     np.ascontiguousarray(Ug, dtype=float), inp.x0, inp.u_prev, inp.obstacles,
+                     np.asarray(inp.wind_mean, float), np.asarray(inp.wind_std, float),
+                     float(inp.wind_ds), inp.curvature, float(inp.curvature_ds), road_lo,
+                     road_hi, float(inp.road_ds), inp.ey_ref, inp.v_ref,
                      self.dt, self._p, self.mu, self.sigma_w, Kfb, zq, self._theta_min,
                      cfg.a_lat_max, sides.astype(np.float64), cfg.time_gap, order,
                      qp.Ax, qp.l, qp.u, qp.q, qp.a_idx, qp.b_idx, qp.os_idx, qp.oe_idx,
@@ -206,6 +210,19 @@ class SMPCPlanner:
         return res, dict(sigma=Sigma, gamma_road=g_road, gamma_obstacles=gam, normals=n,
                          rhs=rhs, obstacle_centers=centers, obstacle_axes=axes,
                          active=inp.obstacles[:, 0] > 0.5)
+
+    @staticmethod
+    def _road_bounds(inp: PlannerInput) -> tuple[np.ndarray, np.ndarray]:
+        """The e_y bounds along the road ahead (constant ``ey_min`` / ``ey_max`` without a
+        preview), as float arrays of one grid."""
+        if inp.ey_min_ahead is None or inp.ey_max_ahead is None:
+            return np.array([float(inp.ey_min)]), np.array([float(inp.ey_max)])
+        lo = np.asarray(inp.ey_min_ahead, dtype=float)
+        hi = np.asarray(inp.ey_max_ahead, dtype=float)
+        if lo.ndim != 1 or lo.shape != hi.shape or lo.size == 0:
+            raise ValueError(f"ey_min_ahead and ey_max_ahead must be 1-D arrays of one length,"
+                             f" got shapes {lo.shape} and {hi.shape}")
+        return lo, hi
 
     def _forecast_error(self, inp: PlannerInput) -> np.ndarray:
         if not self.cfg.forecast_correlation or inp.forecast_error is None:
