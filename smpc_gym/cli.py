@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 
 def _number(kind: type, low: float, high: float | None = None, low_open: bool = False):
@@ -122,7 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--env", required=True, help="scenario: short name or full id, any case")
     tu.add_argument("--trials", type=POS_INT, default=8,
                     help="trials in the study (counted over every process sharing --out)")
-    tu.add_argument("--timesteps", type=POS_INT, default=100_000, help="env steps per trial")
+    tu.add_argument("--timesteps", type=POS_INT, default=100_000,
+                    help="env steps per trial (rounded up to a multiple of every trial's "
+                    "update size, so all trials train the same budget)")
     tu.add_argument("--out", default=None, help="study folder; None: runs/tune_<algo>_<env>")
     b = cmd("bench", "the SMPC-vs-RL benchmark (default suite: a few minutes)")
     b.add_argument("suite", nargs="?", default=None,
@@ -254,6 +257,8 @@ def _train(args: argparse.Namespace) -> int:
     if found is None:
         return 2
     from .agents.training import TrainingRun, train_many
+    from .agents.validation import check_hyperparams_file, parse_seeds
+    from .benchmark.store import FolderLocked
 
     name, env_id, env_kwargs = found
     common = dict(timesteps=args.timesteps, n_envs=args.n_envs, eval_freq=args.eval_freq,
@@ -261,8 +266,10 @@ def _train(args: argparse.Namespace) -> int:
     if args.cost_budget is not None:
         common["cost_budget"] = args.cost_budget
     try:
+        if args.hyperparams:
+            check_hyperparams_file(args.hyperparams, env_id)
         if args.seeds:
-            seeds = [int(s) for s in args.seeds.split(",")]
+            seeds = parse_seeds(args.seeds)
             train_many(args.algo, env_id, seeds, args.out or f"runs/curves_{args.algo}_{name}",
                        workers=args.workers, backend=args.backend,
                        progress=not args.no_progress, **common)
@@ -271,7 +278,7 @@ def _train(args: argparse.Namespace) -> int:
                           out=args.out or f"runs/{args.algo}_{name}_s{args.seed}",
                           progress=not args.no_progress, extend=args.extend, **common)
         res = run.run()
-    except (ValueError, FileNotFoundError, ImportError, ConnectionError) as exc:
+    except (ValueError, FileNotFoundError, ImportError, ConnectionError, FolderLocked) as exc:
         print(f"train: {exc}", file=sys.stderr)
         return 2
     print(f"{args.algo} on {name} ({env_id}): eval return {res['return']:.1f} +- "
@@ -291,9 +298,16 @@ def _tune(args: argparse.Namespace) -> int:
     except ImportError as exc:
         print(f"tune needs optuna: pip install 'smpc-gym[rl]' ({exc})", file=sys.stderr)
         return 2
+    from .benchmark.store import FolderLocked
+
     name, env_id, env_kwargs = found
-    res = tune(args.algo, env_id, args.trials, args.timesteps,
-               args.out or f"runs/tune_{args.algo}_{name}", env_kwargs=env_kwargs)
+    try:
+        res = tune(args.algo, env_id, args.trials, args.timesteps,
+                   args.out or f"runs/tune_{args.algo}_{name}", env_kwargs=env_kwargs,
+                   log=lambda m: print(m, file=sys.stderr))
+    except (ValueError, FileNotFoundError, FolderLocked) as exc:
+        print(f"tune: {exc}", file=sys.stderr)
+        return 2
     print(json.dumps({k: v for k, v in res.items() if k != "entry"}, indent=1))
     return 0
 
@@ -304,40 +318,45 @@ def _split(v: str | None) -> list[str] | None:
 
 
 def _reused(out, suite) -> int:
-    """Finished episodes of ``suite`` already in ``out`` (0 if it holds another suite)."""
+    """Finished episodes of ``suite`` already in ``out`` (0 if it holds another suite, or a
+    manifest that does not parse: the run itself names that)."""
     import json
     from pathlib import Path
 
     from .benchmark.runner import read_rows
 
     manifest = Path(out) / "manifest.json"
-    if not manifest.is_file() or json.loads(manifest.read_text()).get("digest") != suite.digest:
+    try:
+        old = json.loads(manifest.read_text()) if manifest.is_file() else {}
+    except (OSError, ValueError):
+        return 0
+    if not isinstance(old, dict) or old.get("digest") != suite.digest:
         return 0
     keys = {(t["scenario"], t["agent"], t["seed"]) for t in suite.tasks()}
+    try:
+        rows = read_rows(Path(out) / "episodes.csv")
+    except (OSError, ValueError, UnicodeDecodeError):
+        return 0
     return sum(r["status"] == "ok" and (r["scenario"], r["agent"], r["seed"]) in keys
-               for r in read_rows(Path(out) / "episodes.csv"))
+               for r in rows)
 
 
-def _clear_results(out) -> None:
-    """--fresh: remove what a bench run writes into ``out`` (nothing else)."""
-    import shutil
-    from pathlib import Path
+def _report(folder, command: str) -> list:
+    """Write the report of a results folder under its lock, listing the files written."""
+    from .benchmark.report import write_report
+    from .benchmark.store import WRITTEN, FolderLock, record_written
 
-    out = Path(out)
-    for name in ("episodes.csv", "manifest.json", "report.md"):
-        (out / name).unlink(missing_ok=True)
-    for pattern in ("metrics_*.png", "trajectories_*.png", "step_times.png",
-                    "violation_vs_p.png", "violation_vs_risk.png"):
-        for f in out.glob(pattern):
-            f.unlink()
-    for folder in ("trajectories", "videos"):
-        shutil.rmtree(out / folder, ignore_errors=True)
+    with FolderLock(folder, command):
+        written = write_report(folder)
+        if (Path(folder) / WRITTEN).is_file():
+            record_written(folder, *written)
+    return written
 
 
 def _bench(args: argparse.Namespace) -> int:
     import time
 
-    from .benchmark import load_suite, run_suite, write_report
+    from .benchmark import load_suite, run_suite
 
     try:
         suite = load_suite(args.suite, _split(args.agents), _split(args.envs), args.episodes)
@@ -355,9 +374,7 @@ def _bench(args: argparse.Namespace) -> int:
         except (ValueError, ImportError) as exc:
             print(f"bench: {exc}", file=sys.stderr)
             return 2
-    if args.fresh:
-        _clear_results(args.out)
-    reused = _reused(args.out, suite)
+    reused = 0 if args.fresh else _reused(args.out, suite)
     if reused == n:
         print(f"{n} of {n} episodes already in {args.out}; nothing to run; --fresh to start "
               "over", file=sys.stderr)
@@ -370,15 +387,17 @@ def _bench(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         rows = run_suite(suite, args.out, args.workers, args.backend,
-                         episode_timeout=args.episode_timeout, video=args.video)
+                         episode_timeout=args.episode_timeout, video=args.video,
+                         fresh=args.fresh)
+        wall = time.perf_counter() - t0
+        written = _report(args.out, "bench")
     except Interrupted as exc:
         print(f"bench: {exc}", file=sys.stderr)
         return 130
-    except (ValueError, FolderLocked, ResultsWriteError, ConnectionError, ImportError) as exc:
+    except (ValueError, FolderLocked, ResultsWriteError, ConnectionError, ImportError,
+            OSError) as exc:
         print(f"bench: {exc}", file=sys.stderr)
         return 2
-    wall = time.perf_counter() - t0
-    written = write_report(args.out)
     failed = sum(r["status"] != "ok" for r in rows)
     ran = f"{n - reused} run in {wall:.1f} s with {args.workers} worker(s), backend " \
         f"{args.backend}" if n > reused else "none run"

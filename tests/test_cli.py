@@ -61,7 +61,7 @@ def test_rerun_says_what_it_reused_and_fresh_starts_over(tmp_path, capsys):
     assert main(["bench", str(suite), "--out", str(out), "--fresh"]) == 0
     fresh = capsys.readouterr()
     assert "already in" not in fresh.err and "0 reused, 2 run in" in fresh.out
-    assert not (out / "trajectories" / "stale.npz").exists()
+    assert (out / "trajectories" / "stale.npz").exists()  # not written by the tool: kept
     assert len((out / "episodes.csv").read_text().splitlines()) == 3
 
 

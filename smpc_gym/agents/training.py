@@ -284,7 +284,15 @@ class TrainingRun:
 
     # --- the run --------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
-        """Train (resuming from ``out/checkpoint`` if present); returns the final evaluation."""
+        """Train (resuming from ``out/checkpoint`` if present); returns the final evaluation.
+        The run folder is held exclusively (:class:`~smpc_gym.benchmark.store.FolderLock`):
+        a second run into it is refused, naming the first."""
+        from ..benchmark.store import FolderLock
+
+        with FolderLock(self.out, "train"):
+            return self._run()
+
+    def _run(self) -> dict[str, Any]:
         import torch
 
         torch.set_num_threads(1)
@@ -304,6 +312,8 @@ class TrainingRun:
         resumed = model is not None
         if model is None:
             model = self._new_model(venv)
+            # a run that died before its first checkpoint starts over: its curve too
+            (self.out / "curve.csv").unlink(missing_ok=True)
         self._t0 = time.perf_counter()
         remaining = self.timesteps - model.num_timesteps
         if not resumed:
@@ -469,15 +479,29 @@ def train_many(algo: str, env_id: str, seeds: list[int], out: str | Path, worker
                poll_s: float = 2.0, **kwargs: Any) -> list[dict[str, Any]]:
     """Several seeds through the shared executor, then the learning-curve figures. A progress
     bar in env steps (summed over the runs, read from each run's ``curve.csv`` at every
-    evaluation) runs while they train."""
+    evaluation) runs while they train. ``out`` is held exclusively, as is each run's folder
+    inside it; a seed given twice is refused (both runs would write one folder)."""
+    from ..benchmark.store import FolderLock
+
+    dup = sorted({s for s in seeds if list(seeds).count(s) > 1})
+    if dup:
+        raise ValueError(f"seeds {dup} given more than once: each seed is one run folder; "
+                         "give each seed once")
+    out = Path(out)
+    with FolderLock(out, "train"):
+        return _train_many(algo, env_id, seeds, out, workers, backend, references, progress,
+                           poll_s, **kwargs)
+
+
+def _train_many(algo: str, env_id: str, seeds: list[int], out: Path, workers: int,
+                backend: str, references: bool, progress: bool, poll_s: float,
+                **kwargs: Any) -> list[dict[str, Any]]:
     from concurrent.futures import FIRST_COMPLETED, wait
 
     from tqdm import tqdm
 
     from ..executor import make_executor
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     name = env_id.split("/")[-1].split("-")[0]
     tasks = [dict(algo=algo, env_id=env_id, seed=s, out=out / f"{algo}_{name}_s{s}",
                   progress=False, **kwargs) for s in seeds]

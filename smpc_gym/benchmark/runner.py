@@ -32,6 +32,7 @@ import numpy as np
 from .metrics import METRICS, episode_metrics
 from .store import ResultsFolder, code_digest, inside, safe_name, save_npz_atomic
 from .suite import Suite
+from .video import VIDEO_DIR
 
 KEY = ("scenario", "agent", "seed")
 COLUMNS = (*KEY, "status", "error", "reason", "steps", *METRICS, "nominal_risk",
@@ -251,14 +252,16 @@ def _failure_row(t: dict[str, Any], error: str) -> dict[str, Any]:
 def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "process",
               progress: bool = True, max_episodes: int | None = None,
               episode_timeout: float | None = None, notes: list[str] | None = None,
-              video: int = 0) -> list[dict[str, Any]]:
+              video: int = 0, fresh: bool = False) -> list[dict[str, Any]]:
     """Run every task not yet ``ok`` in ``out/episodes.csv``; return all rows of the suite.
 
     ``max_episodes`` stops after that many new episodes (as a kill would); ``video`` records
     the episodes of the first ``video`` seeds of each (scenario, agent) to ``out/videos``
     (not part of the suite: the results are the same with or without);
     ``episode_timeout`` (s) overrides the default limit of ``TIMEOUT_FACTOR`` x the scenario's
-    real time; ``notes`` receives what opening the folder repaired."""
+    real time; ``notes`` receives what opening the folder repaired. ``fresh`` deletes the
+    files earlier runs wrote into ``out`` (those its ``written.txt`` lists, nothing else)
+    once the folder's lock is held; a folder that is not a bench folder is refused."""
     from tqdm import tqdm
 
     from ..executor import is_worker_failure, make_executor
@@ -268,7 +271,7 @@ def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "p
     out = Path(out)
     vers = versions()
     code = code_digest()
-    with ResultsFolder(out, COLUMNS) as folder:
+    with ResultsFolder(out, COLUMNS, fresh=fresh) as folder:
         old = _check_manifest(out, suite, vers, code)
         for n in folder.notes:
             warnings.warn(f"{out}: {n}", stacklevel=2)
@@ -304,6 +307,9 @@ def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "p
             while pending or running:
                 while pending and len(running) < workers:
                     t = pending.pop(0)
+                    stem = trajectory_name(t)  # listed before the worker writes them
+                    folder.record(f"trajectories/{stem}.npz",
+                                  *([f"{VIDEO_DIR}/{stem}.mp4"] if t["video"] else []))
                     running[ex.submit(_episode_task, t, str(out))] = (
                         t, time.monotonic() + limits[t["scenario"]])
                 now = time.monotonic()

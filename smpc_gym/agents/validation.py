@@ -1,0 +1,132 @@
+"""Checks of user input that would otherwise fail deep inside a library with a message that
+names neither the input nor what is allowed: hyperparameter files, seed lists, observations
+handed to ``predict`` and network sizes read from a checkpoint."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MAX_BATCH = 4096
+"""Most observation rows one ``predict`` call takes (each row is one planner QP)."""
+MAX_OBS_MAGNITUDE = 1e6
+"""Largest |value| an observation may hold: positions, speeds and curvatures of a road
+scene are far below it; beyond it the planner's matrices lose all precision."""
+MAX_NET_WIDTH = 4096
+"""Widest hidden layer a checkpoint may declare."""
+MAX_NET_PARAMS = 50_000_000
+"""Most weights (sum of the layer products) a checkpoint's network may have."""
+MAX_HYPERPARAMS_BYTES = 1_000_000
+
+
+def check_hyperparams_file(path: str | Path, env_id: str) -> None:
+    """Refuse a ``--hyperparams`` file that is not an rl-zoo YAML mapping of env ids (or
+    ``default``) to option mappings, naming the file and what it holds instead."""
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"hyperparameter file {path} not found")
+    if path.stat().st_size > MAX_HYPERPARAMS_BYTES:
+        raise ValueError(f"hyperparameter file {path} is {path.stat().st_size} bytes; an "
+                         f"rl-zoo YAML is at most {MAX_HYPERPARAMS_BYTES} bytes")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (UnicodeDecodeError, yaml.YAMLError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ValueError(f"hyperparameter file {path} is not YAML ({first})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"hyperparameter file {path} holds a {type(data).__name__}, not an "
+                         "rl-zoo mapping of env ids (or 'default') to option mappings")
+    entry = data.get(env_id, data.get("default"))
+    if not isinstance(entry, dict):
+        raise ValueError(f"hyperparameter file {path}: no mapping for {env_id!r} and no "
+                         f"'default' (its keys: {sorted(map(str, data))[:10]})")
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0,1,2"`` -> [0, 1, 2]; refuses a non-integer, an empty list and a repeated seed
+    (each seed is one run folder)."""
+    parts = [p.strip() for p in str(text).split(",") if p.strip()]
+    try:
+        seeds = [int(p) for p in parts]
+    except ValueError:
+        raise ValueError(f"--seeds must be comma-separated integers, e.g. 0,1,2; got "
+                         f"{text!r}") from None
+    if not seeds:
+        raise ValueError(f"--seeds is empty ({text!r}); give e.g. 0,1,2")
+    dup = sorted({s for s in seeds if seeds.count(s) > 1})
+    if dup:
+        raise ValueError(f"--seeds repeats {dup}: each seed is one run folder, so the runs "
+                         "would write the same folder; give each seed once")
+    return seeds
+
+
+def check_observation(observation: Any, obs_dim: int) -> np.ndarray:
+    """``observation`` as a float array of shape (obs_dim,) or (n, obs_dim) with
+    1 <= n <= :data:`MAX_BATCH`, finite, |values| <= :data:`MAX_OBS_MAGNITUDE`; else a
+    ``ValueError`` naming the type, shape or value and what is allowed."""
+    if isinstance(observation, (str, bytes, dict, set)) or observation is None:
+        raise ValueError(f"observation must be a numeric array of shape ({obs_dim},) or "
+                         f"(n, {obs_dim}), got {type(observation).__name__}")
+    try:
+        obs = np.asarray(observation, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"observation must be numeric, with shape ({obs_dim},) or (n, "
+                         f"{obs_dim}); got a {type(observation).__name__} that is not "
+                         "(ragged or non-numeric)") from None
+    if obs.ndim not in (1, 2) or obs.shape[-1] != obs_dim:
+        raise ValueError(f"observation must have shape ({obs_dim},) or (n, {obs_dim}), got "
+                         f"{obs.shape} (from a {type(observation).__name__})")
+    n = 1 if obs.ndim == 1 else obs.shape[0]
+    if not 1 <= n <= MAX_BATCH:
+        raise ValueError(f"observation batch must hold 1 to {MAX_BATCH} rows, got {n} "
+                         f"(shape {obs.shape})")
+    rows = obs.reshape(-1, obs_dim)
+    if not np.all(np.isfinite(rows)):
+        bad = np.flatnonzero(~np.isfinite(rows).all(axis=0))
+        raise ValueError(f"observation must be finite; NaN or inf at index "
+                         f"{bad[:10].tolist()} (layout: smpc_gym/envs/layout.py)")
+    big = np.abs(rows) > MAX_OBS_MAGNITUDE
+    if np.any(big):
+        cols = np.flatnonzero(big.any(axis=0))
+        raise ValueError(f"observation values must be within +-{MAX_OBS_MAGNITUDE:g}; index "
+                         f"{cols[:10].tolist()} holds {rows[big][0]:g} (layout: "
+                         "smpc_gym/envs/layout.py)")
+    return obs
+
+
+def check_net_arch(net_arch: Any, obs_dim: int, act_dim: int, where: str) -> None:
+    """Refuse a checkpoint network whose layer sizes are not positive integers up to
+    :data:`MAX_NET_WIDTH`, or whose weights would exceed :data:`MAX_NET_PARAMS`, before any
+    tensor is allocated."""
+    if net_arch is None:
+        return
+    layers: list[Any] = []
+    if isinstance(net_arch, dict):
+        for k, v in net_arch.items():
+            if not isinstance(v, (list, tuple)):
+                raise ValueError(f"{where}: net_arch[{k!r}] must be a list of layer sizes, "
+                                 f"got {v!r}")
+            layers.append(list(v))
+    elif isinstance(net_arch, (list, tuple)):
+        flat = [x for x in net_arch if not isinstance(x, dict)]
+        layers.append(flat)
+        for d in (x for x in net_arch if isinstance(x, dict)):
+            layers.extend(list(v) for v in d.values() if isinstance(v, (list, tuple)))
+    else:
+        raise ValueError(f"{where}: net_arch must be a list of layer sizes, got {net_arch!r}")
+    total = 0
+    for sizes in layers:
+        for w in sizes:
+            if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not \
+                    1 <= w <= MAX_NET_WIDTH:
+                raise ValueError(f"{where}: net_arch layer sizes must be integers in [1, "
+                                 f"{MAX_NET_WIDTH}], got {w!r} in {net_arch!r}")
+        dims = [obs_dim, *map(int, sizes), act_dim]
+        total += sum(a * b for a, b in zip(dims[:-1], dims[1:], strict=False))
+    if total > MAX_NET_PARAMS:
+        raise ValueError(f"{where}: net_arch {net_arch!r} has {total:,} weights; at most "
+                         f"{MAX_NET_PARAMS:,}")
