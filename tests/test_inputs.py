@@ -160,8 +160,9 @@ def test_predict_refuses_wrong_shapes_and_non_finite_observations():
     env = gym.make("smpc_gym/StaticObstacle-v0")
     agent = SMPCAgent(env)
     obs, _ = env.reset(seed=0)
-    with pytest.raises(ValueError, match="observation must have shape \\(161,\\) or "
-                                         "\\(n, 161\\), got \\(5,\\)"):
+    with pytest.raises(ValueError, match="observation must have shape \\(161,\\) / "
+                                         "\\(n, 161\\) \\(layout v0\\) or \\(379,\\) / "
+                                         "\\(n, 379\\) \\(layout v1\\), got \\(5,\\)"):
         agent.predict(obs[:5])
     bad = obs.copy()
     bad[3] = np.nan

@@ -207,3 +207,16 @@ def test_lane_choice_keeps_mobil_safe_gap_to_the_new_follower():
     assert left_lane_ok(-25.0, 18.0)  # a slower follower falls back
     c = LaneChoiceSettings()
     assert c.follower_accel(40.15, 25.0, 25.0) == pytest.approx(-3.0 * (42.5 / 40.15) ** 2)
+
+
+def test_traffic_rules_follow_the_scenarios_flag_not_its_name():
+    import gymnasium as gym
+
+    from smpc_gym.agents import SMPCAgent
+
+    # a scene named "Highway" without the flag keeps the thesis's pass-on-a-side rule
+    assert not SMPCAgent(gym.make("smpc_gym/StaticObstacle-v0", name="Highway")).settings.traffic
+    # any name with the flag gets the traffic rules, and so do the ramp scenes
+    assert SMPCAgent(gym.make("smpc_gym/StaticObstacle-v0", name="my_scene",
+                              traffic=True)).settings.traffic
+    assert SMPCAgent(gym.make("smpc_gym/HighwayMerge-v0")).settings.traffic

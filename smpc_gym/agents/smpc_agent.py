@@ -122,7 +122,7 @@ class SMPCAgent:
         params = scenario.params if scenario is not None else None
         env_dt = scenario.dt if scenario is not None else None
         if scenario is not None and "traffic" not in config:
-            config["traffic"] = scenario.name == "Highway"
+            config["traffic"] = scenario.traffic
         if vehicle is not None:
             params = vehicle_preset(vehicle)
         if params is None or (dt or env_dt) is None:
@@ -252,10 +252,10 @@ class SMPCAgent:
         except (TypeError, ValueError):
             raise ValueError(f"observation must be numeric, got {type(observation).__name__}"
                              ) from None
-        dims = sorted(lay.dim for lay in LAYOUTS.values())
-        if obs.ndim not in (1, 2) or obs.shape[-1] not in dims:
-            raise ValueError(f"observation must have shape (d,) or (n, d) with d one of the "
-                             f"layouts' lengths {dims}, got {obs.shape}")
+        if obs.ndim not in (1, 2) or obs.shape[-1] not in {lay.dim for lay in LAYOUTS.values()}:
+            shapes = " or ".join(f"({lay.dim},) / (n, {lay.dim}) (layout {name})"
+                                 for name, lay in LAYOUTS.items())
+            raise ValueError(f"observation must have shape {shapes}, got {obs.shape}")
         if not np.all(np.isfinite(obs)):
             dim = obs.shape[-1]
             bad = np.flatnonzero(~np.isfinite(obs.reshape(-1, dim)).all(axis=0))

@@ -74,6 +74,9 @@ class ScenarioConfig:
     """Half range of the uniform initial lateral offset (m)."""
     target_lane: int | None = None
     """Lane to drive in (default: the reference lane)."""
+    traffic: bool = False
+    """A traffic scene: agents switch on their traffic rules (follow a leader in the target
+    lane, choose the lane; ``PlannerSettings.traffic``)."""
     reward: RewardWeights = field(default_factory=RewardWeights)
     """Reward weights."""
 
@@ -256,7 +259,7 @@ SCENARIOS: dict[str, ScenarioConfig] = {
 #: lanes (highway-env's network), the ego starting in the middle lane at 25 m/s among slower
 #: IDM/MOBIL traffic, and a moderate crosswind with gusts.
 HIGHWAY = ScenarioConfig(
-    name="Highway",
+    name="Highway", traffic=True,
     road=RoadSpec(n_lanes=3, lane_width=4.0, reference_lane=0),
     wind=WindSpec(
         mean=2.0,

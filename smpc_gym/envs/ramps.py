@@ -42,7 +42,7 @@ def ramp_scenario(scene: RampScene, **overrides: Any) -> ScenarioConfig:
     if "road" in overrides:
         raise ValueError("the ramp scenarios take their road from the scene ('road' cannot "
                          "be overridden; set traffic={...} options instead)")
-    # named "Highway": the SMPC agent turns its traffic rules (lane choice) on by that name
+    # a traffic scene (HIGHWAY's traffic flag): the SMPC agent turns its traffic rules on
     cfg = HIGHWAY.replace(name="Highway", road={
         "n_lanes": 3, "lane_width": scene.lane_width, "reference_lane": 0,
         "edges_s": es, "edges_right": er, "edges_left": el},
