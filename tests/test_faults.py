@@ -125,3 +125,112 @@ def test_hyperparams_that_are_not_an_rl_zoo_file_are_named(tmp_path, capsys, con
                  str(hp), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert f"train: hyperparameter file {hp}" in err and "Traceback" not in err
+
+
+# --- tune -----------------------------------------------------------------------------------
+class _FakeRun:
+    """A trial's training run that trains nothing: reports its budget once (fast)."""
+
+    budgets: list[int] = []
+
+    def __init__(self, trial, hyperparams, out, **kwargs):
+        self.trial, self.out = trial, Path(out)
+        self.budget = int(yaml.safe_load(Path(hyperparams).read_text()).popitem()[1][
+            "n_timesteps"])
+        self.returns = [float(trial.number)]
+
+    def run(self):
+        _FakeRun.budgets.append(self.budget)
+        self.trial.report(self.returns[-1], self.budget)
+
+
+@pytest.fixture
+def fake_tune(monkeypatch):
+    pytest.importorskip("optuna")
+    from smpc_gym.agents import tuning
+
+    _FakeRun.budgets = []
+    monkeypatch.setattr(tuning, "_PrunedRun", _FakeRun)
+    return tuning
+
+
+def test_tune_rounds_the_budget_to_every_trials_update_and_says_so(tmp_path, fake_tune):
+    said = []
+    res = fake_tune.tune("ppo", "smpc_gym/StaticObstacle-v0", 3, 512, tmp_path / "tu",
+                         log=said.append)
+    rollout = fake_tune.rollout_size("ppo", fake_tune.load_hyperparams(
+        "ppo", "smpc_gym/StaticObstacle-v0"))
+    assert rollout == 8 * 512 and res["timesteps_per_trial"] == rollout
+    assert _FakeRun.budgets == [rollout] * 3
+    assert any("512 timesteps per trial rounded up to 4096" in m for m in said)
+    rows = (tmp_path / "tu" / "trials.md").read_text().splitlines()[2:]
+    assert len(rows) == 3 and all("| 4,096 |" in r for r in rows)
+
+
+def test_sb3_reaches_the_rounded_budget_exactly_for_every_sampled_rollout():
+    """What the rounding relies on: PPO stops at the first update at or past the budget, so
+    a multiple of n_envs x lcm(n_steps) is reached exactly by every n_steps choice (and 512
+    is not)."""
+    pytest.importorskip("stable_baselines3")
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from smpc_gym.agents.tuning import PPO_N_STEPS, round_budget
+
+    venv = make_vec_env(lambda: gym.make("Pendulum-v1"), n_envs=2)
+    budget = round_budget(512, 2 * 512)
+    reached = {}
+    for n_steps in PPO_N_STEPS:
+        model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=64, n_epochs=1,
+                    policy_kwargs={"net_arch": [8]}, device="cpu")
+        model.learn(budget)
+        reached[n_steps] = model.num_timesteps
+    assert set(reached.values()) == {budget}
+
+
+def test_tune_trials_is_the_total_across_processes(tmp_path, fake_tune):
+    import optuna
+
+    out = tmp_path / "tu"
+    fake_tune.tune("ppo", "smpc_gym/StaticObstacle-v0", 1, 512, out, log=lambda m: None)
+    study = fake_tune._open_study(out, "ppo_smpc_gym/StaticObstacle-v0", 4096)
+    other = study.ask()  # another process's trial, alive: it holds its folder's lock
+    with store.FolderLock(out / f"trial_{other.number:03d}", "tune", name=".trial.lock"):
+        fake_tune.tune("ppo", "smpc_gym/StaticObstacle-v0", 3, 512, out, log=lambda m: None)
+        states = [t.state for t in study.get_trials()]
+    assert len(_FakeRun.budgets) == 2  # 1 + the running one + 1 = 3, not 4
+    assert states.count(optuna.trial.TrialState.RUNNING) == 1
+
+
+def test_tune_marks_a_dead_trial_failed_on_resume(tmp_path, fake_tune):
+    import optuna
+
+    out = tmp_path / "tu"
+    fake_tune.tune("ppo", "smpc_gym/StaticObstacle-v0", 1, 512, out, log=lambda m: None)
+    study = fake_tune._open_study(out, "ppo_smpc_gym/StaticObstacle-v0", 4096)
+    dead = study.ask()  # its process was killed: the lock it held is free
+    with store.FolderLock(out / f"trial_{dead.number:03d}", "tune", name=".trial.lock"):
+        pass
+    (out / f"trial_{dead.number:03d}" / ".trial.lock").write_text("pid 1; command tune")
+    said = []
+    res = fake_tune.tune("ppo", "smpc_gym/StaticObstacle-v0", 2, 512, out, log=said.append)
+    assert res["trials"] == 2 and any(f"[{dead.number}]" in m and "marked failed" in m
+                                      for m in said)
+    assert study.get_trials()[dead.number].state == optuna.trial.TrialState.FAIL
+    assert "its process died" in (out / "trials.md").read_text()
+
+
+@pytest.mark.parametrize("garbage", [b"\x00\xffgarbage\n", b'{"op_code": 0, "worker_id": "a"',
+                                     b"[1, 2]\n"])
+def test_a_torn_or_garbage_journal_is_a_named_error(tmp_path, capsys, garbage):
+    pytest.importorskip("optuna")
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "tu"
+    out.mkdir()
+    (out / "journal.log").write_bytes(garbage)
+    assert main(["tune", "--algo", "ppo", "--env", "StaticObstacle", "--trials", "1",
+                 "--timesteps", "512", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{out / 'journal.log'} is not a readable Optuna journal" in err
+    assert "Traceback" not in err

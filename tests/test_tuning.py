@@ -25,7 +25,8 @@ def test_search_samples_the_space_resumes_and_reports_its_best_trial(tmp_path):
                for k in range(3)]
     for e in entries:  # sampled inside the declared space, on top of the preset
         assert 1e-4 <= e["learning_rate"] <= 1e-3 and e["n_epochs"] in (5, 10, 20)
-        assert e["n_timesteps"] == 2048 and e["policy"] == "MlpPolicy"
+        # 2048 rounded up to 8 envs x 512 steps, the largest update any trial samples
+        assert e["n_timesteps"] == 4096 and e["policy"] == "MlpPolicy"
     assert len({e["learning_rate"] for e in entries}) == 3
     best = json.loads((out / "best.json").read_text())
     values = []

@@ -157,7 +157,8 @@ def _open_study(out: Path, name: str, timesteps: int):
             sampler=optuna.samplers.TPESampler(n_startup_trials=5),
             pruner=optuna.pruners.MedianPruner(n_startup_trials=4,
                                                n_warmup_steps=timesteps // 3))
-    except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as exc:
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError,
+            AssertionError) as exc:  # what optuna's replay raises on a foreign line
         raise JournalError(f"{journal} is not a readable Optuna journal ({type(exc).__name__}: "
                            f"{exc}); a process was killed mid-write or the file is not a "
                            "journal: move it away to start the study over, or use another "
@@ -212,9 +213,9 @@ def _fail_dead_trials(study, out: Path, grace_s: float = 120.0) -> list[int]:
         except FolderLocked:
             continue  # its process is alive
         try:
-            study._storage.set_trial_state_values(t._trial_id, optuna.trial.TrialState.FAIL)
             study._storage.set_trial_user_attr(t._trial_id, "failed_because",
                                                "its process died while it ran")
+            study._storage.set_trial_state_values(t._trial_id, optuna.trial.TrialState.FAIL)
             dead.append(t.number)
         finally:
             lock.release()
