@@ -235,11 +235,10 @@ def _rl_scenario(cmd: str, env: str) -> tuple[str, str, dict] | None:
     or the rl extra missing)."""
     import smpc_gym  # noqa: F401
 
-    from .benchmark.suite import resolve_scenario, scenario_presets
+    from .benchmark.suite import scenario_entry
 
     try:
-        presets = scenario_presets()
-        name = resolve_scenario(env, presets)
+        name, entry = scenario_entry(env)
         from .agents.rl import require_sb3
 
         require_sb3()
@@ -249,7 +248,7 @@ def _rl_scenario(cmd: str, env: str) -> tuple[str, str, dict] | None:
     except ImportError as exc:
         print(exc, file=sys.stderr)
         return None
-    return name, presets[name]["id"], dict(presets[name].get("kwargs") or {})
+    return name, entry["id"], entry["kwargs"]
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -477,31 +476,64 @@ def _render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _save_recording(cmd: str, rec, out: str):
+    """Save ``rec`` to exactly ``out`` under the file's lock; None after printing why not."""
+    from .benchmark.store import FileLock, FolderLocked
+
+    try:
+        with FileLock(out, cmd):
+            return rec.save(out)
+    except (ValueError, FolderLocked, OSError) as exc:
+        print(f"{cmd}: {exc}", file=sys.stderr)
+        return None
+
+
+def _check_out(cmd: str, out: str) -> bool:
+    """Refuse an unusable --out before any work (a folder, a name without .npz)."""
+    from .obstacles.recording import check_out_path
+
+    try:
+        check_out_path(out)
+    except ValueError as exc:
+        print(f"{cmd}: --out: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
 def _record_traffic(args: argparse.Namespace) -> int:
     import json
     import time
 
     from .obstacles.highway import HighwayScene, record_traffic
 
+    if not _check_out("record-traffic", args.out):
+        return 2
+    try:
+        options = json.loads(args.traffic)
+    except ValueError as exc:
+        print(f"record-traffic: --traffic is not JSON ({exc})", file=sys.stderr)
+        return 2
     if args.scene != "highway":
         from .envs.ramps import record_ramp_traffic
         from .obstacles.highway_ramps import RampScene
 
         try:
-            ramp = RampScene.from_options(json.loads(args.traffic), args.scene)
+            ramp = RampScene.from_options(options, args.scene)
         except (ValueError, TypeError) as exc:
             print(f"record-traffic: bad --traffic: {exc}", file=sys.stderr)
             return 2
         t0 = time.perf_counter()
         rec = record_ramp_traffic(ramp, range(args.seed, args.seed + args.episodes),
                                   args.duration, args.dt, progress=True)
-        path = rec.save(args.out)
+        path = _save_recording("record-traffic", rec, args.out)
+        if path is None:
+            return 2
         print(f"{rec.n_episodes} {args.scene} episodes x {args.duration:g} s "
               f"({rec.pos.shape[2]} vehicles) -> {path} ({path.stat().st_size / 1e6:.2f} MB, "
               f"{time.perf_counter() - t0:.1f} s)")
         return 0
     try:
-        scene = HighwayScene.from_options(json.loads(args.traffic))
+        scene = HighwayScene.from_options(options)
     except (ValueError, TypeError) as exc:
         print(f"record-traffic: bad --traffic: {exc}", file=sys.stderr)
         return 2
@@ -512,7 +544,9 @@ def _record_traffic(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     rec = record_traffic(scene, range(args.seed, args.seed + args.episodes), args.duration,
                          args.dt, ego_lane=args.ego_lane, progress=True)
-    path = rec.save(args.out)
+    path = _save_recording("record-traffic", rec, args.out)
+    if path is None:
+        return 2
     print(f"{rec.n_episodes} episodes x {args.duration:g} s ({rec.pos.shape[2]} vehicles) -> "
           f"{path} ({path.stat().st_size / 1e6:.2f} MB, {time.perf_counter() - t0:.1f} s)")
     return 0
@@ -521,13 +555,17 @@ def _record_traffic(args: argparse.Namespace) -> int:
 def _import_commonroad(args: argparse.Namespace) -> int:
     from .obstacles.commonroad import CommonRoadError, import_commonroad
 
+    if not _check_out("import-commonroad", args.out):
+        return 2
     try:
         rec = import_commonroad(args.file, args.lanelet, args.dt, args.start_every,
                                 args.min_duration, args.min_speed)
-    except CommonRoadError as exc:
+    except (CommonRoadError, ValueError) as exc:
         print(f"import-commonroad: {exc}", file=sys.stderr)
         return 2
-    path = rec.save(args.out)
+    path = _save_recording("import-commonroad", rec, args.out)
+    if path is None:
+        return 2
     pv = rec.meta["provenance"]
     dur = rec.n_steps * rec.meta["dt"]
     print(f"{pv['benchmark_id']}: lanelets {pv['lanelets']} ({pv['path_length']:.0f} m, "

@@ -5,8 +5,10 @@ by a one-line error instead of a traceback."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -234,3 +236,171 @@ def test_a_torn_or_garbage_journal_is_a_named_error(tmp_path, capsys, garbage):
     err = capsys.readouterr().err
     assert f"{out / 'journal.log'} is not a readable Optuna journal" in err
     assert "Traceback" not in err
+
+
+# --- import-commonroad / recordings -----------------------------------------------------------
+DATA = Path(__file__).parent / "data" / "commonroad"
+US101 = DATA / "USA_US101-3_3_T-1.xml.gz"
+
+
+def _scene(path: Path, *, length="4.5", width="1.8", lane=3.5, dt="0.1", speed=10.0,
+           scale=1.0, lanelet_id='id="1"') -> Path:
+    """A straight 200 m lanelet along x and two cars driving along it at 10 m/s; ``scale``
+    multiplies every coordinate (1000: millimetres), ``speed`` is the written velocity."""
+    def pts(y):
+        return "".join(f"<point><x>{x * scale:g}</x><y>{y * scale:g}</y></point>"
+                       for x in range(0, 201, 10))
+
+    def state(tag, t, x0):
+        return (f"<{tag}><position><point><x>{(x0 + t):g}</x><y>0</y></point></position>"
+                f"<orientation><exact>0</exact></orientation><time><exact>{t}</exact></time>"
+                f"<velocity><exact>{speed:g}</exact></velocity></{tag}>").replace(
+            f"<x>{(x0 + t):g}</x>", f"<x>{(x0 + t) * scale:g}</x>")
+
+    cars = "".join(
+        f'<dynamicObstacle id="{oid}"><type>car</type><shape><rectangle><length>{length}'
+        f"</length><width>{width}</width></rectangle></shape>" + state("initialState", 0, x0)
+        + "<trajectory>" + "".join(state("state", t, x0) for t in range(1, 60))
+        + "</trajectory></dynamicObstacle>" for oid, x0 in ((7, 10), (8, 40)))
+    path.write_text(f'<?xml version="1.0"?><commonRoad commonRoadVersion="2020a" '
+                    f'benchmarkID="LINE" timeStepSize="{dt}"><lanelet {lanelet_id}>'
+                    f"<leftBound>{pts(lane / 2)}</leftBound><rightBound>{pts(-lane / 2)}"
+                    f"</rightBound></lanelet>{cars}</commonRoad>")
+    return path
+
+
+def test_a_physical_scene_imports(tmp_path, capsys):
+    out = tmp_path / "line.npz"
+    assert main(["import-commonroad", str(_scene(tmp_path / "ok.xml")), "--out",
+                 str(out)]) == 0
+    assert out.is_file() and "1 lanes of 3.50 m" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("change,expect", [
+    ({"length": "-4.0"}, "obstacle 7 <rectangle><length> is -4 m; allowed [0.5, 30] m"),
+    ({"width": "0"}, "obstacle 7 <rectangle><width> is 0 m; allowed [0.3, 5] m"),
+    ({"length": "4500"}, "<length> is 4500 m; allowed [0.5, 30] m"),
+    ({"dt": "100"}, "timeStepSize> must be a number in [0.01, 1] s, got '100'"),
+    ({"dt": "0.0001"}, "must be a number in [0.01, 1] s"),
+    ({"scale": 1000.0}, "are 0.001 times the speed of the recorded positions"),
+    ({"speed": 36.0}, "are 3.6 times the speed of the recorded positions"),
+    ({"speed": 250.0}, "<velocity> at time step 0 is 250 m/s; allowed [0, 70] m/s"),
+    ({"lane": 0.8}, "lanelet 1 is 0.8 m wide; allowed [2, 6] m"),
+    ({"lane": 3502.7}, "lanelet 1 is 3503 m wide; allowed [2, 6] m"),
+    ({"lanelet_id": ""}, "a lanelet <lanelet> needs an integer id=\"...\" (got None)"),
+    ({"lanelet_id": 'id="one"'}, "needs an integer id=\"...\" (got 'one')"),
+])
+def test_physically_wrong_scenes_are_refused_naming_the_element(tmp_path, capsys, change,
+                                                                expect):
+    out = tmp_path / "x.npz"
+    assert main(["import-commonroad", str(_scene(tmp_path / "bad.xml", **change)), "--out",
+                 str(out)]) == 2
+    err = capsys.readouterr().err
+    assert expect in err and "Traceback" not in err, err
+    assert not out.exists()
+
+
+def test_a_gzip_bomb_is_refused_while_reading(tmp_path, monkeypatch, capsys):
+    import gzip
+
+    from smpc_gym.obstacles import commonroad_xml
+
+    monkeypatch.setattr(commonroad_xml, "MAX_XML_BYTES", 1_000_000)
+    bomb = tmp_path / "bomb.xml.gz"
+    with gzip.open(bomb, "wb") as f:  # 50 kB on disk, 5 MB inflated
+        f.write(b'<?xml version="1.0"?><commonRoad timeStepSize="0.1"><!--')
+        f.write(b" " * 5_000_000)
+        f.write(b"--></commonRoad>")
+    assert bomb.stat().st_size < 100_000
+    assert main(["import-commonroad", str(bomb), "--out", str(tmp_path / "x.npz")]) == 2
+    assert "the XML is larger than 1,000,000 bytes (after decompression)" in \
+        capsys.readouterr().err
+
+
+def test_an_import_too_large_for_memory_is_refused_before_allocating(tmp_path, monkeypatch):
+    from smpc_gym.obstacles import commonroad
+    from smpc_gym.obstacles.commonroad_xml import CommonRoadError
+
+    monkeypatch.setattr(commonroad, "MAX_RECORDING_BYTES", 1000)
+    with pytest.raises(CommonRoadError, match=r"would take .* GB \(\d+ episodes x \d+ steps "
+                                              r"x 2 vehicles\); at most 1e-06 GB"):
+        commonroad.import_commonroad(_scene(tmp_path / "ok.xml"))
+
+
+@pytest.mark.parametrize("cmd", ["import-commonroad", "record-traffic"])
+def test_out_is_the_file_named_or_a_named_refusal(tmp_path, capsys, cmd):
+    pytest.importorskip("highway_env") if cmd == "record-traffic" else None
+    folder = tmp_path / "somedir"
+    folder.mkdir()
+    head = ["import-commonroad", str(_scene(tmp_path / "ok.xml"))] if cmd != "record-traffic" \
+        else ["record-traffic", "--episodes", "1", "--duration", "0.2"]
+    assert main([*head, "--out", str(folder)]) == 2
+    assert f"{folder} is a folder; name the recording file inside it" in capsys.readouterr().err
+    assert main([*head, "--out", str(tmp_path / "o.txt")]) == 2
+    assert "a recording file name must end in .npz (got '.txt')" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.xml", "somedir"] or \
+        sorted(p.name for p in tmp_path.iterdir()) == ["somedir"]
+    assert main([*head, "--out", str(tmp_path / "r.npz")]) == 0
+    assert f"-> {tmp_path / 'r.npz'} (" in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir() if p.suffix == ".npz") == ["r.npz"]
+    assert not list(tmp_path.glob(".*lock"))
+
+
+def _recording_with(tmp_path, **change):
+    from smpc_gym.obstacles.commonroad import import_commonroad
+
+    rec = import_commonroad(_scene(tmp_path / "ok.xml"))
+    for k, v in change.items():
+        if k in rec.meta:
+            rec.meta[k] = v
+        else:
+            v(rec)
+    path = tmp_path / "r.npz"
+    from smpc_gym.benchmark.store import save_npz_atomic
+    from smpc_gym.obstacles.recording import QUANTUM, RECORDING_FORMAT, _pack
+
+    save_npz_atomic(path, format_version=np.int64(RECORDING_FORMAT),
+                    meta=np.array(json.dumps(rec.meta)), seeds=rec.seeds,
+                    n_steps=rec.n_steps, pos=_pack(rec.pos, QUANTUM["pos"]),
+                    vel=_pack(rec.vel, QUANTUM["vel"]), half=rec.half, active=rec.active)
+    return path
+
+
+@pytest.mark.parametrize("change,expect", [
+    ({"half": lambda r: r.half.__setitem__((..., 0), -2.0)},
+     "half sizes must be finite and >= 0"),
+    ({"half": lambda r: r.half.__setitem__((..., 0), 0.0)},
+     "a vehicle's half length is 0 m; allowed [0.25, 15] m"),
+    ({"lane_width": 3502.7}, "meta lane_width is 3502.7; allowed [2, 6] m"),
+    ({"dt": 100.0}, "meta dt is 100.0; allowed [0.001, 1] s"),
+    ({"vel": lambda r: r.vel.__setitem__((..., 0), 100.0)},
+     "a vehicle's speed is 100 m/s; allowed [0, 70] m/s"),
+])
+def test_recordings_are_validated_on_load(tmp_path, change, expect):
+    from smpc_gym.obstacles.recording import TrafficRecording
+
+    path = _recording_with(tmp_path, **change)
+    with pytest.raises(ValueError, match=f"traffic recording {path}: .*"):
+        TrafficRecording.load(path)
+    with pytest.raises(ValueError) as err:
+        TrafficRecording.load(path)
+    assert expect in str(err.value)
+
+
+def test_an_env_refuses_a_recording_with_negative_lengths(tmp_path):
+    import gymnasium as gym
+
+    path = _recording_with(tmp_path, half=lambda r: r.half.__setitem__((..., 0), -2.0))
+    with pytest.raises(ValueError, match="half sizes must be finite and >= 0"):
+        gym.make("smpc_gym/NGSIM-v0", recording=str(path)).reset(seed=0)
+
+
+def test_an_object_array_in_a_recording_names_the_file(tmp_path):
+    from smpc_gym.obstacles.recording import TrafficRecording
+
+    path = tmp_path / "obj.npz"
+    np.savez(path, format_version=np.int64(2), meta=np.array("{}"), seeds=np.array(
+        [{"a": 1}], dtype=object), n_steps=np.zeros(1), pos=np.zeros(1), vel=np.zeros(1),
+             half=np.zeros(1), active=np.zeros(1))
+    with pytest.raises(ValueError, match=f"traffic recording {path}: .*allow_pickle"):
+        TrafficRecording.load(path)

@@ -29,6 +29,11 @@ KAPPA_MAX = 0.05
 """Largest |curvature| of our road model (1/m): lanelet paths beyond it are refused."""
 KNOT_DS = 5.0
 """Spacing of the curvature knots fitted to the centre line (m)."""
+LANE_WIDTH_RANGE = (2.0, 6.0)
+"""Allowed median width of a path's first lanelet (m): outside it the coordinates are not in
+metres (mm give thousands) or the lanelet is not a driving lane."""
+MAX_RECORDING_BYTES = 2_000_000_000
+"""Largest in-memory recording an import may build (checked before allocating it)."""
 SMOOTH_WINDOW = 30.0
 """Savitzky-Golay window of the heading fit (m): NGSIM centre lines are polylines of
 3-10 m segments, so the raw turn per vertex is a comb; the window spans a few of them."""
@@ -161,8 +166,14 @@ def build_frame(scn: Scenario, start: int) -> PathFrame:
     # straight beyond the path's end (the profile is held outside its knots)
     ks, kv = np.append(ks, ks[-1] + KNOT_DS), np.append(kv, 0.0)
     first = scn.lanelets[ids[0]]
+    width = float(np.median(first.width))
+    if not LANE_WIDTH_RANGE[0] <= width <= LANE_WIDTH_RANGE[1]:
+        raise CommonRoadError(
+            f"{scn.path}: lanelet {ids[0]} is {width:.4g} m wide; allowed "
+            f"[{LANE_WIDTH_RANGE[0]:g}, {LANE_WIDTH_RANGE[1]:g}] m (coordinates must be in "
+            "metres): choose another --lanelet")
     return PathFrame(ids, points, cum, ks, kv, _chain(scn.lanelets, ids[0], "right_same"),
-                     _chain(scn.lanelets, ids[0], "left_same"), float(np.median(first.width)))
+                     _chain(scn.lanelets, ids[0], "left_same"), width)
 
 
 def default_lanelet(scn: Scenario) -> int:
@@ -170,12 +181,14 @@ def default_lanelet(scn: Scenario) -> int:
     within half a lane of its centre line (ties: the smallest id)."""
     xy = np.concatenate([o.xy for o in scn.obstacles])
     best, best_n = None, -1
+    why: list[str] = []
     for lid in sorted(scn.lanelets):
         if scn.lanelets[lid].predecessors:
             continue
         try:
             fr = build_frame(scn, lid)
-        except CommonRoadError:
+        except CommonRoadError as exc:
+            why.append(str(exc).removeprefix(f"{scn.path}: "))
             continue
         s, e_y, _ = fr.project(xy)
         n = int(np.sum((np.abs(e_y) < 0.5 * fr.lane_width) & (s >= 0) & (s <= fr.length)))
@@ -183,7 +196,9 @@ def default_lanelet(scn: Scenario) -> int:
             best, best_n = lid, n
     if best is None:
         raise CommonRoadError(f"{scn.path}: no lanelet path satisfies the road model "
-                              f"(|curvature| <= {KAPPA_MAX} 1/m); pass --lanelet")
+                              f"(|curvature| <= {KAPPA_MAX} 1/m, lane width in "
+                              f"[{LANE_WIDTH_RANGE[0]:g}, {LANE_WIDTH_RANGE[1]:g}] m); "
+                              f"pass --lanelet. {'; '.join(why[:3])}")
     return best
 
 
@@ -257,6 +272,12 @@ def import_commonroad(path: str | Path, lanelet: int | None = None, dt: float = 
                               f"with >= {min_duration} s of recording left)")
     n = len(episodes)
     t1 = max(fine.size - k0 for _, k0, *_ in episodes)
+    need = n * t1 * m * (4 * 2 + 4 * 2 + 4 + 1)  # pos, vel, heading, active
+    if need > MAX_RECORDING_BYTES:
+        raise CommonRoadError(
+            f"{scn.path}: the recording would take {need / 1e9:.1f} GB ({n} episodes x {t1} "
+            f"steps x {m} vehicles); at most {MAX_RECORDING_BYTES / 1e9:g} GB: use a larger "
+            "--start-every or --dt, or a shorter scenario")
     pos = np.zeros((n, t1, m, 2), np.float32)
     vel = np.zeros_like(pos)
     head = np.zeros((n, t1, m), np.float32)

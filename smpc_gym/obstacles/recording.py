@@ -43,6 +43,30 @@ def _unpack(d: np.ndarray, q: float) -> np.ndarray:
     """Inverse of :func:`_pack` (exact on the quantised values)."""
     return (np.cumsum(np.cumsum(d.astype(np.int64), axis=1), axis=1) * q).astype(np.float32)
 
+RANGES = {"dt": (0.001, 1.0), "lane_width": (2.0, 6.0), "n_lanes": (1, 12),
+          "half_length": (0.25, 15.0), "half_width": (0.15, 2.5), "speed": (0.0, 70.0)}
+"""What a recording's values may be (s, m, m/s): checked on save and on load."""
+
+
+def check_out_path(path: str | Path) -> Path:
+    """``path`` if a recording can be written there under exactly that name: a file name
+    ending in ``.npz`` (numpy would append it otherwise) that is not a folder, in a folder
+    that is not a file; else a ``ValueError`` naming the path and what is allowed."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder; name the recording file inside it, e.g. "
+                         f"{path / 'traffic.npz'}")
+    if path.suffix != ".npz":
+        raise ValueError(f"{path}: a recording file name must end in .npz (got "
+                         f"{path.suffix or 'no suffix'!r}), e.g. {path.with_suffix('.npz')}")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"{path}: {parent} is a file, not a folder")
+            break
+    return path
+
+
 _RECORDING_KEYS = ("format_version", "meta", "seeds", "n_steps", "pos", "vel", "half",
                    "active")
 _OPTIONAL = ("heading", "ego_start")
@@ -78,18 +102,21 @@ class TrafficRecording:
         return int(self.seeds.size)
 
     def save(self, path: str | Path) -> Path:
-        """Write a compressed ``.npz`` (format :data:`RECORDING_FORMAT`)."""
-        path = Path(path)
+        """Write a compressed ``.npz`` (format :data:`RECORDING_FORMAT`) to exactly ``path``
+        (:func:`check_out_path`), through a temporary file and a rename."""
+        from ..benchmark.store import save_npz_atomic
+
+        path = check_out_path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         self.validate(str(path))
         extra = {} if self.ego_start is None else {"ego_start": self.ego_start}
         if self.heading is not None:
             extra["heading"] = _pack(self.heading, QUANTUM["heading"])
-        np.savez_compressed(path, format_version=np.int64(RECORDING_FORMAT),
-                            meta=np.array(json.dumps(self.meta)), seeds=self.seeds,
-                            n_steps=self.n_steps, pos=_pack(self.pos, QUANTUM["pos"]),
-                            vel=_pack(self.vel, QUANTUM["vel"]), half=self.half,
-                            active=self.active, **extra)
+        save_npz_atomic(path, format_version=np.int64(RECORDING_FORMAT),
+                        meta=np.array(json.dumps(self.meta)), seeds=self.seeds,
+                        n_steps=self.n_steps, pos=_pack(self.pos, QUANTUM["pos"]),
+                        vel=_pack(self.vel, QUANTUM["vel"]), half=self.half,
+                        active=self.active, **extra)
         return path
 
     @classmethod
@@ -122,8 +149,15 @@ class TrafficRecording:
                                                  f"int32 differences in format 2")
                             data[k] = _unpack(data[k], q)
                 meta = json.loads(str(z["meta"]))
+                if not isinstance(meta, dict):
+                    raise ValueError(f"traffic recording {path}: meta must be a JSON object, "
+                                     f"got a {type(meta).__name__}")
         except (zipfile.BadZipFile, OSError, EOFError, json.JSONDecodeError) as exc:
             raise ValueError(f"traffic recording {path} is corrupt or truncated: {exc}") from exc
+        except ValueError as exc:  # numpy's: an object array, a bad header
+            if str(exc).startswith("traffic recording"):
+                raise
+            raise ValueError(f"traffic recording {path}: {exc}") from None
         rec = cls(meta=meta, **data)
         rec.validate(str(path))
         return rec
@@ -156,6 +190,43 @@ class TrafficRecording:
         for k in ("dt", "n_lanes", "lane_width", "reference_lane"):
             if k not in self.meta:
                 raise ValueError(f"traffic recording {name}: meta lacks {k!r}")
+        self._validate_physics(name)
+
+    def _validate_physics(self, name: str) -> None:
+        """Units and physics, as the env's config checks its own: the time step, the lanes,
+        vehicle sizes (of every vehicle that is ever active) and speeds (while active)."""
+        meta = self.meta
+
+        def number(k: str, lo: float, hi: float, unit: str, integer: bool = False) -> None:
+            v = meta[k]
+            ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(
+                v, bool) and np.isfinite(v) and lo <= v <= hi and (not integer or v == int(v))
+            if not ok:
+                raise ValueError(f"traffic recording {name}: meta {k} is {v!r}; allowed "
+                                 f"{'integers ' if integer else ''}[{lo:g}, {hi:g}]"
+                                 f"{' ' + unit if unit else ''}")
+
+        number("dt", *RANGES["dt"], "s")
+        number("lane_width", *RANGES["lane_width"], "m")
+        number("n_lanes", *RANGES["n_lanes"], "", integer=True)
+        number("reference_lane", 0, meta["n_lanes"] - 1, "", integer=True)
+        if not np.all(np.isfinite(self.half)) or np.any(self.half < 0):
+            raise ValueError(f"traffic recording {name}: half sizes must be finite and >= 0 "
+                             "(m)")
+        ever = self.active.any(axis=1)  # (N, M): vehicles that appear in an episode
+        for j, (what, (lo, hi)) in enumerate((("half length", RANGES["half_length"]),
+                                              ("half width", RANGES["half_width"]))):
+            h = self.half[..., j][ever]
+            bad = (h < lo) | (h > hi)
+            if np.any(bad):
+                raise ValueError(f"traffic recording {name}: a vehicle's {what} is "
+                                 f"{h[bad][0]:g} m; allowed [{lo:g}, {hi:g}] m")
+        speed = np.hypot(self.vel[..., 0], self.vel[..., 1])[self.active]
+        if speed.size and speed.max() > RANGES["speed"][1]:
+            raise ValueError(f"traffic recording {name}: a vehicle's speed is "
+                             f"{speed.max():g} m/s; allowed [0, {RANGES['speed'][1]:g}] m/s")
+        if self.heading is not None and not np.all(np.isfinite(self.heading)):
+            raise ValueError(f"traffic recording {name}: non-finite headings")
 
 
 def record_traffic(scene: HighwayScene, seeds: list[int] | np.ndarray, duration: float,
