@@ -23,15 +23,15 @@ _LAZY = {"SMPCAgent": "agents", "MPCAgent": "agents", "LaneKeepingAgent": "agent
 
 def make(name: str, **overrides: Any):
     """``gymnasium.make`` of a named scenario: its short name or full id, any case
-    (``crosswind``, ``Crosswind_bus``, ``smpc_gym/Crosswind-v0``), with the preset's overrides
-    and then ``overrides``."""
+    (``crosswind``, ``Crosswind_bus``, ``smpc_gym/Crosswind-v1``; a name with a version, such
+    as ``Crosswind-v0``, makes that version), with the preset's overrides and then
+    ``overrides``."""
     import gymnasium as gym
 
-    from .benchmark.suite import resolve_scenario, scenario_presets
+    from .benchmark.suite import scenario_entry
 
-    presets = scenario_presets()
-    entry = presets[resolve_scenario(name, presets)]
-    return gym.make(entry["id"], **{**(entry.get("kwargs") or {}), **overrides})
+    _, entry = scenario_entry(name)
+    return gym.make(entry["id"], **{**entry["kwargs"], **overrides})
 
 
 def __getattr__(name: str) -> Any:

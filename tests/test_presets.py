@@ -8,6 +8,7 @@ import yaml
 
 import smpc_gym  # noqa: F401
 from smpc_gym.agents import load_agent_presets
+from smpc_gym.envs.layout import OBS_DIM_V1
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,7 +29,7 @@ def test_shipped_scenario_presets_construct():
     data = yaml.safe_load((ROOT / "envs" / "scenarios.yaml").read_text())
     for name, entry in data.items():
         env = gym.make(entry["id"], **entry.get("kwargs", {}))
-        assert env.reset(seed=0)[0].shape == (161,), name
+        assert env.reset(seed=0)[0].shape == (OBS_DIM_V1,), name  # the presets observe in v1
 
 
 def test_packaged_presets_are_the_top_level_files():

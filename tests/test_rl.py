@@ -77,6 +77,15 @@ def test_checkpoint_for_other_env_or_layout_is_refused(tmp_path, hp_file):
     with pytest.raises(ValueError, match="trained on 'smpc_gym/StaticObstacle-v0', not "
                                          "'smpc_gym/Crosswind-v0'"):
         load_rl_agent(tmp_path / "run" / "final", env_id="smpc_gym/Crosswind-v0")
+    # the same scenario in another observation layout: refused, naming both layouts
+    with pytest.raises(ValueError, match="trained on observation layout v0 \\(dim 161\\); env "
+                                         "smpc_gym/StaticObstacle-v1 observes in layout v1 "
+                                         "\\(dim 379\\)"):
+        load_rl_agent(tmp_path / "run" / "final", env_id="smpc_gym/StaticObstacle-v1")
+    v1 = gym.make("smpc_gym/StaticObstacle-v1")
+    with pytest.raises(ValueError, match="observes in layout v1"):
+        load_rl_agent(tmp_path / "run" / "final", env=v1)
+    load_rl_agent(tmp_path / "run" / "final", env=v1.unwrapped.use_layout("v0"))
     meta_path = tmp_path / "run" / "final.json"
     meta = json.loads(meta_path.read_text())
     meta["layout"], meta["obs_dim"] = "0123456789ab", 99
@@ -181,7 +190,8 @@ def test_missing_rl_extra_gives_one_clear_line(tmp_path):
 
 def test_shipped_checkpoints_are_weights_only():
     """Every shipped checkpoint is the weights-only format (no SB3 zip, no pickle), and the
-    README's checkpoint table covers each (test_readme_checkpoint_table_is_reproduced)."""
+    checkpoint table of docs/training.md covers each
+    (test_readme_checkpoint_table_is_reproduced)."""
     names = sorted(p.stem for p in CHECKPOINT_DIR.glob("*.json"))
     assert len(names) >= 10
     for n in names:
@@ -291,7 +301,7 @@ def test_sac_resume_restores_the_replay_buffer_without_pickles(tmp_path):
 def _readme_checkpoint_table():
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    text = (Path(__file__).resolve().parent.parent / "docs" / "training.md").read_text()
     block = text.split("<!-- shipped-checkpoints -->")[1].split("<!-- /shipped-checkpoints -->")[0]
     rows = [[c.strip() for c in line.strip("|").split("|")] for line in block.splitlines()
             if line.startswith("| ") and not line.startswith("| checkpoint")]
@@ -299,9 +309,10 @@ def _readme_checkpoint_table():
 
 
 def test_readme_checkpoint_table_is_reproduced():
-    """Every shipped checkpoint's episodes on the README's two seeds give its numbers (return
-    to 1% + 0.5, cost and length exactly: torch's float32 kernels differ by an ulp between
-    CPUs; an episode ended by a crash to 10%), and the table lists every shipped checkpoint."""
+    """Every shipped checkpoint's episodes on the two seeds of docs/training.md's table give
+    its numbers (return to 1% + 0.5, cost and length exactly: torch's float32 kernels differ
+    by an ulp between CPUs; an episode ended by a crash to 10%), and the table lists every
+    shipped checkpoint."""
     table = _readme_checkpoint_table()
     shipped = sorted(p.stem for p in CHECKPOINT_DIR.glob("*.json"))
     assert sorted({r[0] for r in table}) == shipped

@@ -22,7 +22,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ..envs.layout import DS_ROAD, H_FORECAST, K_OBSTACLES, OBS_DIM, OBSTACLE_FIELDS, R_ROAD
+from ..envs.layout import LAYOUTS, layout_named, layout_of
 from ..envs.wrappers import InputRates, rate_to_command
 from ..presets import PRESET_DIR  # packaged copies of agents/<algo>.yaml
 
@@ -32,10 +32,35 @@ CHECKPOINT_DIR = Path(str(resources.files("smpc_gym") / "data" / "checkpoints"))
 """Where the shipped checkpoints live (``<algo>_<Scenario>.pt`` + ``.npz`` + ``.json``)."""
 
 
-def layout_signature() -> str:
-    """Short hash of the observation layout; a checkpoint is only valid for the same one."""
-    key = f"{OBS_DIM}:{K_OBSTACLES}x{OBSTACLE_FIELDS}:{H_FORECAST}:{R_ROAD}@{DS_ROAD}"
-    return hashlib.sha1(key.encode()).hexdigest()[:12]
+def layout_signature(name: str = "v0") -> str:
+    """Short hash of observation layout ``name``; a checkpoint is only valid for the same one."""
+    return hashlib.sha1(layout_named(name).signature.encode()).hexdigest()[:12]
+
+
+def env_layout(env_id: str) -> str:
+    """The observation layout of a registered id (its ``observation_layout``; "v0" where the
+    id does not set one)."""
+    spec = gym.spec(env_id)
+    return str((spec.kwargs or {}).get("observation_layout", "v0"))
+
+
+def versionless(env_id: str) -> str:
+    """``smpc_gym/Crosswind-v1`` -> ``smpc_gym/Crosswind``: the versions of an id differ in
+    their observation layout only (same dynamics, rewards and episodes)."""
+    base, sep, version = env_id.rpartition("-v")
+    return base if sep and version.isdigit() else env_id
+
+
+def checkpoint_layout(meta: dict[str, Any], name: str = "checkpoint") -> str:
+    """The name of the layout a checkpoint was trained on (from its recorded signature)."""
+    for lay in LAYOUTS:
+        if meta.get("layout") == layout_signature(lay) and meta.get("obs_dim") == LAYOUTS[
+                lay].dim:
+            return lay
+    raise ValueError(f"{name} records observation layout {meta.get('layout')} (dim "
+                     f"{meta.get('obs_dim')}), none of this smpc-gym's: "
+                     + ", ".join(f"{n} {layout_signature(n)} (dim {lay.dim})"
+                                 for n, lay in LAYOUTS.items()))
 
 
 def require_sb3():
@@ -69,7 +94,10 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> 
     if not path.is_file():
         raise FileNotFoundError(f"hyperparameter file {path} not found (pass --hyperparams)")
     data = yaml.safe_load(path.read_text()) or {}
-    entry = data.get(env_id, data.get("default"))
+    entry = data.get(env_id)
+    if entry is None:  # another version of the same scenario, else the default
+        same = [k for k in data if isinstance(k, str) and versionless(k) == versionless(env_id)]
+        entry = data.get(same[0]) if same else data.get("default")
     if not isinstance(entry, dict):
         raise ValueError(f"{path}: no entry for {env_id!r} and no 'default'")
     return dict(entry)
@@ -226,7 +254,8 @@ class RLAgent:
                      "epsilon": self.epsilon}
             if self.obs_count is not None:
                 stats["count"] = self.obs_count
-        full = {**meta, "obs_dim": OBS_DIM, "layout": layout_signature()}
+        lay = layout_of(int(self.model.observation_space.shape[-1]))
+        full = {**meta, "obs_dim": lay.dim, "layout": layout_signature(lay.name)}
         if self.input_rates is not None:
             full["input_rates"] = self.input_rates.as_dict()
         path = save_checkpoint(Path(prefix), meta["algo"], self.model, stats, full)
@@ -271,15 +300,21 @@ def checkpoint_meta(name_or_path: str | Path) -> tuple[Path, dict[str, Any]]:
         raise ValueError(f"{meta_path}: not valid JSON ({exc})") from None
 
 
-def check_checkpoint(meta: dict[str, Any], name: str, env_id: str | None) -> None:
-    """Refuse a checkpoint of another env id or observation layout, naming both."""
-    if env_id is not None and meta.get("env_id") != env_id:
+def check_checkpoint(meta: dict[str, Any], name: str, env_id: str | None,
+                     layout: str | None = None) -> None:
+    """Refuse a checkpoint of another scenario (env id up to its version) or of another
+    observation layout than ``layout`` (default: ``env_id``'s), naming both."""
+    if env_id is not None and versionless(str(meta.get("env_id"))) != versionless(env_id):
         raise ValueError(f"checkpoint {name} was trained on {meta.get('env_id')!r}, "
                          f"not {env_id!r}")
-    if meta.get("layout") != layout_signature() or meta.get("obs_dim") != OBS_DIM:
-        raise ValueError(f"checkpoint {name} has observation layout "
-                         f"{meta.get('layout')} (dim {meta.get('obs_dim')}); this smpc-gym has "
-                         f"{layout_signature()} (dim {OBS_DIM})")
+    trained = checkpoint_layout(meta, f"checkpoint {name}")
+    if layout is None:
+        layout = env_layout(env_id) if env_id is not None else trained
+    if trained != layout:
+        where = f"env {env_id}" if env_id is not None else "the env"
+        raise ValueError(f"checkpoint {name} was trained on observation layout {trained} (dim "
+                         f"{LAYOUTS[trained].dim}); {where} observes in layout {layout} (dim "
+                         f"{LAYOUTS[layout].dim}): run it on the -{trained} id, or retrain")
 
 
 def load_rl_agent(name_or_path: str | Path, env_id: str | None = None,
@@ -293,7 +328,8 @@ def load_rl_agent(name_or_path: str | Path, env_id: str | None = None,
     prefix, meta = checkpoint_meta(name_or_path)
     if env_id is None and env is not None and env.spec is not None:
         env_id = env.spec.id
-    check_checkpoint(meta, prefix.name, env_id)
+    layout = getattr(getattr(env, "unwrapped", None), "layout", None)
+    check_checkpoint(meta, prefix.name, env_id, layout.name if layout is not None else None)
     if uses_rate_action(meta.get("hyperparams") or {}) and "input_rates" not in meta:
         raise ValueError(f"checkpoint {prefix.name} was trained on input rates (env_wrapper) "
                          "but its JSON has no 'input_rates': refusing to run it as a command "

@@ -19,6 +19,7 @@ from ..envs.wrappers import InputRateAction
 from .rl import (
     EpisodeCost,
     RLAgent,
+    env_layout,
     evaluate_on_seeds,
     layout_signature,
     literal_call,
@@ -186,7 +187,7 @@ class TrainingRun:
         return {"algo": self.algo, "env_id": self.env_id, "seed": self.seed,
                 "env_kwargs": self.env_kwargs, "hyperparams": self.hp, "n_envs": self.n_envs,
                 "eval_freq": self.eval_freq, "eval_seeds": list(self.eval_seeds),
-                "layout": layout_signature()}
+                "layout": layout_signature(env_layout(self.env_id))}
 
     def previous(self) -> dict[str, Any] | None:
         """The checkpoint's metadata if ``out`` holds this same run; refuses another run (naming

@@ -39,6 +39,19 @@ COLUMNS = (*KEY, "status", "error", "reason", "steps", *METRICS, "nominal_risk",
            "plan_status")
 
 
+def agent_layout(spec: dict[str, Any], scenario: str) -> str | None:
+    """The observation layout an agent of a resolved suite entry must observe in: an RL
+    checkpoint's (filtered or not), None for agents that read every layout."""
+    if spec["kind"] == "rl":
+        from ..agents.rl import checkpoint_layout, checkpoint_meta
+
+        prefix, meta = checkpoint_meta(spec["checkpoints"][scenario])
+        return checkpoint_layout(meta, f"checkpoint {prefix.name}")
+    if spec["kind"] == "filter":
+        return agent_layout(spec["inner"], scenario)
+    return None
+
+
 def make_agent(spec: dict[str, Any], env, scenario: str):
     """Build the agent of a resolved suite entry for ``env``."""
     kind = spec["kind"]
@@ -89,6 +102,9 @@ def run_episode(task: dict[str, Any], out: str | None = None,
         video = bool(task.get("video")) and out is not None
         env = gym.make(task["env"]["id"], **task["env"]["kwargs"],
                        **({"render_mode": "rgb_array"} if video else {}))
+        layout = agent_layout(task["agent_spec"], task["scenario"])
+        if layout is not None:  # same episode, observed in the layout the policy was trained on
+            env.unwrapped.use_layout(layout)
         agent = make_agent(task["agent_spec"], env, task["scenario"])
         cfg = env.unwrapped.config
         name = video_name(task["scenario"], task["agent"], task["seed"])

@@ -110,10 +110,22 @@ def scenario_presets() -> dict[str, dict[str, Any]]:
     return _read_yaml(SCENARIO_FILE, "scenario preset")
 
 
+def _versionless(env_id: str) -> str:
+    base, sep, version = env_id.rpartition("-v")
+    return base if sep and version.isdigit() else env_id
+
+
+def _version(name: str) -> str | None:
+    """"v0" of ``smpc_gym/Crosswind-v0`` or ``Crosswind-v0``; None without a version."""
+    base, sep, version = name.strip().rpartition("-v")
+    return f"v{version}" if sep and base and version.isdigit() else None
+
+
 def resolve_scenario(name: str, presets: dict[str, Any] | None = None) -> str:
-    """The preset name of ``name``: a short name or a full env id, in any case
-    (``crosswind``, ``Crosswind``, ``smpc_gym/Crosswind-v0``, ``Crosswind-v0``). A full id
-    names the preset of that id without overrides."""
+    """The preset name of ``name``: a short name or a full env id of any version, in any case
+    (``crosswind``, ``Crosswind``, ``smpc_gym/Crosswind-v1``, ``Crosswind-v0``). A full id
+    names the preset of that scenario without overrides (:func:`scenario_entry` keeps the
+    id's version)."""
     presets = scenario_presets() if presets is None else presets
     if not isinstance(name, str) or not name.strip():
         raise ValueError(f"scenario name must be a non-empty string, got {name!r}; allowed: "
@@ -124,12 +136,25 @@ def resolve_scenario(name: str, presets: dict[str, Any] | None = None) -> str:
             return k
     plain = [k for k, e in presets.items() if not (e or {}).get("kwargs")]
     for k in plain:
-        eid = presets[k]["id"].lower()
-        if key in (eid, eid.split("/")[-1], eid.split("/")[-1].rsplit("-", 1)[0]):
+        eid = _versionless(presets[k]["id"].lower())
+        if _versionless(key) in (eid, eid.split("/")[-1]):
             return k
     raise ValueError(f"unknown scenario {name!r}; allowed (short name or full id, any case): "
                      f"{sorted(presets)} (from {SCENARIO_FILE}) or "
-                     f"{sorted({presets[k]['id'] for k in plain})}")
+                     f"{sorted({presets[k]['id'] for k in plain})} (any version -v0, -v1)")
+
+
+def scenario_entry(name: str, presets: dict[str, Any] | None = None
+                   ) -> tuple[str, dict[str, Any]]:
+    """(preset name, {"id", "kwargs"}) of ``name`` (:func:`resolve_scenario`); a name with a
+    version (``Crosswind-v0``) gets the preset's id in that version."""
+    presets = scenario_presets() if presets is None else presets
+    key = resolve_scenario(name, presets)
+    entry = {"id": presets[key]["id"], "kwargs": dict(presets[key].get("kwargs") or {})}
+    version = _version(name)
+    if version is not None:
+        entry["id"] = f"{_versionless(entry['id'])}-{version}"
+    return key, entry
 
 
 def resolve_agent(name: str, smpc_presets: dict[str, Any] | None = None) -> str:
@@ -168,12 +193,14 @@ def _check_scenario(name: str, entry: dict[str, Any], where: str) -> None:
 
 def _checkpoint_for(ref: str, scenario: str, entry: dict[str, Any], agent: str,
                     where: str) -> str:
-    """Validate that checkpoint ``ref`` was trained on the scenario's env id and layout."""
-    from ..agents.rl import check_checkpoint, checkpoint_meta
+    """Validate that checkpoint ``ref`` was trained on the scenario (its env id up to the
+    version) in a known layout: the runner lets it observe in that layout (the same
+    episodes, :func:`smpc_gym.benchmark.runner.agent_layout`)."""
+    from ..agents.rl import check_checkpoint, checkpoint_layout, checkpoint_meta
 
     try:
         prefix, meta = checkpoint_meta(ref)
-        check_checkpoint(meta, str(prefix), entry["id"])
+        check_checkpoint(meta, str(prefix), entry["id"], checkpoint_layout(meta, str(prefix)))
     except (ValueError, FileNotFoundError) as exc:
         raise ValueError(f"{where}: agent {agent!r} on scenario {scenario!r}: {exc}") from None
     seen = _scenes_seen_in_training(meta, entry)
@@ -229,7 +256,8 @@ def _resolve_rl(name: str, algo: str, path: str, scenarios: dict[str, Any],
         shipped = CHECKPOINT_DIR / f"{algo}_{s}"
         kwargs = {k: v for k, v in entry["kwargs"].items() if k != "max_episode_steps"}
         meta = checkpoint_meta(shipped)[1] if shipped.with_suffix(".json").is_file() else {}
-        if meta.get("env_id") != entry["id"] or (meta.get("env_kwargs") or {}) != kwargs:
+        same_id = _versionless(str(meta.get("env_id"))) == _versionless(entry["id"])
+        if not same_id or (meta.get("env_kwargs") or {}) != kwargs:
             raise ValueError(
                 f"{where}: agent {name!r} has no checkpoint of its own for scenario {s!r} "
                 f"({entry['id']} with {kwargs}); shipped {shipped.name!r} is "
@@ -330,13 +358,11 @@ def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
             entry = {"id": entry["id"], "kwargs": dict(entry.get("kwargs") or {})}
         else:
             try:
-                name = resolve_scenario(s, presets)
+                name, entry = scenario_entry(s, presets)
             except ValueError as exc:
                 own = sorted(next(iter(v)) for v in inline_names.values())
                 own = f" or this suite's own {own}" if own else ""
                 raise ValueError(f"{where}: {exc}{own}") from None
-            entry = {"id": presets[name]["id"],
-                     "kwargs": dict(presets[name].get("kwargs") or {})}
         if name in scenarios:
             raise ValueError(f"{where}: scenario {name!r} is listed twice")
         scenarios[name] = entry

@@ -74,9 +74,10 @@ def stage_values(ltv, exact, rollout, wind_aware, form, Xg, Ug, x0, u_prev, ob, 
                  theta_min, a_lat_max, sides, time_gap, order,
                  Ax, l, u, q, a_idx, b_idx, os_idx, oe_idx, r_dyn, r_rate, r_road, r_yaw,
                  r_obs, iu, du_max, qd, q_terminal, rd, big, ego_half, stretch, heading_margin,
-                 forecast_error, Sigma, g_road, n, rhs, gam, centers, axes):
+                 forecast_error, Sigma, g_road, n, rhs, gam, centers, axes, road_b):
     """Fill the QP values for one iteration and the plan's diagnostics (Sigma, g_road, n, rhs,
-    gam, centers, axes: the enclosing ellipses' semi-axes) in place. ``Xg`` (T+1, 6), ``Ug``
+    gam, centers, axes: the enclosing ellipses' semi-axes; road_b (2, T): the untightened e_y
+    bounds at the predicted s) in place. ``Xg`` (T+1, 6), ``Ug``
     (T, 2) is the linearisation guess; with ``rollout`` the LTV model is linearised along
     the nonlinear model rolled out from ``x0`` under ``Ug`` and the forecast mean instead,
     each step's affine term taken from that rollout (the nominal of ``Ug`` is then the
@@ -165,8 +166,9 @@ def stage_values(ltv, exact, rollout, wind_aware, form, Xg, Ug, x0, u_prev, ob, 
     for k in range(T):
         g_road[k] = zq * sqrt(max(Sigma[k + 1, EY, EY], 0.0))
         s_next = Xg[k + 1, S]
-        lo = _sample(s_next, road_ds, road_lo) + g_road[k]
-        hi = _sample(s_next, road_ds, road_hi) - g_road[k]
+        road_b[0, k] = _sample(s_next, road_ds, road_lo)
+        road_b[1, k] = _sample(s_next, road_ds, road_hi)
+        lo, hi = road_b[0, k] + g_road[k], road_b[1, k] - g_road[k]
         mid = 0.5 * (lo + hi)
         lb[k], ub[k] = min(lo, mid), max(hi, mid)
     # --- obstacles: predicted centres and covariances at steps 1..T, half-planes ---

@@ -47,8 +47,9 @@ class PlannerSettings:
     """Use the wind forecast (mean as known disturbance, std in Sigma); False: forecast-blind."""
     forecast_correlation: bool = True
     """Propagate the wind-forecast errors as correlated states (bias, trend, AR(1)
-    turbulence, location; MODEL.md 7) when the forecast's error model is known
-    (``PlannerInput.forecast_error``); False: an independent term per step (the thesis)."""
+    turbulence, location; docs/model.md, section Covariance propagation) when the
+    forecast's error model is known (``PlannerInput.forecast_error``); False: an independent
+    term per step (the thesis)."""
     noise_scale: float = 1.0
     """Multiplier on the model-mismatch covariance Sigma_w (0 disables it)."""
     sigma_w: tuple[tuple[float, ...], ...] | None = None
@@ -82,14 +83,15 @@ class PlannerSettings:
     to ~1e-8; PIQP has no warm start) or "daqp" (DAQP's dual active set on the condensed QP,
     states eliminated, warm-started from the shifted active set; exact; PIQP on the full QP
     where a slack is needed). Every solver gives the same Plan, statuses and
-    fallback chain (README, "Measured here", for the choice of the default)."""
+    fallback chain (docs/performance.md, section SMPC step time per solver, for the choice of
+    the default)."""
     exact_eps: float = 1e-8
     """PIQP's absolute tolerance (its relative one is a tenth of it)."""
     eps: float = 1e-3
     """OSQP absolute and relative tolerance (receding horizon)."""
     sh_eps: float = 1e-4
-    """OSQP tolerance of the single-horizon algorithm (an offline plan, or an episode's first:
-    at 1e-3 its planned clearance scattered by +-3 cm around the converged one)."""
+    """OSQP tolerance of the single-horizon algorithm (an offline plan, or an episode's first),
+    tighter than ``eps`` so a converged plan's clearance does not depend on where ADMM stopped."""
     max_iter: int = 4000
     """OSQP iteration limit (single horizon)."""
     receding_max_iter: int = 40
@@ -97,17 +99,23 @@ class PlannerSettings:
     needs 5-20); the refinement below may add iterations."""
     refine_tolerance: float = 0.01
     """Largest constraint violation (m; rad, m/s for other rows) a plan may keep: beyond it
-    ADMM goes on (``refine_max_iter``). OSQP's relative tolerance at eps 1e-3 left up to 9 cm
-    on the tightened obstacle rows during an avoidance, and the closed loop then passed 0.14 m
-    from the obstacle instead of the 0.32 m of an accurately solved SMPC (Crosswind-v0)."""
+    the solver refines (solver "osqp": more ADMM iterations, up to ``refine_max_iter``; solver
+    "hybrid": one PIQP solve). OSQP's relative tolerance alone can leave the tightened
+    obstacle rows violated by centimetres during an avoidance, which costs closed-loop margin
+    (docs/performance.md, section Solver accuracy and the closed-loop margin)."""
     refine_max_iter: int = 500
-    """Solver "osqp": ADMM iterations a solve may add to meet ``refine_tolerance`` (0: no
-    refinement, the real-time preset; then plans keep up to ``slack_tolerance`` of
-    violation, "inexact"). "hybrid" refines by one PIQP solve instead."""
+    """Solver "osqp": ADMM iterations a solve may add to meet ``refine_tolerance``. 0: no
+    refinement (the real-time preset ``smpc_realtime``): a converged solve is used as OSQP
+    returns it at ``eps`` (absolute and relative, so its violation is not bounded by
+    ``refine_tolerance``), and a solve stopped by its iteration budget only if every row holds
+    to ``slack_tolerance`` ("inexact" in the solver counts). "hybrid" refines by one PIQP
+    solve instead."""
     slack_tolerance: float = 0.05
     """Plans whose constraint slack exceeds this (m) are "soft" and trigger the fallback."""
     fallback: tuple[str, ...] = ("lower_p", "brake")
-    """Fallback chain: "lower_p" re-solves at p = 0.5; "brake" holds the steering and brakes."""
+    """Fallback chain: "lower_p" re-solves a soft plan's problem at p = 0.5 and uses that plan
+    when it needs less slack; "brake" (no solution at all) brakes at the jerk limit and steers
+    by the LQR lane keeper toward the reference."""
     traffic: bool = False
     """Traffic rules (highway scenes): follow a moving vehicle ahead in the target lane with
     ``time_gap`` instead of passing it, ignore vehicles behind in the ego's lane; the agent
@@ -237,3 +245,6 @@ class Plan:
     violation: float = 0.0
     """Largest violation of the QP's constraints by the plan (m; rad, m/s on other rows)."""
     sides: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    road_bounds: np.ndarray = field(default_factory=lambda: np.zeros((2, 0)))
+    """(2, T) untightened e_y bounds (lower, upper) of the states at steps 1..T, at their
+    predicted s (m): the tightened bounds are these -/+ ``gamma_road``."""

@@ -183,6 +183,7 @@ class SMPCPlanner:
         g_road, n = np.empty(T), np.empty((K, T, 2))
         rhs, gam, centers = np.empty((K, T)), np.empty((K, T)), np.empty((K, T, 2))
         axes = np.empty((K, T, 2))
+        road_b = np.empty((2, T))
         road_lo, road_hi = self._road_bounds(inp)
         Xl = np.array(Xg, dtype=float)  # the linearisation trajectory (the rollout is written in)
         miss = stage_values(cfg.model.startswith("ltv"), self.exact,
@@ -197,7 +198,8 @@ class SMPCPlanner:
                      qp.r_dyn, qp.r_rate, qp.r_road, qp.r_yaw, qp.r_obs, qp.iu,
                      qp.du_max, self._qd, float(w.q_terminal), self._rd, BIG,
                      self._ego_half, cfg.ellipse_stretch, cfg.heading_margin,
-                     self._forecast_error(inp), Sigma, g_road, n, rhs, gam, centers, axes)
+                     self._forecast_error(inp), Sigma, g_road, n, rhs, gam, centers, axes,
+                     road_b)
         if miss > 1e-12:  # a structural zero of the model was not one: say so, keep driving
             if not self.solver_counts["pattern_miss"]:
                 warnings.warn(f"model entry {miss:g} outside the QP's stored sparsity pattern; "
@@ -207,7 +209,8 @@ class SMPCPlanner:
         if cfg.solver not in ("piqp", "daqp"):  # these read the values at their solve
             qp.push()
         res = self._solve(qp, warm, warm_y, admm_iter)
-        return res, dict(sigma=Sigma, gamma_road=g_road, gamma_obstacles=gam, normals=n,
+        return res, dict(sigma=Sigma, gamma_road=g_road, road_bounds=road_b,
+                         gamma_obstacles=gam, normals=n,
                          rhs=rhs, obstacle_centers=centers, obstacle_axes=axes,
                          active=inp.obstacles[:, 0] > 0.5)
 

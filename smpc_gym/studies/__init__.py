@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ..options import refuse_unknown
-from . import accuracy, calibration, crosswind, forms, location, risk, uncertainty
+from . import accuracy, calibration, crosswind, forms, horizon, location, risk, uncertainty
 
 STUDIES = {"risk": (risk.run, risk.RiskConfig), "location": (location.run,
                                                              location.LocationConfig),
@@ -16,7 +16,8 @@ STUDIES = {"risk": (risk.run, risk.RiskConfig), "location": (location.run,
            "uncertainty": (uncertainty.run, uncertainty.UncertaintyConfig),
            "forms": (forms.run, forms.FormsConfig),
            "accuracy": (accuracy.run, accuracy.AccuracyConfig),
-           "calibration": (calibration.run, calibration.CalibrationConfig)}
+           "calibration": (calibration.run, calibration.CalibrationConfig),
+           "horizon": (horizon.run, horizon.HorizonConfig)}
 QUICK: dict[str, dict[str, Any]] = {
     "risk": {"ps": (0.5, 0.9, 0.99), "boundary_distances": (20.0, 40.0),
              "boundary_scales": (1.0, 8.0), "boundary_ps": (0.5, 0.9, 0.99)},
@@ -30,6 +31,8 @@ QUICK: dict[str, dict[str, Any]] = {
                     "samples": 2000, "open_loop_seeds": (10000, 10001),
                     "closed_loop_ps": (0.9,), "closed_loop_scenarios": ("StaticObstacle",),
                     "closed_loop_seeds": 4, "workers": 1},
+    "horizon": {"ps": (0.9,), "cells": (("Crosswind", "bus"),), "seeds": (98003, 98004),
+                "samples": 300, "workers": 1},
 }
 
 
