@@ -1,5 +1,5 @@
-"""The README's table of the shipped checkpoints: each one's deterministic episode on two fixed
-evaluation seeds (tests/test_rl.py re-runs them against the table).
+"""The table of the shipped checkpoints in docs/training.md: each one's deterministic episode
+on two fixed evaluation seeds (tests/test_rl.py re-runs them against the table).
 
     python benchmarks/shipped_checkpoint_table.py
 """

@@ -151,7 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record the first N episodes of each (scenario, agent) as MP4 in "
                    "--out/videos (needs the video extra)")
     st = cmd("study", "reproduce one of the thesis's studies")
-    st.add_argument("name", help="risk, location, crosswind, uncertainty, forms or accuracy")
+    st.add_argument("name", help="risk, location, crosswind, uncertainty, forms, accuracy or "
+                    "calibration")
     st.add_argument("--config", default=None, help="YAML of the study's options; None: "
                     "benchmarks/studies/<name>.yaml if present")
     st.add_argument("--quick", action="store_true", help="the reduced form the tests run")

@@ -1,4 +1,4 @@
-"""Crosswind over the road (MODEL.md section 7, reconstructing thesis 3.3).
+"""Crosswind over the road (docs/model.md, section Wind; the thesis names it in section 3.3).
 
 Lateral wind ``w_y(s, t) = mean profile(s) + turbulence(t)``, positive blowing toward +e_y.
 The mean profile is a constant plus components along ``s``: 1-cos gusts, sharp edges (bridge
@@ -8,7 +8,8 @@ control step: ``w'_{k+1} = phi w'_k + sigma_u sqrt(1 - phi^2) eps_k``, ``phi = e
 A :class:`WindForecast` is what an agent receives: mean and standard deviation of the lateral
 wind along its horizon, ``mean[j]`` for the wind the plant applies during control step j from
 now (the wind at the start of that step: index 0 is the wind of the coming step). Its errors
-are drawn per episode and are persistent, not independent per step (MODEL.md section 7):
+are drawn per episode and are persistent, not independent per step (docs/model.md, section
+Wind forecast):
 
 * a bias ``b ~ N(0, bias_std^2)``;
 * a trend ``g t_j``, ``g ~ N(0, growth^2)`` (m/s per s of lead time);

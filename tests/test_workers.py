@@ -65,6 +65,11 @@ def _summary(rows):
             for r in rows}
 
 
+HANG_TIMEOUT = 5.0
+"""--episode-timeout of the crash-and-hang test (s): the deadline runs from submission, so it
+must cover a fresh worker's start (spawn, imports, cached kernels: 2-3 s on a loaded 2-core
+host) and the 30-step episodes of the other agents."""
+
 EXPECTED = {("bad_agents:crash", 3): ("failed", "worker died"),
             ("bad_agents:crash", 4): ("failed", "worker died"),
             ("bad_agents:hang", 3): ("failed", "timeout"),
@@ -72,15 +77,28 @@ EXPECTED = {("bad_agents:crash", 3): ("failed", "worker died"),
             ("lane_keeping", 3): ("ok", ""), ("lane_keeping", 4): ("ok", "")}
 
 
+def _warm_kernels():
+    """Compile (or load) the numba kernels a lane-keeping episode needs in this process, so the
+    cache on disk is written before any worker starts (a worker then loads, not compiles)."""
+    import gymnasium as gym
+
+    from smpc_gym.agents import LaneKeepingAgent, rollout
+
+    env = gym.make("smpc_gym/StaticObstacle-v0", max_episode_steps=30)
+    rollout(env, LaneKeepingAgent(env), seed=3)
+    env.close()
+
+
 def test_crash_and_hang_fail_only_their_episodes_on_both_backends(bad_agents):
+    _warm_kernels()
     suite = load_suite(bad_agents / "suite.yaml")
     rows = run_suite(suite, bad_agents / "proc", workers=2, progress=False,
-                     episode_timeout=45)  # > a fresh worker's start on a loaded host
+                     episode_timeout=HANG_TIMEOUT)
     assert _summary(rows) == EXPECTED
     pytest.importorskip("ray")
     before = set(Path(tempfile.gettempdir()).glob("smpcray_*"))
     ray_rows = run_suite(suite, bad_agents / "ray", workers=2, backend="ray", progress=False,
-                         episode_timeout=45)  # > a fresh worker's start on a loaded host
+                         episode_timeout=HANG_TIMEOUT)
     assert _summary(ray_rows) == EXPECTED
     key = ("scenario", "agent", "seed", "status", "error", "steps")
     assert sorted(tuple(r[k] for k in key) for r in rows) == sorted(

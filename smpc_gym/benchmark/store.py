@@ -329,7 +329,7 @@ class ResultsFolder:
             return None
         names = ["episodes.csv", "manifest.json", "report.md"]
         for pattern in ("metrics_*.png", "trajectories_*.png", "step_times.png",
-                        "violation_vs_p.png", "violation_vs_risk.png"):
+                        "violation_vs_p.png"):
             names += [f.name for f in self.out.glob(pattern)]
         try:
             with self.path.open(newline="", errors="replace") as f:

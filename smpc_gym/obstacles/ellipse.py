@@ -1,4 +1,5 @@
-"""Ellipse obstacles in the road-aligned frame (thesis eq. 3.16, MODEL.md section 1).
+"""Ellipse obstacles in the road-aligned frame (thesis eq. 3.16; docs/model.md, section
+Truth geometry).
 
 Semi-axis ``a`` lies along s, ``b`` along e_y. An obstacle's ellipse is INFLATED by the ego's
 half length and half width, so the ego can be treated as a point (its CoG), as the thesis does.

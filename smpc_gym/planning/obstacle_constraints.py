@@ -30,13 +30,14 @@ distance.
 ``Sigma`` here is the sum of the ego's (s, e_y) covariance at step k and the obstacle's
 position covariance (detection std, growing with lead time for a moving obstacle).
 
-The ellipse COVERS the bodies (MODEL.md section 1): per step, the axis-aligned box that holds
-the Minkowski sum of the ego's rectangle (at its predicted heading) and the obstacle's (at the
-heading of its velocity) is enclosed by the ellipse through the box's corners with
-``a = stretch * half length`` (:func:`~smpc_gym.obstacles.geometry.enclosing_ellipse_axes`),
-so a plan that keeps the ego's CoG outside it cannot touch the obstacle. (The thesis's
-point-ego ellipse inflated by the ego's half sizes is inscribed in that sum and misses corner
-contacts.) The follow half-plane is vertical, so it needs only the box's half length.
+The ellipse COVERS the bodies (docs/model.md, section Truth geometry): per step, the
+axis-aligned box that holds the Minkowski sum of the ego's rectangle (at its predicted heading)
+and the obstacle's (at the heading of its velocity) is enclosed by the ellipse through the
+box's corners with ``a = stretch * half length``
+(:func:`~smpc_gym.obstacles.geometry.enclosing_ellipse_axes`), so a plan that keeps the ego's
+CoG outside it cannot touch the obstacle. (The thesis's point-ego ellipse inflated by the ego's
+half sizes is inscribed in that sum and misses corner contacts.) The follow half-plane is
+vertical, so it needs only the box's half length.
 """
 
 from __future__ import annotations

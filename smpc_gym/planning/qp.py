@@ -1,4 +1,4 @@
-"""The horizon QP with a FIXED sparsity pattern (MODEL.md section 5), solved by OSQP.
+"""The horizon QP with a FIXED sparsity pattern, solved by OSQP (docs/model.md, section The QP).
 
 Decision vector ``z = [x_0 .. x_T, u_0 .. u_{T-1}, eps_road (T), eps_obs (K*T)]``. The sparse
 matrices are assembled once; every control step writes new values straight into the CSC data

@@ -2,8 +2,9 @@
 
 * Covariance: ``Sigma_{k+1} = A_k Sigma_k A_k^T + D Sigma_w D^T`` with ``Sigma_0 = 0``
   (eq. 3.14, D = I), plus the wind-forecast term ``E_k (dY/dw)^2 sigma_w,k^2 E_k^T``
-  (MODEL.md 7). With a stabilising feedback K (closed-loop paradigm) ``A_k + B_k K`` replaces
-  ``A_k``, which keeps Sigma bounded over long horizons.
+  (docs/model.md, section Covariance propagation). With a stabilising feedback K
+  (closed-loop paradigm) ``A_k + B_k K`` replaces ``A_k``, which keeps Sigma bounded over
+  long horizons.
 * Tightening: ``P(g^T xi <= l) >= p``  ->  ``g^T z <= l - gamma``,
   ``gamma = Phi^{-1}(p) sqrt(g^T Sigma g) = sqrt(2 g^T Sigma g) erfinv(2p - 1)`` (eq. 3.19).
 """
@@ -85,7 +86,8 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.n
 
 @njit(cache=True)
 def propagate_covariance_forecast(A, B, K, Sigma_w, Ew, dt, err, c_loc, Sigma):
-    """Eq. 3.14 with the wind-forecast error carried as augmented states (MODEL.md 7).
+    """Eq. 3.14 with the wind-forecast error carried as augmented states (docs/model.md,
+    section Covariance propagation).
 
     The error of the wind applied in step k is ``omega_k = b + g t_k + tau_k + c_k z``
     (``t_k = k dt``): a per-episode bias ``b ~ N(0, err[0]^2)``, a trend ``g ~ N(0, err[1]^2)``,

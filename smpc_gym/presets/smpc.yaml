@@ -16,9 +16,10 @@ smpc_thesis_open_loop:
 mpc:
   p: 0.5
   noise_scale: 0.0
-# real-time: no refinement of OSQP's eps-1e-3 solution (p99 within 5 ms at T = 40 on this
-# machine), at the price of up to 5 cm of violation of the tightened constraints and about
-# half the closed-loop margin (see README, "solver accuracy")
+# real-time: OSQP's eps-1e-3 solution used as it comes, no refinement: a bounded step time, at
+# the price of plans that may break the tightened constraints by what OSQP's relative
+# tolerance leaves, and less closed-loop margin (PlannerSettings.refine_max_iter; measured in
+# docs/performance.md, section "Solver accuracy and the closed-loop margin")
 smpc_realtime:
   p: 0.9
   solver: osqp

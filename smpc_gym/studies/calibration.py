@@ -1,4 +1,4 @@
-"""Study: does the risk parameter keep its promise? (not in the thesis; issue 12)
+"""Study: does the risk parameter keep its promise? (not in the thesis)
 
 (a) Open loop. At the first control step of a closed-loop SMPC episode where an obstacle
     constraint is active (its planned slack below 1 cm), N worlds are drawn from the env's own

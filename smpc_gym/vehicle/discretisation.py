@@ -1,4 +1,5 @@
-"""Exact zero-order-hold discretisation of a linear(ised) model (MODEL.md section 3).
+"""Exact zero-order-hold discretisation of a linear(ised) model (docs/model.md, section
+Discretisation).
 
 The thesis discretises its LPV model with forward Euler (eq. 3.7): ``A = I + A_c dt``. At
 dt = 0.05 s the lateral modes have dt lambda of about -0.45, where Euler gives 0.55 and the

@@ -1,6 +1,6 @@
-"""Nonlinear road-aligned bicycle model with crosswind (thesis eq. 3.1-3.4, MODEL.md section 2)
-and its linearisations: the LPV model of eq. 3.5-3.7 and the exact Jacobian (LTV), each
-discretised by forward Euler (the thesis's eq. 3.7) or exactly (zero-order hold).
+"""Nonlinear road-aligned bicycle model with crosswind (thesis eq. 3.1-3.4; docs/model.md,
+section Plant) and its linearisations: the LPV model of eq. 3.5-3.7 and the exact Jacobian
+(LTV), each discretised by forward Euler (the thesis's eq. 3.7) or exactly (zero-order hold).
 
 All functions are pure and compiled with numba; parameters come as the flat array of
 :meth:`VehicleParams.as_array`. State ``x = [vx, vy, r, e_psi, e_y, s]`` (m/s, m/s, rad/s,
@@ -69,14 +69,16 @@ def _aero(vx, vy, ce, se, w_x, w_y, p):
 @njit(cache=True)
 def aero_side_force(vx, vy, e_psi, w_x, w_y, p):
     """Aerodynamic side force Y_w = 0.5 rho A C_y(beta) V_rel^2 (N), C_y = C_ybeta * beta
-    saturated at |beta| = beta_sat, beta = atan2(w_yb - vy, vx - w_xb) (MODEL.md section 7).
+    saturated at |beta| = beta_sat, beta = atan2(w_yb - vy, vx - w_xb) (docs/model.md, section
+    Wind force).
     Positive toward +y (left): a wind blowing toward +e_y pushes the vehicle to +e_y."""
     return _aero(vx, vy, cos(e_psi), sin(e_psi), w_x, w_y, p)
 
 
 @njit(cache=True)
 def _rhs(vx, vy, r, ep, ey, delta, cd, ax, kappa, w_x, w_y, p):
-    # Thesis eq. 3.1 with exact slip angles (3.3) and the aerodynamic force (MODEL.md 2, 7).
+    # Thesis eq. 3.1 with exact slip angles (3.3) and the aerodynamic force (docs/model.md,
+    # sections Plant and Wind force).
     # cd = cos(delta) is passed in: it is constant over a control step.
     m, iz, a, b = p[P_M], p[P_IZ], p[P_A], p[P_B]
     vxe = max(vx, p[P_VMIN])  # low-speed guard
@@ -151,7 +153,8 @@ def rk4_step_batch(xs, us, dt, n_sub, kappa_s, kappa_v, w_x, w_y, p):
 
 @njit(cache=True)
 def wind_force_gain(vx, p):
-    """dY_w/dw_y at small angles: 0.5 rho A C_ybeta vx (N per m/s), MODEL.md section 7."""
+    """dY_w/dw_y at small angles: 0.5 rho A C_ybeta vx (N per m/s); docs/model.md, section
+    Wind force."""
     return 0.5 * p[P_RHO] * p[P_AREA] * p[P_CYB] * max(vx, p[P_VMIN])
 
 

@@ -1,4 +1,4 @@
-"""Vehicle parameter sets (MODEL.md section 8) as frozen dataclasses.
+"""Vehicle parameter sets (docs/model.md, section Parameter sets) as frozen dataclasses.
 
 Tyre cornering stiffnesses are PER TYRE (N/rad); the bicycle model carries the factor 2.
 """
@@ -135,10 +135,12 @@ def with_neutral_steer_point(params: VehicleParams, d_n: float, tag: str) -> Veh
     return params.replace(name=f"{params.name}_{tag}", C_f=c_f, C_r=cs - c_f, tags=(tag,))
 
 
-#: Passenger car of Gray, Gao et al. (ITSC 2013), as used by the thesis (MODEL.md section 8).
+#: Passenger car of Gray, Gao et al. (ITSC 2013), as used by the thesis (docs/model.md, section
+#: Parameter sets).
 CAR = VehicleParams(tags=("understeer",))
 
-#: Bus-like heavy rigid vehicle (illustrative, MODEL.md section 8): large side area.
+#: Bus-like heavy rigid vehicle (illustrative; docs/model.md, section Parameter
+#: sets): large side area.
 BUS = VehicleParams(
     name="bus", m=15000.0, I_z=1.5e5, a=3.5, b=2.5, C_f=125e3, C_r=250e3, length=12.0,
     width=2.55, side_area=35.0, c_y_beta=3.0, delta_max=0.5, delta_rate_max=0.3, a_min=-4.0,
