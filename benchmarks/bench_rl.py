@@ -5,7 +5,7 @@ chosen from, and the plateau test of the training curves under a folder.
     python benchmarks/bench_rl.py                 # throughput table
     python benchmarks/bench_rl.py --plateau runs/rl   # plateau of every */*/curve.csv
 
-Plateau (issue 14): a run has plateaued when the mean evaluation return over the last 20% of
+Plateau: a run has plateaued when the mean evaluation return over the last 20% of
 its budget is within 2% of its best evaluation (of the best's magnitude). The best of many
 evaluations sits above the level the curve settles at, so the table also gives the gap in
 units of the episodes' spread (return std / sqrt(episodes), averaged over the last 20%; every

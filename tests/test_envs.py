@@ -301,7 +301,7 @@ def test_rollout_records_the_same_episode_as_a_hand_written_loop():
     assert ep.reason == info["reason"] and (ep.step_times > 0).all()
 
 
-# --- truth geometry: collisions on the bodies (oriented rectangles), issue 12 ----------------
+# --- truth geometry: collisions on the bodies (oriented rectangles) -------------------------
 def _independent_world(road, s, e_y, psi):
     """World pose by scipy quadrature of the centre line (independent of road.world_table)."""
     from scipy.integrate import quad

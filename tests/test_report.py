@@ -51,7 +51,7 @@ def test_bootstrap_interval_stays_in_the_range_of_the_data():
 
 
 def test_report_with_rates_at_0_and_1_does_not_crash(tmp_path):
-    # the crash of issue 18: a lane keeper that collides in every episode
+    # a lane keeper that collides in every episode once crashed the report (rates at 0 and 1)
     rows = []
     for n_seed in (1, 6):
         for s in range(n_seed):

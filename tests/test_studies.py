@@ -77,7 +77,7 @@ def test_accuracy_refinement_recovers_the_reference_margin(out):
     by = {r["planner"]: r for r in res.rows}
     rt, ref = by["eps 1e-3, no refinement"], by["reference, eps 1e-5"]
     refined = by["refined, budget 500"]
-    # on the bodies (issue 12), this seed: realtime 0.46 m, ADMM-refined 0.51 m, reference
+    # on the bodies, this seed: realtime 0.46 m, ADMM-refined 0.51 m, reference
     # 0.64 m; the exact paths close the gap the refinement leaves
     assert rt["mean_min_clearance_m"] < refined["mean_min_clearance_m"] - 0.03
     assert refined["mean_min_clearance_m"] < ref["mean_min_clearance_m"]

@@ -120,8 +120,9 @@ def _yaw_response(prm, x_cp):
 
 
 def test_crosswind_yaw_sign_depends_on_steering_characteristics():
-    """MODEL.md 7: wind force at the CoG: understeer yaws downwind (+r for wind toward +e_y),
-    oversteer into the wind; centre of pressure well ahead: all yaw downwind."""
+    """docs/model.md, section Wind force: with the wind force at the CoG understeer yaws
+    downwind (+r for wind toward +e_y), oversteer into the wind; centre of pressure well
+    ahead: all yaw downwind."""
     under = _yaw_response(VEHICLE_PRESETS["car_understeer"], 0.0)
     over = _yaw_response(VEHICLE_PRESETS["car_oversteer"], 0.0)
     assert under[3] > 0 and over[3] < 0
@@ -160,7 +161,7 @@ def test_plant_invariants(vx, vy, r, ep, delta, ax, wy):
     np.testing.assert_allclose(ym[[0, 5]], y[[0, 5]], atol=1e-9)
 
 
-# --- exact discretisation (MODEL.md section 3) ----------------------------------------------
+# --- exact discretisation (docs/model.md, section Discretisation) ----------------------------
 def test_zero_order_hold_equals_scipy_matrix_exponential():
     """The compiled ZOH of the LPV model and of the LTV linearisation equals scipy's expm of the
     augmented matrix [[J, G], [0, 0]] dt (an independent computation), at every speed."""

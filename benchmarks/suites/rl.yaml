@@ -1,4 +1,4 @@
-# The SMPC-vs-RL comparison of issue 14 on the nominal scenes: 50 evaluation seeds per cell
+# The SMPC-vs-RL comparison (docs/rl/README.md) on the nominal scenes: 50 evaluation seeds per cell
 # (10 seeds cannot tell 0% from 10%). `smpc-gym bench benchmarks/suites/rl.yaml --workers 2`
 # ppo / sac / ppo_lag: the shipped checkpoints trained on each scenario (seed 0 of 3; the
 # other seeds are evaluated by benchmarks/bench_rl.py). `+filter`: behind the SMPC safety
