@@ -168,7 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--seed", type=int, default=None, help="episode seed; None: the first")
     rd.add_argument("--out", default=None, help="output .mp4 or .gif; None: "
                     "FOLDER/videos/<scenario>__<agent>__<seed>.mp4")
-    rd.add_argument("--fps", type=float, default=None, help="frames per second; None: 1 / dt")
+    rd.add_argument("--fps", type=_number(float, 0, 240, low_open=True), default=None,
+                    help="frames per second, in (0, 240]; None: 1 / dt")
     return ap
 
 
@@ -200,35 +201,46 @@ def main(argv: list[str] | None = None) -> int:
         demo(args.out, tuple(range(args.seeds)))
         return 0
     if args.cmd == "estimate-noise":
-        from pathlib import Path
-
-        import numpy as np
-
-        from .vehicle.noise import DATA_DIR, estimate_mismatch, noise_file
-        from .vehicle.params import VEHICLE_PRESETS
-
-        names = list(VEHICLE_PRESETS) if args.vehicle == "all" else [args.vehicle]
-        for name in names:
-            if name not in VEHICLE_PRESETS:
-                print(f"unknown vehicle {name!r}; allowed: {sorted(VEHICLE_PRESETS)} or 'all'",
-                      file=sys.stderr)
-                return 2
-            exact = args.discretisation == "exact"
-            m = estimate_mismatch(VEHICLE_PRESETS[name], args.dt, args.samples, args.seed,
-                                  exact=exact)
-            folder = Path(args.out)
-            if folder.resolve() == DATA_DIR.resolve():
-                print(f"estimate-noise: refusing to overwrite the shipped files in {DATA_DIR}; "
-                      "write elsewhere and copy by hand", file=sys.stderr)
-                return 2
-            folder.mkdir(parents=True, exist_ok=True)
-            f = folder / noise_file(name, args.dt, exact).name
-            f.write_text(m.to_json())
-            sd = np.sqrt(np.diag(m.sigma_w))
-            print(f"{name}: std of w per step [vx vy r e_psi e_y s] = "
-                  f"{np.array2string(sd, precision=4)} -> {f}")
-        return 0
+        return _estimate_noise(args)
     return 2
+
+
+def _estimate_noise(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .benchmark.store import FolderLock, FolderLocked, NotOurFolder, atomic_write
+    from .vehicle.noise import estimate_mismatch, noise_file
+    from .vehicle.params import VEHICLE_PRESETS
+
+    names = list(VEHICLE_PRESETS) if args.vehicle == "all" else [args.vehicle]
+    unknown = [n for n in names if n not in VEHICLE_PRESETS]
+    if unknown:
+        print(f"estimate-noise: unknown vehicle {unknown[0]!r}; allowed: "
+              f"{sorted(VEHICLE_PRESETS)} or 'all'", file=sys.stderr)
+        return 2
+    folder = Path(args.out)
+    package = Path(__file__).resolve().parent
+    inside = folder.resolve() == package or package in folder.resolve().parents
+    if inside:
+        print(f"estimate-noise: --out {folder} is inside the installed package ({package}); "
+              "refusing to write there: write elsewhere and copy a result into "
+              "smpc_gym/data by hand", file=sys.stderr)
+        return 2
+    try:
+        with FolderLock(folder, "estimate-noise"):
+            for name in names:
+                exact = args.discretisation == "exact"
+                m = estimate_mismatch(VEHICLE_PRESETS[name], args.dt, args.samples, args.seed,
+                                      exact=exact)
+                f = folder / noise_file(name, args.dt, exact).name
+                atomic_write(f, m.to_json())
+                sd = np.sqrt(np.diag(m.sigma_w))
+                print(f"{name}: std of w per step [vx vy r e_psi e_y s] = "
+                      f"{np.array2string(sd, precision=4)} -> {f}")
+    except (FolderLocked, NotOurFolder, OSError) as exc:
+        print(f"estimate-noise: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def _rl_scenario(cmd: str, env: str) -> tuple[str, str, dict] | None:
@@ -357,9 +369,12 @@ def _bench(args: argparse.Namespace) -> int:
     import time
 
     from .benchmark import load_suite, run_suite
+    from .benchmark.store import check_names
 
     try:
         suite = load_suite(args.suite, _split(args.agents), _split(args.envs), args.episodes)
+        check_names("scenario", suite.scenarios)
+        check_names("agent", suite.agents)
     except (ValueError, FileNotFoundError) as exc:
         print(f"bench: {exc}", file=sys.stderr)
         return 2
@@ -413,6 +428,7 @@ def _study(args: argparse.Namespace) -> int:
 
     import smpc_gym  # noqa: F401
 
+    from .benchmark.store import FileLock, FolderLocked, NotOurFolder
     from .studies import run_study
 
     # an explicit --config always applies (on top of --quick); the shipped full-size config
@@ -423,10 +439,21 @@ def _study(args: argparse.Namespace) -> int:
         return 2
     config = {}
     if path.is_file() and (args.config or not args.quick):
-        config = yaml.safe_load(path.read_text()) or {}
+        try:
+            config = yaml.safe_load(path.read_text()) or {}
+        except (UnicodeDecodeError, yaml.YAMLError) as exc:
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            print(f"study: config {path} is not YAML ({first})", file=sys.stderr)
+            return 2
+        if not isinstance(config, dict):
+            print(f"study: config {path} holds a {type(config).__name__}, not a mapping of "
+                  "the study's options", file=sys.stderr)
+            return 2
     try:
-        res = run_study(args.name, args.out, quick=args.quick, config=config)
-    except (ValueError, TypeError) as exc:  # TypeError: a config value of the wrong type
+        with FileLock(Path(args.out) / args.name, "study"):  # one run per study and folder
+            res = run_study(args.name, args.out, quick=args.quick, config=config)
+    except (ValueError, TypeError, FolderLocked, NotOurFolder) as exc:
+        # TypeError: a config value of the wrong type
         print(f"study: {exc}", file=sys.stderr)
         return 2
     for k, v in res.claims.items():

@@ -404,3 +404,133 @@ def test_an_object_array_in_a_recording_names_the_file(tmp_path):
              half=np.zeros(1), active=np.zeros(1))
     with pytest.raises(ValueError, match=f"traffic recording {path}: .*allow_pickle"):
         TrafficRecording.load(path)
+
+
+# --- malformed input: a named error, never a traceback --------------------------------------
+@pytest.mark.parametrize("fps", ["-5", "0", "nan", "1e9"])
+def test_render_fps_outside_its_range_is_a_usage_error(tmp_path, capsys, fps):
+    with pytest.raises(SystemExit) as exit_:
+        main(["render", str(tmp_path), "--scenario", "a", "--agent", "b", "--fps", fps])
+    assert exit_.value.code == 2
+    assert f"argument --fps: must be a number > 0 and <= 240, got '{fps}'" in \
+        capsys.readouterr().err
+
+
+def test_render_of_a_folder_with_a_corrupt_manifest_is_named(tmp_path, capsys):
+    (tmp_path / "manifest.json").write_text("[1, 2")
+    assert main(["render", str(tmp_path), "--scenario", "a", "--agent", "b"]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'manifest.json'} is not a bench manifest" in err
+    assert "Traceback" not in err
+
+
+@pytest.fixture(scope="module")
+def smpc_and_obs():
+    import gymnasium as gym
+
+    from smpc_gym.agents import SMPCAgent
+
+    env = gym.make("smpc_gym/StaticObstacle-v0")
+    obs, _ = env.reset(seed=0)
+    return SMPCAgent(env), obs, env
+
+
+@pytest.mark.parametrize("bad,expect", [
+    ("zeros0", "observation batch must hold 1 to 4096 rows, got 0"),
+    ("huge", "observation values must be within +-1e+06"),
+    ("text", "observation must hold numbers (bool, int or float), got a list"),
+    ("ragged", "observation must be numeric"),
+])
+def test_predict_refuses_bad_input_by_name(smpc_and_obs, bad, expect):
+    agent, obs, _ = smpc_and_obs
+    x = {"zeros0": np.zeros((0, obs.size)), "huge": np.full(obs.size, 1e30),
+         "text": [str(v) for v in obs], "ragged": [list(obs), [1.0, 2.0]]}[bad]
+    with pytest.raises(ValueError) as err:
+        agent.predict(x)
+    assert expect in str(err.value)
+
+
+def test_predict_takes_a_list(smpc_and_obs):
+    agent, obs, _ = smpc_and_obs
+    action, _ = agent.predict(list(map(float, obs)))
+    assert action.shape == (2,) and np.all(np.isfinite(action))
+
+
+class _NaNPolicy:
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.full(2, np.nan, np.float32), state
+
+
+def test_the_safety_filter_replaces_a_non_finite_proposal_and_counts_it(smpc_and_obs):
+    from smpc_gym.agents import SafetyFilterAgent
+
+    _, obs, env = smpc_and_obs
+    agent = SafetyFilterAgent(_NaNPolicy(), env)
+    action, _ = agent.predict(obs)
+    assert np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1.0)
+    assert agent.filter_counts == {"non_finite": 1} and agent.intervention_rate == 1.0
+
+
+def test_a_checkpoint_with_a_huge_network_is_refused_before_allocating(tmp_path):
+    import shutil
+
+    from smpc_gym.agents.weights import load_checkpoint
+
+    src = Path(smpc_gym.__file__).parent / "data" / "checkpoints" / "ppo_Crosswind"
+    for suffix in (".json", ".pt", ".npz"):
+        shutil.copy(src.with_suffix(suffix), tmp_path / f"big{suffix}")
+    meta = json.loads((tmp_path / "big.json").read_text())
+    meta["policy"]["kwargs"]["net_arch"] = [200000, 200000]
+    (tmp_path / "big.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"net_arch layer sizes must be integers in \[1, "
+                                         r"4096\], got 200000"):
+        load_checkpoint(tmp_path / "big")
+
+
+def test_estimate_noise_refuses_any_folder_of_the_package(tmp_path, capsys):
+    presets = Path(smpc_gym.__file__).parent / "presets"
+    before = sorted(p.name for p in presets.iterdir())
+    assert main(["estimate-noise", "--vehicle", "car", "--samples", "100", "--out",
+                 str(presets)]) == 2
+    assert "is inside the installed package" in capsys.readouterr().err
+    assert sorted(p.name for p in presets.iterdir()) == before
+
+
+def test_estimate_noise_and_study_folders_have_one_writer(tmp_path, capsys):
+    out = tmp_path / "noise"
+    with store.FolderLock(out, "estimate-noise"):
+        assert main(["estimate-noise", "--vehicle", "car", "--samples", "100", "--out",
+                     str(out)]) == 2
+    assert "is in use by another estimate-noise run" in capsys.readouterr().err
+    assert not list(out.glob("*.json"))
+    with store.FileLock(tmp_path / "st" / "risk", "study"):
+        assert main(["study", "risk", "--quick", "--out", str(tmp_path / "st")]) == 2
+    assert "is in use by another study run" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("content,expect", [("[1, 2]\n", "holds a list, not a mapping"),
+                                            ("a: [\n", "is not YAML")])
+def test_a_study_config_that_is_not_a_mapping_is_named(tmp_path, capsys, content, expect):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(content)
+    assert main(["study", "risk", "--quick", "--config", str(cfg), "--out",
+                 str(tmp_path / "st")]) == 2
+    err = capsys.readouterr().err
+    assert f"study: config {cfg} {expect}" in err and "Traceback" not in err
+
+
+# --- names ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["odd\nname", "tab\there", "nul\x00", "cr\r"])
+def test_a_name_with_a_control_character_is_refused_before_any_row(tmp_path, capsys, name):
+    from smpc_gym.benchmark import load_suite, run_suite
+
+    data = {**TINY, "scenarios": [{name: TINY["scenarios"][0]["Short"]}]}
+    path = tmp_path / "odd.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "o"
+    assert main(["bench", str(path), "--out", str(out)]) == 2
+    assert f"scenario name {name!r} holds a control character" in capsys.readouterr().err
+    assert not out.exists()
+    with pytest.raises(ValueError, match="holds a control character"):
+        run_suite(load_suite(path), out, progress=False)
+    assert not out.exists()

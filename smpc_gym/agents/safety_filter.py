@@ -14,6 +14,10 @@ planner whether the SMPC problem stays feasible with that first input fixed:
    the distance term outweighed the exact slack penalty), the planner's own plan (no
    first-input term) is applied: the plain SMPC's action, its fallback chain included.
 
+A proposal that is not finite (NaN or inf in either component) is **replaced**, never passed
+to the env: the planner's own plan is applied, as in a fallback, and the step is counted as
+``"non_finite"``. A proposal of the wrong shape is refused with a ``ValueError``.
+
 Each attempt starts from the same warm start (:meth:`SMPCPlanner.warm_state`); the planner
 keeps the applied attempt's plan for the next step. Statistics: :attr:`SafetyFilterAgent.stats`.
 """
@@ -45,7 +49,8 @@ class SafetyFilterAgent(SMPCAgent):
     (default p = 0.9), as for :class:`~.smpc_agent.SMPCAgent`. ``filter_weight``: W on the
     normalised action distance (delta_f, a_x).
 
-    ``stats``: counts of "pass", "filtered", "fallback" steps; ``distances`` the normalised
+    ``stats``: counts of "pass", "filtered", "fallback" and "non_finite" (a NaN or inf
+    proposal, replaced by the planner's own plan) steps; ``distances`` the normalised
     action distance (inf-norm) of each modified step; ``step_times`` (s) per step, filter and
     policy included.
     """
@@ -85,21 +90,33 @@ class SafetyFilterAgent(SMPCAgent):
 
     @property
     def filter_counts(self) -> dict[str, int]:
-        """Steps per outcome ("pass", "filtered", "fallback") since construction."""
+        """Steps per outcome ("pass", "filtered", "fallback", "non_finite") since
+        construction."""
         return dict(self.stats)
 
     @property
     def intervention_rate(self) -> float:
-        """Share of steps whose action was modified ("filtered" or "fallback")."""
+        """Share of steps whose action was modified ("filtered", "fallback" or
+        "non_finite")."""
         n = sum(self.stats.values())
-        return (self.stats["filtered"] + self.stats["fallback"]) / n if n else 0.0
+        return (self.stats["filtered"] + self.stats["fallback"] + self.stats["non_finite"]
+                ) / n if n else 0.0
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3 ``PolicyPredictor`` protocol: the policy's proposal, filtered per row."""
         t0 = time.perf_counter()
         obs = np.asarray(observation, dtype=np.float32)
         prop, _ = self.policy.predict(obs, deterministic=deterministic)
-        self._proposals = np.asarray(prop, dtype=np.float32).reshape(-1, 2)
+        try:
+            prop = np.asarray(prop, dtype=np.float32)
+        except (TypeError, ValueError):
+            raise ValueError(f"the policy's proposal must be numeric, got "
+                             f"{type(prop).__name__}") from None
+        rows = 1 if obs.ndim == 1 else obs.shape[0]
+        if prop.size != 2 * rows:
+            raise ValueError(f"the policy's proposal must hold 2 numbers (delta_f, a_x) per "
+                             f"observation row ({rows}), got shape {prop.shape}")
+        self._proposals = prop.reshape(-1, 2)
         out = super().predict(observation, state, episode_start, deterministic)
         self.step_times.append(time.perf_counter() - t0)
         return out
@@ -108,6 +125,12 @@ class SafetyFilterAgent(SMPCAgent):
         pl = self._planner(i)
         inp = self._planner_input(i, obs)
         proposed = self._proposals[i]
+        if not np.all(np.isfinite(proposed)):  # replaced by the planner's own plan
+            pl.set_first_input()
+            plan = pl.step(inp)
+            self.stats["non_finite"] += 1
+            self.plans[i] = plan
+            return input_to_command(plan.inputs[0], self.params)
         u_prop = actuate(proposed, np.asarray(obs[EGO][5:7], float), self.params, self.dt)
         start = pl.warm_state()
         try:

@@ -262,6 +262,9 @@ class SMPCAgent:
             raise ValueError(f"observation must be finite; NaN or inf at index "
                              f"{bad[:10].tolist()} (layout {layout_of(dim).name}: "
                              "smpc_gym/envs/layout.py)")
+        from .validation import check_observation
+
+        check_observation(observation, obs)  # numbers, 1..MAX_BATCH rows, magnitude
         single = obs.ndim == 1
         batch = obs[None] if single else obs
         if self._env_base is not None and self._env_base.episode_count != self._episode_seen:

@@ -64,38 +64,27 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def check_observation(observation: Any, obs_dim: int) -> np.ndarray:
-    """``observation`` as a float array of shape (obs_dim,) or (n, obs_dim) with
-    1 <= n <= :data:`MAX_BATCH`, finite, |values| <= :data:`MAX_OBS_MAGNITUDE`; else a
-    ``ValueError`` naming the type, shape or value and what is allowed."""
-    if isinstance(observation, (str, bytes, dict, set)) or observation is None:
-        raise ValueError(f"observation must be a numeric array of shape ({obs_dim},) or "
-                         f"(n, {obs_dim}), got {type(observation).__name__}")
-    try:
-        obs = np.asarray(observation, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"observation must be numeric, with shape ({obs_dim},) or (n, "
-                         f"{obs_dim}); got a {type(observation).__name__} that is not "
-                         "(ragged or non-numeric)") from None
-    if obs.ndim not in (1, 2) or obs.shape[-1] != obs_dim:
-        raise ValueError(f"observation must have shape ({obs_dim},) or (n, {obs_dim}), got "
-                         f"{obs.shape} (from a {type(observation).__name__})")
+def check_observation(observation: Any, obs: np.ndarray) -> None:
+    """Checks of a ``predict`` input beyond its shape and finiteness (``obs``: it as a float
+    array of a valid shape): numbers, not text or objects converted to numbers; 1 to
+    :data:`MAX_BATCH` rows; |values| <= :data:`MAX_OBS_MAGNITUDE`. Raises ``ValueError``
+    naming the type, batch size or value and what is allowed."""
+    kind = np.asarray(observation).dtype.kind if not isinstance(observation, np.ndarray) \
+        else observation.dtype.kind
+    if kind not in "biuf":
+        raise ValueError(f"observation must hold numbers (bool, int or float), got a "
+                         f"{type(observation).__name__} of dtype kind {kind!r}")
     n = 1 if obs.ndim == 1 else obs.shape[0]
     if not 1 <= n <= MAX_BATCH:
         raise ValueError(f"observation batch must hold 1 to {MAX_BATCH} rows, got {n} "
                          f"(shape {obs.shape})")
-    rows = obs.reshape(-1, obs_dim)
-    if not np.all(np.isfinite(rows)):
-        bad = np.flatnonzero(~np.isfinite(rows).all(axis=0))
-        raise ValueError(f"observation must be finite; NaN or inf at index "
-                         f"{bad[:10].tolist()} (layout: smpc_gym/envs/layout.py)")
+    rows = obs.reshape(n, -1)
     big = np.abs(rows) > MAX_OBS_MAGNITUDE
     if np.any(big):
         cols = np.flatnonzero(big.any(axis=0))
         raise ValueError(f"observation values must be within +-{MAX_OBS_MAGNITUDE:g}; index "
                          f"{cols[:10].tolist()} holds {rows[big][0]:g} (layout: "
                          "smpc_gym/envs/layout.py)")
-    return obs
 
 
 def check_net_arch(net_arch: Any, obs_dim: int, act_dim: int, where: str) -> None:
@@ -130,3 +119,39 @@ def check_net_arch(net_arch: Any, obs_dim: int, act_dim: int, where: str) -> Non
     if total > MAX_NET_PARAMS:
         raise ValueError(f"{where}: net_arch {net_arch!r} has {total:,} weights; at most "
                          f"{MAX_NET_PARAMS:,}")
+
+
+MAX_OBS_SIZE = 100_000
+"""Most observation entries a checkpoint's policy may declare."""
+
+
+def check_policy_spec(spec: Any, where: str) -> None:
+    """Refuse a checkpoint's policy description before any tensor is allocated: shapes of
+    positive integers (at most :data:`MAX_OBS_SIZE` entries), finite action bounds of one
+    length, a ``kwargs`` mapping whose ``net_arch`` passes :func:`check_net_arch`."""
+    if not isinstance(spec, dict):
+        raise ValueError(f"{where}: 'policy' must be a mapping, got {type(spec).__name__}")
+    missing = [k for k in ("observation_shape", "action_low", "action_high", "kwargs")
+               if k not in spec]
+    if missing:
+        raise ValueError(f"{where}: policy lacks {missing}")
+    shape = spec["observation_shape"]
+    if not isinstance(shape, list) or not shape or not all(
+            isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in shape) or \
+            int(np.prod(shape)) > MAX_OBS_SIZE:
+        raise ValueError(f"{where}: observation_shape must be positive integers with at most "
+                         f"{MAX_OBS_SIZE} entries, got {shape!r}")
+    try:
+        low = np.asarray(spec["action_low"], dtype=float)
+        high = np.asarray(spec["action_high"], dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: action_low / action_high must be lists of numbers") from None
+    if low.ndim != 1 or low.shape != high.shape or not 1 <= low.size <= 64 or not (
+            np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(low <= high)):
+        raise ValueError(f"{where}: action_low / action_high must be finite lists of one "
+                         f"length (1-64) with low <= high, got {spec['action_low']!r} / "
+                         f"{spec['action_high']!r}")
+    kwargs = spec["kwargs"]
+    if not isinstance(kwargs, dict):
+        raise ValueError(f"{where}: policy kwargs must be a mapping, got {kwargs!r}")
+    check_net_arch(kwargs.get("net_arch"), int(np.prod(shape)), int(low.size), where)

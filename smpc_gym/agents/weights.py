@@ -58,6 +58,9 @@ def build_policy(algo: str, spec: dict[str, Any], where: str):
     if algo not in POLICY_CLASSES or spec.get("class") != POLICY_CLASSES[algo]:
         raise ValueError(f"{where}: policy class {spec.get('class')!r} for algo {algo!r}; "
                          f"allowed: {POLICY_CLASSES}")
+    from .validation import check_policy_spec
+
+    check_policy_spec(spec, where)  # sizes bounded before any tensor is allocated
     obs = spaces.Box(-np.inf, np.inf, tuple(int(n) for n in spec["observation_shape"]),
                      np.float32)
     act = spaces.Box(np.array(spec["action_low"], np.float32),

@@ -30,7 +30,14 @@ from typing import Any
 import numpy as np
 
 from .metrics import METRICS, episode_metrics
-from .store import ResultsFolder, code_digest, inside, safe_name, save_npz_atomic
+from .store import (
+    ResultsFolder,
+    check_names,
+    code_digest,
+    inside,
+    safe_name,
+    save_npz_atomic,
+)
 from .suite import Suite
 from .video import VIDEO_DIR
 
@@ -284,6 +291,8 @@ def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "p
 
     if episode_timeout is not None and not episode_timeout > 0:
         raise ValueError(f"episode_timeout must be > 0 seconds, got {episode_timeout!r}")
+    check_names("scenario", suite.scenarios)
+    check_names("agent", suite.agents)
     out = Path(out)
     vers = versions()
     code = code_digest()

@@ -101,6 +101,18 @@ def safe_name(*parts: object) -> str:
     return "__".join(out)
 
 
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def check_names(kind: str, names) -> None:
+    """Refuse names holding control characters (newline, tab, NUL, ...): a results row
+    stores names on one line, so such a name could not be matched on resume."""
+    for name in names:
+        if _CONTROL.search(str(name)):
+            raise ValueError(f"{kind} name {str(name)!r} holds a control character (newline, "
+                             "tab, ...); names must be printable on one line: rename it")
+
+
 def inside(folder: Path, name: str) -> Path:
     """``folder / name``, refusing anything that would resolve outside ``folder``."""
     path = (folder / name).resolve()

@@ -123,7 +123,14 @@ def render_stored(folder: str | Path, scenario: str, agent: str, seed: int | Non
     manifest = folder / "manifest.json"
     if not manifest.is_file():
         raise ValueError(f"{folder} is not a bench results folder (no manifest.json)")
-    suite = json.loads(manifest.read_text())["suite"]
+    try:
+        suite = json.loads(manifest.read_text())["suite"]
+        if not all(isinstance(suite.get(k), (dict, list)) for k in ("scenarios", "agents",
+                                                                     "seeds")):
+            raise KeyError("suite scenarios, agents or seeds")
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f"{manifest} is not a bench manifest ({type(exc).__name__}: {exc}); "
+                         "rerun the bench into a new --out") from None
     scenario = _pick(scenario, list(suite["scenarios"]), "scenario", folder)
     agent = _pick(agent, list(suite["agents"]), "agent", folder)
     seed = int(suite["seeds"][0] if seed is None else seed)
@@ -131,8 +138,12 @@ def render_stored(folder: str | Path, scenario: str, agent: str, seed: int | Non
     if not f.is_file():
         raise ValueError(f"no stored trajectory {f.name} in {f.parent} (seeds of the suite: "
                          f"{suite['seeds']}; failed episodes store none)")
-    with np.load(f) as z:
-        data = {k: z[k] for k in z.files}
+    try:
+        with np.load(f, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError) as exc:
+        raise ValueError(f"stored trajectory {f} is unreadable ({exc}); rerun its episode "
+                         "(bench --fresh into a new --out)") from None
     if "states" not in data:
         raise ValueError(f"{f} was written by an older smpc-gym without full states; rerun the "
                          "bench with --fresh to render it")
