@@ -196,9 +196,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "demo":
         import smpc_gym  # noqa: F401 - registers the envs
 
+        from .benchmark.store import FolderLock, FolderLocked, NotOurFolder
         from .demo import main as demo
 
-        demo(args.out, tuple(range(args.seeds)))
+        try:
+            with FolderLock(args.out, "demo"):
+                demo(args.out, tuple(range(args.seeds)))
+        except (FolderLocked, NotOurFolder, OSError) as exc:
+            print(f"demo: {exc}", file=sys.stderr)
+            return 2
         return 0
     if args.cmd == "estimate-noise":
         return _estimate_noise(args)
@@ -469,19 +475,26 @@ def _plot(args: argparse.Namespace) -> int:
     if not folder.is_dir():
         print(f"plot: {folder} is not a folder", file=sys.stderr)
         return 2
+    from .benchmark.store import WRITTEN, record_written
+
     written = []
-    if list(folder.glob("*/curve.csv")):
-        from .agents.training import plot_learning_curves
+    try:
+        if list(folder.glob("*/curve.csv")):
+            from .agents.training import plot_learning_curves
 
-        written += plot_learning_curves(folder)
-    if (folder / "episodes.csv").is_file():
-        from .benchmark.report import write_report
+            written += plot_learning_curves(folder)
+        if (folder / "episodes.csv").is_file():
+            from .benchmark.report import write_report
 
-        try:
             written += write_report(folder)
-        except ValueError as exc:  # e.g. no complete episode row yet
-            print(f"plot: {exc}", file=sys.stderr)
-            return 2
+    except UnicodeDecodeError as exc:
+        print(f"plot: {folder} holds a results file that is not text ({exc})", file=sys.stderr)
+        return 2
+    except (ValueError, KeyError, OSError) as exc:  # e.g. no complete episode row yet
+        print(f"plot: {exc}", file=sys.stderr)
+        return 2
+    if written and (folder / WRITTEN).is_file():  # a bench folder: its list of our files
+        record_written(folder, *written)
     if not written:
         print(f"plot: nothing to plot in {folder} (no */curve.csv, no episodes.csv)",
               file=sys.stderr)

@@ -534,3 +534,36 @@ def test_a_name_with_a_control_character_is_refused_before_any_row(tmp_path, cap
     with pytest.raises(ValueError, match="holds a control character"):
         run_suite(load_suite(path), out, progress=False)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("content,expect", [
+    (b"name: x\nscenarios: 5\n", "'scenarios' must be a list, got 5"),
+    (b"\x00\xff", "is not a text file"),
+    (b"[1, 2]", "expected a mapping, got list"),
+])
+def test_a_malformed_suite_file_is_named(tmp_path, capsys, content, expect):
+    suite = tmp_path / "s.yaml"
+    suite.write_bytes(content)
+    assert main(["bench", str(suite), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "bench: " in err and expect in err and "Traceback" not in err
+
+
+def test_plot_of_a_binary_results_file_is_named(tmp_path, capsys):
+    (tmp_path / "episodes.csv").write_bytes(b"\xff\xfe\x00")
+    assert main(["plot", str(tmp_path)]) == 2
+    assert f"plot: {tmp_path} holds a results file that is not text" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [
+    ["demo", "--seeds", "1"],
+    ["bench", "--agents", "lane_keeping", "--envs", "StaticObstacle", "--episodes", "1"],
+    ["estimate-noise", "--vehicle", "car", "--samples", "100"],
+    ["study", "risk", "--quick"],
+])
+def test_an_out_that_is_a_file_is_named_before_any_work(tmp_path, capsys, argv):
+    out = tmp_path / "afile"
+    out.write_text("a user's file")
+    assert main([*argv, "--out", str(out)]) == 2
+    assert f"{out} is a file, not a folder" in capsys.readouterr().err
+    assert out.read_text() == "a user's file"

@@ -100,6 +100,8 @@ def _read_yaml(path: Path, what: str) -> dict[str, Any]:
         raise FileNotFoundError(f"{what} file {path} not found") from None
     except yaml.YAMLError as exc:
         raise ValueError(f"{path}: malformed YAML: {exc}") from None
+    except (UnicodeDecodeError, IsADirectoryError) as exc:
+        raise ValueError(f"{what} file {path} is not a text file ({exc})") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping, got {type(data).__name__}")
     return data
@@ -328,6 +330,9 @@ def load_suite(path: str | Path | None = None, agents: list[str] | None = None,
                              "bench --help`), or leave it out for the suite's own list")
     if agents is not None:
         raw["agents"] = agents
+    for key in ("scenarios", "agents"):
+        if not isinstance(raw.get(key) or [], list):
+            raise ValueError(f"{where}: {key!r} must be a list, got {raw[key]!r}")
     inline_names = {n.lower(): {n: e} for s in raw.get("scenarios") or [] if isinstance(s, dict)
                     for n, e in s.items()}
     if envs is not None:  # a suite's inline scenario is picked by its name (any case)
