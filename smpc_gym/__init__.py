@@ -12,6 +12,7 @@ from typing import Any
 from .envs import register_envs
 
 __version__ = "0.1.0"
+"""The package version (also in ``pyproject.toml``; results folders record it)."""
 
 register_envs()
 

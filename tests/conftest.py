@@ -42,8 +42,53 @@ SLOW_TESTS = {
     "test_multi_seed_training_shows_progress",
     "test_suite_name_records_the_overrides",
     "test_demo_uses_p_0_9_and_prints_its_table_once",
+    "test_failing_episode_is_recorded_and_the_run_continues",
+    "test_report_has_every_metric_and_figure",
+    # test_report.py
+    "test_report_with_rates_at_0_and_1_does_not_crash",
+    "test_one_agent_has_the_same_colour_in_two_figures",
+    "test_agents_are_ranked_on_at_fault_collisions",
     # test_rl.py
     "test_readme_checkpoint_table_is_reproduced",
+    "test_short_training_improves_on_fixed_seeds",
+    "test_stopped_run_resumes_from_its_checkpoint",
+    "test_sac_resume_restores_the_replay_buffer_without_pickles",
+    "test_tensorboard_eval_points_are_the_curve_points",
+    "test_saved_model_reloads_and_predicts_identically",
+    "test_checkpoint_for_other_env_or_layout_is_refused",
+    "test_malicious_checkpoint_files_are_refused_and_run_nothing",
+    "test_resume_continues_only_the_same_run_and_a_finished_one_is_not_redone",
+    "test_missing_rl_extra_gives_one_clear_line",
+    # test_rate_action.py
+    "test_rate_policy_checkpoint_round_trip",
+    # test_safety_filter.py
+    "test_a_random_policy_behind_the_filter_collides_no_more_than_the_smpc",
+    "test_an_action_into_the_obstacle_is_modified_into_a_feasible_plan",
+    "test_a_safe_action_passes_bit_for_bit",
+    # test_faults.py
+    "test_fresh_deletes_only_what_the_bench_wrote",
+    "test_a_corrupt_manifest_is_a_named_error",
+    "test_sb3_reaches_the_rounded_budget_exactly_for_every_sampled_rollout",
+    "test_fresh_on_a_folder_in_use_deletes_nothing",
+    # test_vehicle.py
+    "test_shipped_mismatch_files_regenerate",
+    # test_inputs.py
+    "test_a_reused_smpc_agent_acts_like_a_fresh_one_without_reset",
+    # test_traffic.py
+    "test_follower_brakes_when_the_ego_brakes",
+    "test_estimate_noise_writes_under_out_and_never_into_the_package",
+    # test_benchmark.py (a fixture runs a suite), test_planner.py, test_envs.py, test_geometry.py,
+    # test_vehicle.py, test_rl.py: Monte Carlo and brute-force references
+    "test_other_suite_is_never_mixed_into_a_resumed_run",
+    "test_shipped_suites_validate",
+    "test_correlated_forecast_error_propagation_matches_monte_carlo",
+    "test_evaluate_policy_runs_ppo_sac_and_smpc_alike",
+    "test_forecast_std_covers_every_error_the_env_draws",
+    "test_overlap_matches_highway_env_sat_near_touching",
+    "test_signed_distance_matches_minkowski_difference_brute_force",
+    "test_linearisation_error_small_and_growing_quadratically",
+    # test_readme.py: the first block loads a PPO checkpoint and runs four episodes
+    "test_readme_snippet_runs",
 }
 
 

@@ -219,6 +219,9 @@ class RLAgent:
         self.input_rates = input_rates
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """The observation as the policy saw it in training: ``(obs - mean) / sqrt(var + eps)``
+        with the checkpoint's running statistics, clipped to +-``clip_obs``, float32 (the
+        observation unchanged for a checkpoint without normalisation)."""
         if self.obs_mean is None:
             return obs
         z = (obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)

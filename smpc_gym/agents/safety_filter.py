@@ -84,6 +84,8 @@ class SafetyFilterAgent(SMPCAgent):
         self._proposals: np.ndarray | None = None
 
     def reset(self) -> None:
+        """New episode: reset the planner's warm start and the wrapped policy (if it has
+        ``reset``)."""
         super().reset()
         if hasattr(self.policy, "reset"):
             self.policy.reset()

@@ -254,6 +254,8 @@ CURVED_ROAD = ScenarioConfig(
 
 SCENARIOS: dict[str, ScenarioConfig] = {
     "StaticObstacle": STATIC_OBSTACLE, "Crosswind": CROSSWIND, "CurvedRoad": CURVED_ROAD}
+"""The scripted scenarios by name (the ids ``smpc_gym/<name>-v0`` / ``-v1``); the traffic ids
+have their own entry points (``smpc_gym.envs.TRAFFIC_ENVS``)."""
 
 #: Multi-lane highway for highway-env traffic (HighwayTraffic-v0, HighwayReplay-v0): three 4 m
 #: lanes (highway-env's network), the ego starting in the middle lane at 25 m/s among slower

@@ -165,6 +165,10 @@ class RoadEnv(gym.Env):
 
     # --- Gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode: Gymnasium's ``reset``, returning ``(observation, info)``. The seed
+        fixes everything random in the episode (wind, forecast errors, detection errors, the
+        obstacle stream; on a replay id, episode ``seed mod N``); ``options`` may name an
+        ``episode`` (replay ids). Unknown option keys are refused by name."""
         super().reset(seed=seed)
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"reset options must be a dict, got {options!r}")
@@ -217,6 +221,10 @@ class RoadEnv(gym.Env):
         return self._obs.astype(np.float32), info
 
     def step(self, action):
+        """Advance one control step ``dt`` (s): Gymnasium's ``step``, returning ``(observation,
+        reward, terminated, truncated, info)``. ``action`` is the normalised [steering,
+        acceleration] command in [-1, 1]^2 (clipped; NaN or inf raises ``ValueError``);
+        ``info`` holds the keys of docs/contract.md, section Info keys."""
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (2,):
             raise ValueError(f"{self.spec.id if self.spec else 'RoadEnv'}: action must have "
@@ -270,6 +278,9 @@ class RoadEnv(gym.Env):
                 info)
 
     def render(self):
+        """The top-down view of the road around the ego (an RGB array for ``"rgb_array"``, a
+        window for ``"human"``): road, obstacles, the ego and, when an agent passed it, its
+        plan with the sigma band."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; set render_mode="
                             "'rgb_array' or 'human' in gymnasium.make")
@@ -282,6 +293,7 @@ class RoadEnv(gym.Env):
         return self._renderer.draw(self._st, self._frame, self._cfg, self._wtab, self._plan)
 
     def close(self):
+        """Release the renderer and the obstacle stream (a live highway-env simulation)."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -148,6 +148,9 @@ class RoadVectorEnv(VectorEnv):
         return obs, out, flags, truth
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        """Reset every sub-env: sub-env ``i`` gets ``seed + i`` (or ``seed[i]`` for a list), so
+        it plays the episodes of a single env reset with that seed. Returns the batched
+        ``(observations, infos)``."""
         seeds = seed if isinstance(seed, (list, tuple)) else (
             [None] * self.num_envs if seed is None else [seed + i for i in range(self.num_envs)])
         if len(seeds) != self.num_envs:
@@ -167,6 +170,10 @@ class RoadVectorEnv(VectorEnv):
         return obs, infos
 
     def step(self, actions):
+        """Step every sub-env with its row of ``actions`` (N, 2), normalised commands in
+        [-1, 1]; finished sub-envs reset themselves (autoreset, the next episode drawn from
+        their own generator). Returns batched ``(observations, rewards, terminated,
+        truncated, infos)``, ``infos`` with the single env's keys as arrays over the sub-envs."""
         if not self._was_reset:
             raise RuntimeError("RoadVectorEnv: call reset() before step()")
         a = np.ascontiguousarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
