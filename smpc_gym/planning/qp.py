@@ -44,9 +44,9 @@ class QPWeights:
     rd: tuple[float, float] = (2000.0, 1.0)
     """Diagonal of the input-rate weight on [delta_f, a_x] per step difference."""
     slack_linear: float = 1e3
-    """Exact (L1) penalty per metre of constraint violation. 1e3 keeps it exact in practice
-    (the same plan statuses as 1e4 in bench runs) while OSQP needs far fewer iterations when
-    a slack is active (p99 of a T = 40, 5-obstacle step 32 -> 13 ms)."""
+    """Exact (L1) penalty per metre of constraint violation (cost per m). Large enough that a
+    feasible problem's solution has zero slack, small enough that OSQP converges quickly when
+    a slack is active."""
     slack_quadratic: float = 1e2
     """Quadratic slack penalty (keeps the QP strictly convex)."""
 
