@@ -567,3 +567,34 @@ def test_an_out_that_is_a_file_is_named_before_any_work(tmp_path, capsys, argv):
     assert main([*argv, "--out", str(out)]) == 2
     assert f"{out} is a file, not a folder" in capsys.readouterr().err
     assert out.read_text() == "a user's file"
+
+
+def test_a_recording_file_has_one_writer(tmp_path, capsys):
+    out = tmp_path / "r.npz"
+    with store.FileLock(out, "import-commonroad"):
+        assert main(["import-commonroad", str(_scene(tmp_path / "ok.xml")), "--out",
+                     str(out)]) == 2
+    assert f"{tmp_path} is in use by another import-commonroad run" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_study_folder_belongs_to_one_study(tmp_path, fake_tune):
+    out = tmp_path / "tu"
+    fake_tune.tune("ppo", "smpc_gym/StaticObstacle-v0", 1, 512, out, log=lambda m: None)
+    with pytest.raises(ValueError, match=f"{out} holds another study \\(algo: 'ppo' there, "
+                                         "'sac' here"):
+        fake_tune.tune("sac", "smpc_gym/StaticObstacle-v0", 1, 512, out, log=lambda m: None)
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "thesis.tex").write_text("a user's file")
+    with pytest.raises(ValueError, match="holds files tune did not write \\(thesis.tex\\)"):
+        fake_tune.tune("ppo", "smpc_gym/StaticObstacle-v0", 1, 512, other, log=lambda m: None)
+
+
+def test_the_reliability_table_lists_every_fault_test():
+    """docs/reliability.md is the record of these faults: each test here has its row."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "reliability.md").read_text()
+    names = [n for n, f in globals().items() if n.startswith("test_") and callable(f)
+             and n != "test_the_reliability_table_lists_every_fault_test"]
+    missing = [n for n in names if f"`{n}`" not in doc]
+    assert not missing, f"docs/reliability.md lacks rows for {missing}"

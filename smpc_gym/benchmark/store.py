@@ -247,6 +247,8 @@ def record_written(folder: str | Path, *paths: str | Path) -> None:
             lines.append(rel.relative_to(root).as_posix())
         except ValueError:
             raise ValueError(f"{p} is not inside {folder}") from None
+    known = set(written_files(folder))
+    lines = [x for x in dict.fromkeys(lines) if x not in known]
     if not lines:
         return
     fd = os.open(folder / WRITTEN, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
