@@ -13,7 +13,7 @@ PYTEST := $(BIN)/python -m pytest -q
 # groups): run on their own after the parallel part, so no other test competes for the cores
 SERIAL := tests/test_workers.py
 
-.PHONY: check test demo bench lint docs clean
+.PHONY: check test demo bench lint typecheck docs clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -40,8 +40,11 @@ bench: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check smpc_gym tests benchmarks
 
+typecheck: $(STAMP)
+	$(BIN)/mypy smpc_gym
+
 docs: $(STAMP)
 	$(BIN)/mkdocs build --strict
 
 clean:
-	rm -rf $(VENV) out site
+	rm -rf $(VENV) out site .mypy_cache
