@@ -16,6 +16,7 @@ nav:
   - Studies: studies.md
   - Extending: extending.md
   - Performance: performance.md
+  - Reliability: reliability.md
   - API reference:
       - smpc_gym: api/smpc_gym.md
       - smpc_gym.agents: api/agents.md
