@@ -153,3 +153,25 @@ def test_agent_below_p_share_follows_the_plan_statuses():
     assert steps == 40
     assert share["total"] == pytest.approx((counts.get("lower_p", 0) + counts.get("brake", 0))
                                            / steps)
+
+
+def test_lower_p_falls_to_the_highest_level_that_needs_no_slack():
+    # beside the stopped car (seed 96000, step 93) a new detection makes the p = 0.9 problem
+    # need slack within the steering-rate limit; p = 0.8 needs none
+    def plan_at(levels):
+        env = gym.make("smpc_gym/StaticObstacle-v1")
+        agent = SMPCAgent(env, p=0.9, fallback_ps=levels)
+        obs, _ = env.reset(seed=96000)
+        for _ in range(93):
+            obs, *_ = env.step(agent.predict(obs)[0])
+        agent.predict(obs)
+        return agent.last_plan
+
+    graded = plan_at((0.8, 0.6, 0.5))
+    assert graded.status == "lower_p" and graded.p_used == 0.8
+    assert graded.max_slack <= 0.05
+    straight = plan_at((0.5,))
+    assert straight.status == "lower_p" and straight.p_used == 0.5
+    with pytest.raises(ValueError, match="fallback_ps must be a non-empty tuple of risk "
+                                         "levels in \\[0.5, 1\\)"):
+        SMPCAgent(gym.make("smpc_gym/StaticObstacle-v1"), fallback_ps=(0.3,))

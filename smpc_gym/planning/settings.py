@@ -113,9 +113,13 @@ class PlannerSettings:
     slack_tolerance: float = 0.05
     """Plans whose constraint slack exceeds this (m) are "soft" and trigger the fallback."""
     fallback: tuple[str, ...] = ("lower_p", "brake")
-    """Fallback chain: "lower_p" re-solves a soft plan's problem at p = 0.5 and uses that plan
-    when it needs less slack; "brake" (no solution at all) brakes at the jerk limit and steers
-    by the LQR lane keeper toward the reference."""
+    """Fallback chain: "lower_p" re-solves a soft plan's problem at the levels of
+    ``fallback_ps`` below p, highest first, and uses the first plan that needs no slack (else
+    the one that needs least, if less than the soft plan's); "brake" (no solution at all)
+    brakes at the jerk limit and steers by the LQR lane keeper toward the reference."""
+    fallback_ps: tuple[float, ...] = (0.8, 0.6, 0.5)
+    """The risk levels "lower_p" tries (those below ``p``), each in [0.5, 1); ``(0.5,)``
+    falls straight to the deterministic MPC. ``Plan.p_used`` is the level a plan ran at."""
     traffic: bool = False
     """Traffic rules (highway scenes): follow a moving vehicle ahead in the target lane with
     ``time_gap`` instead of passing it, ignore vehicles behind in the ego's lane; the agent
@@ -158,6 +162,10 @@ class PlannerSettings:
             raise ValueError(f"time_gap must be in [0, 5] s, got {self.time_gap!r}")
         if not (self.noise_scale >= 0 and np.isfinite(self.noise_scale)):
             raise ValueError(f"noise_scale must be finite and >= 0, got {self.noise_scale!r}")
+        if not self.fallback_ps or not all(
+                isinstance(q, (int, float)) and 0.5 <= q < 1.0 for q in self.fallback_ps):
+            raise ValueError(f"fallback_ps must be a non-empty tuple of risk levels in [0.5, 1), "
+                             f"got {self.fallback_ps!r}")
         bad = set(self.fallback) - {"lower_p", "brake"}
         if bad:
             raise ValueError(f"unknown fallback(s) {sorted(bad)}; allowed: lower_p, brake")

@@ -359,16 +359,25 @@ class SMPCPlanner:
         plan, z, y = self._run(inp, Xg, Ug, cfg.p, sides, warm, max_iter, tol, t0, warm_y,
                                admm_iter)
         if plan.status == "soft" and "lower_p" in cfg.fallback and cfg.p > 0.5:
-            # warm-started from the soft solution: only the tightening changes
-            alt, z2, y2 = self._run(inp, Xg, Ug, 0.5, sides, z if z is not None else warm,
-                                    max_iter, tol, t0, admm_iter=admm_iter)
-            # Deliberately the deterministic MPC whenever it needs less slack than the tightened
-            # problem (a fallback to p = 0.5, not a like-for-like comparison): accepting it
-            # only when feasible, or comparing the soft plan's slack minus its tightening,
-            # kept erratic soft p = 0.9 plans and drove off the road in live traffic (seed 1).
-            if alt.status != "failed" and alt.max_slack < plan.max_slack:
-                alt.status = "lower_p"
-                plan, z, y = alt, z2, y2
+            # warm-started from the soft solution: only the tightening changes. The first
+            # level that needs no slack wins; else the least slack, and only if less than the
+            # soft plan's: a deliberate fallback toward the deterministic MPC (accepting soft
+            # p = 0.9 plans, or comparing slack minus tightening, drove erratic plans off the
+            # road in live traffic)
+            best = None
+            for level in sorted({q for q in cfg.fallback_ps if q < cfg.p}, reverse=True):
+                alt, z2, y2 = self._run(inp, Xg, Ug, level, sides,
+                                        z if z is not None else warm, max_iter, tol, t0,
+                                        admm_iter=admm_iter)
+                if alt.status == "failed":
+                    continue
+                if best is None or alt.max_slack < best[0].max_slack:
+                    best = (alt, z2, y2)
+                if alt.max_slack <= cfg.slack_tolerance:
+                    break
+            if best is not None and best[0].max_slack < plan.max_slack:
+                best[0].status = "lower_p"
+                plan, z, y = best
         if plan.status == "failed" and "brake" in cfg.fallback:
             plan = self._braking_plan(inp, plan, t0)
             z = None
