@@ -32,7 +32,7 @@ def suite_file(tmp_path):
 
 def _files(folder: Path) -> dict[str, bytes]:
     return {p.relative_to(folder).as_posix(): p.read_bytes()
-            for p in sorted(folder.rglob("*")) if p.is_file() and p.name != ".lock"}
+            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 # --- bench --fresh --------------------------------------------------------------------------
@@ -598,3 +598,15 @@ def test_the_reliability_table_lists_every_fault_test():
              and n != "test_the_reliability_table_lists_every_fault_test"]
     missing = [n for n in names if f"`{n}`" not in doc]
     assert not missing, f"docs/reliability.md lacks rows for {missing}"
+
+
+def test_train_into_a_folder_of_other_files_is_refused(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "myproj"
+    out.mkdir()
+    (out / "final.txt").write_text("a user's file")
+    assert main(["train", "--algo", "ppo", "--env", "StaticObstacle", "--timesteps", "64",
+                 "--n-envs", "1", "--out", str(out), "--no-progress"]) == 2
+    assert f"{out} is not a training run folder and holds files smpc-gym did not write " \
+           "(final.txt)" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["final.txt"]

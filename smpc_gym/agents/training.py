@@ -29,6 +29,9 @@ from .rl import (
     uses_rate_action,
 )
 
+RUN_FILES = {"curve.csv", "checkpoint", "checkpoint.tmp", "checkpoint.old", "final.json",
+             "final.pt", "final.npz", "tb"}
+"""What a training run writes into its folder."""
 CURVE_FIELDS = ("timesteps", "wall_time", "return", "return_std", "cost", "collision_rate",
                 "length", "train_return", "train_cost", "lagrange_multiplier")
 
@@ -288,9 +291,11 @@ class TrainingRun:
         """Train (resuming from ``out/checkpoint`` if present); returns the final evaluation.
         The run folder is held exclusively (:class:`~smpc_gym.benchmark.store.FolderLock`):
         a second run into it is refused, naming the first."""
-        from ..benchmark.store import FolderLock
+        from ..benchmark.store import FolderLock, refuse_foreign
 
         with FolderLock(self.out, "train"):
+            refuse_foreign(self.out, RUN_FILES, ignore=(".trial.lock", "hyperparams.yaml"),
+                           what="training run")
             return self._run()
 
     def _run(self) -> dict[str, Any]:
@@ -482,7 +487,7 @@ def train_many(algo: str, env_id: str, seeds: list[int], out: str | Path, worker
     bar in env steps (summed over the runs, read from each run's ``curve.csv`` at every
     evaluation) runs while they train. ``out`` is held exclusively, as is each run's folder
     inside it; a seed given twice is refused (both runs would write one folder)."""
-    from ..benchmark.store import FolderLock
+    from ..benchmark.store import FolderLock, refuse_foreign
 
     dup = sorted({s for s in seeds if list(seeds).count(s) > 1})
     if dup:
@@ -490,6 +495,11 @@ def train_many(algo: str, env_id: str, seeds: list[int], out: str | Path, worker
                          "give each seed once")
     out = Path(out)
     with FolderLock(out, "train"):
+        refuse_foreign(out, {"references.json", "curves_summary.csv",
+                             "learning_curves_vs_steps.png", "learning_curves_vs_time.png",
+                             *(p.parent.name for p in out.glob("*/curve.csv")),
+                             *(p.parent.name for p in out.glob("*/.lock"))},
+                       what="learning-curve")
         return _train_many(algo, env_id, seeds, out, workers, backend, references, progress,
                            poll_s, **kwargs)
 

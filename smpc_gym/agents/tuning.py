@@ -167,7 +167,7 @@ def _open_study(out: Path, name: str, timesteps: int):
 
 def _claim_study(out: Path, identity: dict[str, Any]) -> None:
     """Write ``study.json`` on the study's first start; refuse another study's folder."""
-    from ..benchmark.store import atomic_write, foreign_files
+    from ..benchmark.store import NotOurFolder, atomic_write, foreign_files
 
     path = out / "study.json"
     if path.is_file():
@@ -185,8 +185,8 @@ def _claim_study(out: Path, identity: dict[str, Any]) -> None:
                and not f.startswith("trial_") and f not in ("best.json", "best.yaml",
                                                             "trials.md")]
     if foreign:
-        raise ValueError(f"{out} holds files tune did not write ({', '.join(foreign[:5])}); "
-                         "use a new or empty --out")
+        raise NotOurFolder(f"{out} holds files tune did not write "
+                           f"({', '.join(foreign[:5])}); use a new or empty --out")
     atomic_write(path, json.dumps(identity, indent=1))
 
 

@@ -157,7 +157,13 @@ class FolderLock:
         self._fd: int | None = None
 
     def _open(self) -> int:
-        return os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+            self.created = True
+            return fd
+        except FileExistsError:
+            self.created = False
+            return os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
 
     def acquire(self) -> None:
         if self.folder.exists() and not self.folder.is_dir():
@@ -187,10 +193,14 @@ class FolderLock:
             os.pwrite(fd, _holder(self.command).encode(), 0)
         self._fd = fd
 
-    def release(self) -> None:
+    def release(self, remove: bool = False) -> None:
+        """Release the lock; ``remove`` also deletes the lock file if this holder created it
+        (a refused foreign folder is left as it was found)."""
         if self._fd is not None:
             if not self.shared:
                 os.ftruncate(self._fd, 0)
+            if remove and getattr(self, "created", False):
+                self.path.unlink(missing_ok=True)
             os.close(self._fd)  # closing releases the flock
             self._fd = None
 
@@ -198,8 +208,9 @@ class FolderLock:
         self.acquire()
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.release()
+    def __exit__(self, kind, *exc: object) -> None:
+        # a refused foreign folder is left as it was found
+        self.release(remove=kind is not None and issubclass(kind, NotOurFolder))
 
 
 class FileLock(FolderLock):
@@ -221,7 +232,7 @@ class FileLock(FolderLock):
                 return
             super().release()  # removed by its last holder meanwhile: take the new one
 
-    def release(self) -> None:
+    def release(self, remove: bool = True) -> None:
         if self._fd is not None:
             self.path.unlink(missing_ok=True)
         super().release()
@@ -277,6 +288,21 @@ def foreign_files(folder: str | Path) -> list[str]:
     listed = {x.split("/")[0] for x in written_files(folder)}
     return sorted(p.name for p in folder.iterdir() if p.name not in _KEEP | listed
                   and not p.name.startswith(TMP_PREFIX))
+
+
+def refuse_foreign(folder: str | Path, ours, ignore=(), what: str = "run") -> None:
+    """Raise :class:`NotOurFolder` if ``folder`` holds entries but none named in ``ours``
+    (besides its lock, temporary files and ``ignore``): a folder someone else filled."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return
+    names = [p.name for p in folder.iterdir() if p.name not in {".lock", *ignore}
+             and not p.name.startswith(TMP_PREFIX)]
+    if names and not any(n in ours for n in names):
+        shown = ", ".join(sorted(names)[:5]) + (", ..." if len(names) > 5 else "")
+        raise NotOurFolder(f"{folder} is not a {what} folder and holds files smpc-gym did not "
+                           f"write ({shown}); nothing was written there: use a new or empty "
+                           "--out")
 
 
 def remove_written(folder: str | Path) -> list[str]:
@@ -428,6 +454,9 @@ class ResultsFolder:
             self._clean_temp_files()
             self._repair()
             self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        except NotOurFolder:
+            self._lock.release(remove=True)
+            raise
         except BaseException:
             self._lock.release()
             raise
