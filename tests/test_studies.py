@@ -103,3 +103,17 @@ def test_calibration_open_loop_violation_keeps_the_promise_at_p09(out):
     assert all(abs(r["mean_offset_std"]) < 1.0 for r in ol)
     cl = [r for r in res.rows if r["part"] == "closed_loop"]
     assert cl and cl[0]["episodes"] == 4
+
+
+def test_horizon_bus_road_bound_keeps_the_promise_after_the_wind_edge(out):
+    """Reduced horizon study: the bus on Crosswind-v1, road bounds active 2-4 s ahead around
+    the 9 m/s wind edge; worlds with re-drawn forecast errors on the RK4 plant violate the
+    untightened bound near 1 - p = 0.1 (on the -v0 ids, whose forecast ends at 40 steps, the
+    same two plans violate it in 0.66-0.81 of the worlds)."""
+    res = run_study("horizon", out, quick=True)
+    _files_written(out, "horizon")
+    road = [r for r in res.rows if r["kind"] == "road"]
+    assert len(road) == 2 and all(r["vehicle"] == "bus" for r in road)
+    n = sum(r["samples"] for r in road)
+    rate = sum(r["violation"] * r["samples"] for r in road) / n
+    assert rate <= 0.12, rate

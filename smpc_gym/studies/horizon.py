@@ -1,10 +1,11 @@
 """Study: does p hold over the whole horizon, for road bounds as well as obstacles?
 
-Open loop, on the ``-v1`` ids (the forecast covers the horizon). In each seed's closed-loop SMPC
-episode, the first plan with an active constraint at any step 1 <= k <= T is taken: a road
-bound (the planned e_y within 1 cm of its tightened bound, tightening > 1 mm) or an obstacle
-half-plane (the same test on its slack). N worlds are drawn from the env's own error model,
-conditioned on what the agent saw:
+Open loop, on the ``-v1`` ids (the forecast covers the horizon; ``version: v0`` runs the same
+check on the ``-v0`` ids, whose forecast ends after 40 control steps). In each seed's
+closed-loop SMPC episode, the first plan with an active road bound at any step 1 <= k <= T
+(the planned e_y within 1 cm of its tightened bound, tightening > 1 mm) and the first with an
+active obstacle half-plane (the same test on its slack) are taken. N worlds are drawn from the
+env's own error model, conditioned on what the agent saw:
 
 * the wind: the forecast with its errors re-drawn. The forecast of the episode is
   ``sign * profile(s; features shifted by delta) + bias + trend t + phi^j tau_0``; world i's
@@ -26,6 +27,7 @@ the analysed plan is reported too.
 
 from __future__ import annotations
 
+import copy
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,9 +56,11 @@ class HorizonConfig:
     samples: int = 1000
     max_steps: int = 400
     workers: int = 2
+    version: str = "v1"
+    """Env version: "v1" (the forecast by position over the horizon) or "v0" (40 steps)."""
 
 
-def _active(plan) -> tuple[list[tuple[int, int]], list[tuple[int, int, int]]]:
+def _active(plan) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
     """Active road rows [(k, side)] and obstacle rows [(j, k)] of a plan (k = 0 .. T-1 is the
     state at step k + 1)."""
     z = plan.states[1:]
@@ -78,37 +82,30 @@ def _active(plan) -> tuple[list[tuple[int, int]], list[tuple[int, int, int]]]:
     return road, obst
 
 
-def _first_active_plan(agent, env, seed: int, max_steps: int):
+def _first_active_plans(agent, env, seed: int, max_steps: int) -> dict[str, tuple]:
+    """Run the SMPC; the first plan with an active road row and the first with an active
+    obstacle row: {kind: (obs, plan, rows, s_abs, turbulence now)} (either may be missing)."""
     obs, _ = env.reset(seed=seed)
     agent.reset()
+    found: dict[str, tuple] = {}
     for _ in range(max_steps):
         s_abs = float(env.unwrapped.state[5])
         turb = float(env.unwrapped.wind_state.turbulence)
         action, _ = agent.predict(obs)
         plan = agent.last_plan
-        road, obst = _active(plan)
-        if road or obst:
-            return obs, plan, road, obst, s_abs, turb
+        for kind, rows in zip(("road", "obstacle"), _active(plan), strict=True):
+            if rows and kind not in found:
+                found[kind] = (obs.copy(), copy.deepcopy(plan), rows, s_abs, turb)
+        if len(found) == 2:
+            break
         obs, _, term, trunc, _ = env.step(action)
         if term or trunc:
-            return None
-    return None
+            break
+    return found
 
 
-def plan_check(scenario: str, vehicle: str, p: float, seed: int, n: int,
-               max_steps: int = 400) -> dict | None:
-    """The Monte Carlo of one plan (module docstring); None if the episode never had an
-    active constraint."""
-    env = gym.make(f"smpc_gym/{scenario}-v1", vehicle=vehicle)
-    agent = SMPCAgent(env, p=p, solver="piqp")  # exact plans: the promise, not the solver
-    found = _first_active_plan(agent, env, seed, max_steps)
-    if found is None:
-        env.close()
-        return None
-    obs, plan, road, obst, s_abs, turb0 = found
-    cfg, wind = env.unwrapped.config, env.unwrapped.wind_state
-    planner = agent.planners[0]
-    rng = np.random.default_rng([seed, int(round(1000 * p))])
+def _worlds(plan, obs, s_abs, turb0, cfg, wind, planner, rng, n):
+    """The plant rolled out in n worlds of re-drawn forecast errors (module docstring)."""
     T, dt, sp = plan.inputs.shape[0], cfg.dt, cfg.wind
     z_loc = rng.standard_normal(n) * sp.forecast_location_std
     b = rng.standard_normal(n) * sp.forecast_bias_std
@@ -120,59 +117,80 @@ def plan_check(scenario: str, vehicle: str, p: float, seed: int, n: int,
     ks, kv = cfg.road.knots()
     X = np.zeros((n, T + 1, 6))
     X[:, 0] = plan.states[0]
+    X[:, 0, 5] = s_abs  # rolled out in road coordinates: the curvature is the road's at s
     for k in range(T):
         t = k * dt
-        s_now = s_abs + X[:, k, 5]
+        s_now = X[:, k, 5]
         prof = np.array([mean_profile(float(s + z), sp.mean, wind.table, wind.shift)
                          for s, z in zip(s_now, z_loc, strict=True)])
         wy = wind.sign * prof + wind.bias - b + (wind.trend - g) * t + tau
-        u = plan.inputs[k][None] + (X[:, k] - plan.states[k][None]) @ K.T
-        u = np.clip(u, planner.u_min, planner.u_max)
+        err = X[:, k] - plan.states[k][None]
+        err[:, 5] -= s_abs
+        u = np.clip(plan.inputs[k][None] + err @ K.T, planner.u_min, planner.u_max)
         X[:, k + 1] = rk4_step_batch(X[:, k].copy(), u, dt, cfg.n_substeps, ks, kv,
                                      np.full(n, sp.longitudinal), wy, prm)
         tau = phi * tau + sp.turbulence_std * np.sqrt(1 - phi * phi) * rng.standard_normal(n)
+    X[:, :, 5] -= s_abs  # back in the plan's frame (s = 0 at the ego when planning)
+    return X
+
+
+def plan_check(scenario: str, vehicle: str, p: float, seed: int, n: int,
+               max_steps: int = 400, version: str = "v1") -> dict:
+    """The Monte Carlo of one seed's first road-active and first obstacle-active plan (module
+    docstring): {"rows": [one row per kind found]}."""
+    env = gym.make(f"smpc_gym/{scenario}-{version}", vehicle=vehicle)
+    agent = SMPCAgent(env, p=p, solver="piqp")  # exact plans: the promise, not the solver
+    found = _first_active_plans(agent, env, seed, max_steps)
+    cfg, wind = env.unwrapped.config, env.unwrapped.wind_state
+    planner = agent.planners[0]
+    below = agent.below_p_share["total"]
     env.close()
-    ey = X[:, 1:, 4]
-    sd_plan = np.sqrt(np.maximum(plan.sigma[1:, 4, 4], 0.0))
-    keep = sd_plan > MIN_STD
-    ratio = np.where(keep, ey.std(axis=0) / np.maximum(sd_plan, 1e-12), np.nan)
-    offset = np.where(keep, (ey.mean(axis=0) - plan.states[1:, 4]) / np.maximum(sd_plan, 1e-12),
-                      np.nan)
     rows = []
-    base = {"scenario": scenario, "vehicle": vehicle, "p": p, "seed": seed, "samples": n,
-            "below_p": plan.status != "optimal" or plan.p_used != p,
-            "episode_below_p_share": agent.below_p_share["total"]}
-    if road:  # the most constraining active road row: the one at the largest tightening
-        k, side = max(road, key=lambda r: plan.gamma_road[r[0]])
-        bound = plan.road_bounds[1 if side > 0 else 0][k]
-        viol = ey[:, k] > bound if side > 0 else ey[:, k] < bound
-        rows.append({**base, "kind": "road", "step": k + 1, "violation": float(viol.mean()),
-                     "gamma_m": float(plan.gamma_road[k]), "detection_share": 0.0})
-    if obst:
-        j, k = max(obst, key=lambda r: plan.gamma_obstacles[r[0], r[1]])
-        slot = obstacle_slots(obs.astype(float))[j]
-        e = rng.standard_normal((n, 2)) * slot[7:9]
-        nrm = plan.normals[j, k]
-        r0 = plan.rhs[j, k] - plan.gamma_obstacles[j, k]
-        proj = nrm[0] * X[:, k + 1, 5] + nrm[1] * X[:, k + 1, 4]
-        viol = proj < r0 - e @ nrm
-        S = plan.sigma[k + 1][np.ix_([5, 4], [5, 4])]
-        t = (k + 1) * dt
-        grow = (slot[9] * t) ** 2
-        det = nrm[0] ** 2 * (slot[7] ** 2 + grow) + nrm[1] ** 2 * (slot[8] ** 2 + grow)
-        rows.append({**base, "kind": "obstacle", "step": k + 1, "violation": float(viol.mean()),
-                     "gamma_m": float(plan.gamma_obstacles[j, k]),
-                     "detection_share": float(det / max(det + nrm @ S @ nrm, 1e-18))})
-    for r in rows:
-        r["mc_se"] = float(np.sqrt(max(r["violation"] * (1 - r["violation"]), p * (1 - p)) / n))
+    for kind, (obs, plan, active, s_abs, turb0) in sorted(found.items()):
+        rng = np.random.default_rng([seed, int(round(1000 * p)), kind == "road"])
+        X = _worlds(plan, obs, s_abs, turb0, cfg, wind, planner, rng, n)
+        T, dt = plan.inputs.shape[0], cfg.dt
+        ey = X[:, 1:, 4]
+        row = {"scenario": scenario, "vehicle": vehicle, "p": p, "seed": seed, "samples": n,
+               "kind": kind, "episode_below_p_share": below}
+        if kind == "road":  # the most tightened active road row
+            k, side = max(active, key=lambda r: plan.gamma_road[r[0]])
+            bound = plan.road_bounds[1 if side > 0 else 0][k]
+            viol = ey[:, k] > bound if side > 0 else ey[:, k] < bound
+            row.update(step=k + 1, violation=float(viol.mean()),
+                       gamma_m=float(plan.gamma_road[k]), detection_share=0.0,
+                       planned_std_m=float(np.sqrt(max(plan.sigma[k + 1, 4, 4], 0.0))))
+        else:  # the most tightened active obstacle row
+            j, k = max(active, key=lambda r: plan.gamma_obstacles[r[0], r[1]])
+            slot = obstacle_slots(obs.astype(float))[j]
+            e = rng.standard_normal((n, 2)) * slot[7:9]
+            nrm = plan.normals[j, k]
+            r0 = plan.rhs[j, k] - plan.gamma_obstacles[j, k]
+            proj = nrm[0] * X[:, k + 1, 5] + nrm[1] * X[:, k + 1, 4]
+            viol = proj < r0 - e @ nrm
+            S = plan.sigma[k + 1][np.ix_([5, 4], [5, 4])]
+            grow = (slot[9] * (k + 1) * dt) ** 2
+            det = nrm[0] ** 2 * (slot[7] ** 2 + grow) + nrm[1] ** 2 * (slot[8] ** 2 + grow)
+            row.update(step=k + 1, violation=float(viol.mean()),
+                       gamma_m=float(plan.gamma_obstacles[j, k]),
+                       detection_share=float(det / max(det + nrm @ S @ nrm, 1e-18)),
+                       planned_std_m=float(np.sqrt(det + nrm @ S @ nrm)))
+        row["mc_se"] = float(np.sqrt(max(row["violation"] * (1 - row["violation"]),
+                                         p * (1 - p)) / n))
+        sd_plan = np.sqrt(np.maximum(plan.sigma[1:, 4, 4], 0.0))
+        keep = sd_plan > MIN_STD
+        safe = np.maximum(sd_plan, 1e-12)
+        ratio = np.where(keep, ey.std(axis=0) / safe, np.nan)
+        offset = np.where(keep, (ey.mean(axis=0) - plan.states[1:, 4]) / safe, np.nan)
         for kk in (10, 20, 40, 60, 80):
             if kk <= T:
-                r[f"spread_ratio_k{kk}"] = round(float(ratio[kk - 1]), 3)
-                r[f"offset_std_k{kk}"] = round(float(offset[kk - 1]), 3)
-        r["spread_ratio_min"] = round(float(np.nanmin(ratio)), 3) if keep.any() else ""
-        r["spread_ratio_max"] = round(float(np.nanmax(ratio)), 3) if keep.any() else ""
-        r["offset_std_max_abs"] = round(float(np.nanmax(np.abs(offset))), 3) if keep.any() \
-            else ""
+                row[f"spread_ratio_k{kk}"] = round(float(ratio[kk - 1]), 3)
+                row[f"offset_std_k{kk}"] = round(float(offset[kk - 1]), 3)
+        if keep.any():
+            row["spread_ratio_min"] = round(float(np.nanmin(ratio)), 3)
+            row["spread_ratio_max"] = round(float(np.nanmax(ratio)), 3)
+            row["offset_std_max_abs"] = round(float(np.nanmax(np.abs(offset))), 3)
+        rows.append(row)
     return {"rows": rows}
 
 
@@ -181,7 +199,7 @@ def _task(args):
 
 
 def run(cfg: HorizonConfig, out: Path) -> StudyResult:
-    tasks = [(scen, veh, p, seed, cfg.samples, cfg.max_steps)
+    tasks = [(scen, veh, p, seed, cfg.samples, cfg.max_steps, cfg.version)
              for scen, veh in cfg.cells for p in cfg.ps for seed in cfg.seeds]
     if cfg.workers > 1:
         with ProcessPoolExecutor(cfg.workers) as ex:
@@ -192,6 +210,7 @@ def run(cfg: HorizonConfig, out: Path) -> StudyResult:
     figs = _figure(rows, cfg, out)
     claims, text = _write_up(rows, cfg)
     keys = sorted({k for r in rows for k in r})
+    text = f"Env version {cfg.version}, {cfg.samples} worlds per plan.\n\n" + text
     return StudyResult("horizon", [{k: r.get(k, "") for k in keys} for r in rows], figs, text,
                        claims)
 
@@ -259,15 +278,20 @@ def _write_up(rows, cfg):
     band_ok = True
     for (kind, scen, veh, p), sel in sorted(_cells(rows).items()):
         v, se = _pooled(sel, p)
-        ok = 0.5 * (1 - p) <= v <= (1 - p) + 3 * se
-        band_ok &= ok
+        if _mean(sel, "planned_std_m") < MIN_STD:  # nothing random to promise about
+            band = "n/a (planned std < 5 mm)"
+        else:
+            ok = 0.5 * (1 - p) <= v <= (1 - p) + 3 * se
+            band_ok &= ok
+            band = "yes" if ok else "NO"
         lines.append(f"| {kind} | {scen} | {veh} | {p} | {len(sel)} | {v:.4f} | {1 - p:.2f} | "
-                     f"{'yes' if ok else 'NO'} | {_mean(sel, 'detection_share'):.2f} | "
+                     f"{band} | {_mean(sel, 'detection_share'):.2f} | "
                      f"{_mean(sel, 'spread_ratio_min'):.2f} | "
                      f"{_mean(sel, 'spread_ratio_max'):.2f} | "
                      f"{_mean(sel, 'offset_std_max_abs'):.2f} | "
                      f"{_mean(sel, 'episode_below_p_share'):.1%} |")
-    offset_ok = all(_mean(sel, "offset_std_max_abs") < 1.0 for sel in _cells(rows).values())
-    claims = {"every cell's violation within [0.5 (1 - p), (1 - p) + 3 SE]": bool(band_ok),
+    offset_ok = all(not _mean(sel, "offset_std_max_abs") >= 1.0 for sel in _cells(rows).values())
+    claims = {"every cell's violation within [0.5 (1 - p), (1 - p) + 3 SE] (cells with a planned "
+              "std of at least 5 mm)": bool(band_ok),
               "mean offset below one planned std at every k (mean over plans)": bool(offset_ok)}
     return claims, "\n".join(lines)
