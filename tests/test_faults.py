@@ -223,6 +223,17 @@ def test_tune_marks_a_dead_trial_failed_on_resume(tmp_path, fake_tune):
     assert "its process died" in (out / "trials.md").read_text()
 
 
+def test_a_journal_torn_by_another_process_mid_study_is_named(tmp_path, fake_tune,
+                                                              monkeypatch):
+    def torn(*args, **kwargs):
+        raise json.JSONDecodeError("Unterminated string", '{"op_code": 5, "x', 17)
+
+    monkeypatch.setattr(fake_tune, "_run_trials", torn)
+    with pytest.raises(fake_tune.JournalError, match="journal.log has a line that is not JSON"):
+        fake_tune.tune("ppo", "smpc_gym/StaticObstacle-v0", 1, 512, tmp_path / "tu",
+                       log=lambda m: None)
+
+
 @pytest.mark.parametrize("garbage", [b"\x00\xffgarbage\n", b'{"op_code": 0, "worker_id": "a"',
                                      b"[1, 2]\n"])
 def test_a_torn_or_garbage_journal_is_a_named_error(tmp_path, capsys, garbage):

@@ -248,10 +248,16 @@ def tune(algo: str, env_id: str, trials: int, timesteps: int, out: str | Path,
         _claim_study(out, {"algo": algo, "env_id": env_id, "timesteps_per_trial": budget,
                            "seed": seed, "env_kwargs": env_kwargs or {}})
         study = _open_study(out, f"{algo}_{env_id}", budget)
-        dead = _fail_dead_trials(study, out)
-        if dead:
-            log(f"tune: trial(s) {dead} were running in a process that died: marked failed")
-        _run_trials(study, algo, env_id, int(trials), budget, out, base, env_kwargs, seed)
+        try:
+            dead = _fail_dead_trials(study, out)
+            if dead:
+                log(f"tune: trial(s) {dead} were running in a process that died: marked "
+                    "failed")
+            _run_trials(study, algo, env_id, int(trials), budget, out, base, env_kwargs, seed)
+        except json.JSONDecodeError as exc:  # another process left a torn line meanwhile
+            raise JournalError(f"{out / 'journal.log'} has a line that is not JSON ({exc}); a "
+                               "process sharing the study was killed mid-write: move the "
+                               "journal away to start over, or use another --out") from None
         counted = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
         done = [t for t in study.get_trials(deepcopy=False) if t.state in counted]
         complete = [t for t in done if t.state == optuna.trial.TrialState.COMPLETE]
