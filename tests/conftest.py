@@ -92,6 +92,50 @@ SLOW_TESTS = {
 }
 
 
+def _warm_kernels() -> None:
+    """Call the compiled kernels most tests need once: the env step in both observation
+    layouts, the lane keeper, the SMPC's stage pass and QP helpers, the vector env."""
+    import warnings
+
+    import gymnasium as gym
+    import numpy as np
+
+    import smpc_gym  # noqa: F401
+    from smpc_gym.agents import LaneKeepingAgent, SMPCAgent, rollout
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for version in ("v0", "v1"):
+            env = gym.make(f"smpc_gym/StaticObstacle-{version}", max_episode_steps=5)
+            rollout(env, LaneKeepingAgent(env), seed=0)
+            rollout(env, SMPCAgent(env), seed=0)
+            env.close()
+        venv = gym.make_vec("smpc_gym/StaticObstacle-v1", num_envs=2,
+                            vectorization_mode="vector_entry_point")
+        venv.reset(seed=0)
+        venv.step(np.zeros((2, 2), np.float32))
+        venv.close()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _compiled_kernels(tmp_path_factory):
+    """Compile the numba kernels once per run, before the tests. On a fresh clone they are
+    not cached yet (numba ``cache=True`` writes them next to the sources): with parallel
+    workers (pytest-xdist) every worker would compile the same kernels at once. One worker
+    compiles under a lock shared by the run's workers; the others then load the cache. On a
+    warm cache this takes a few seconds. A failure here is left to the tests to report."""
+    import fcntl
+
+    lock = tmp_path_factory.getbasetemp().parent / "numba-kernels.lock"
+    with open(lock, "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            _warm_kernels()
+        except Exception:  # noqa: BLE001 - the tests that need the kernels report it
+            pass
+    yield
+
+
 def pytest_collection_modifyitems(config, items):
     slow = pytest.mark.slow
     for item in items:
