@@ -30,21 +30,106 @@ def suite_file(tmp_path):
     return p
 
 
+@pytest.fixture(scope="module")
+def bench_folder(tmp_path_factory):
+    """A finished bench folder of TINY (copied by each test that changes one)."""
+    base = tmp_path_factory.mktemp("bench")
+    suite = base / "tiny.yaml"
+    suite.write_text(yaml.safe_dump(TINY))
+    assert main(["bench", str(suite), "--out", str(base / "b")]) == 0
+    return base / "b"
+
+
+@pytest.fixture
+def started_bench(tmp_path, suite_file):
+    """A bench folder as a run leaves it after its first row (no episode is run: fast)."""
+    from smpc_gym.benchmark import load_suite, run_suite
+
+    out = tmp_path / "b4"
+    run_suite(load_suite(suite_file), out, progress=False, max_episodes=0)
+    with ResultsFolder(out, COLUMNS) as folder:
+        folder.record("trajectories/Short__lane_keeping__1.npz")
+        (out / "trajectories").mkdir()
+        np.savez(out / "trajectories" / "Short__lane_keeping__1.npz", s=np.zeros(3))
+        folder.append({"scenario": "Short", "agent": "lane_keeping", "seed": 1,
+                       "status": "ok", "steps": 3})
+    return out
+
+
+def _copy(folder: Path, to: Path) -> Path:
+    import shutil
+
+    shutil.copytree(folder, to)
+    return to
+
+
 def _files(folder: Path) -> dict[str, bytes]:
     return {p.relative_to(folder).as_posix(): p.read_bytes()
             for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 # --- bench --fresh --------------------------------------------------------------------------
-def test_fresh_on_a_folder_in_use_deletes_nothing(tmp_path, suite_file, capsys):
-    out = tmp_path / "b4"
-    assert main(["bench", str(suite_file), "--out", str(out)]) == 0
+def test_fresh_on_a_folder_in_use_deletes_nothing(suite_file, capsys, started_bench):
+    out = started_bench
     before = _files(out)
     with ResultsFolder(out, COLUMNS):  # a run in progress holds the folder
         assert main(["bench", str(suite_file), "--out", str(out), "--fresh"]) == 2
     err = capsys.readouterr().err
     assert f"{out} is in use by another bench run (pid " in err and "Traceback" not in err
     assert _files(out) == before  # rows, manifest and trajectories all still there
+
+
+SLOW_AGENT = """
+import time
+from smpc_gym.agents import LaneKeepingAgent
+
+class Slow(LaneKeepingAgent):
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        time.sleep(0.4)
+        return super().predict(obs, state, episode_start, deterministic)
+
+def slow(env):
+    return Slow(env)
+"""
+
+
+@pytest.mark.slow
+def test_fresh_while_another_process_runs_the_bench_loses_no_row(tmp_path, capsys,
+                                                                 monkeypatch):
+    """The two-process case: a bench runs in a child process; after its first row a second
+    bench with --fresh is refused, deletes nothing, and the first finishes every episode."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    (tmp_path / "slow_agent.py").write_text(SLOW_AGENT)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    suite = tmp_path / "slow.yaml"
+    suite.write_text(yaml.safe_dump({**TINY, "agents": ["slow_agent:slow"],
+                                     "seeds": [1, 2, 3, 4]}))
+    out = tmp_path / "b4"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    child = subprocess.Popen([sys.executable, "-m", "smpc_gym", "bench", str(suite), "--out",
+                              str(out)], env=env, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        rows = out / "episodes.csv"
+        while not (rows.is_file() and len(rows.read_text().splitlines()) >= 2):
+            assert child.poll() is None and time.monotonic() < deadline, child.stderr.read()
+            time.sleep(0.1)
+        assert main(["bench", str(suite), "--out", str(out), "--fresh"]) == 2
+        assert f"{out} is in use by another bench run (pid {child.pid} " in \
+            capsys.readouterr().err
+        assert rows.is_file() and (out / "manifest.json").is_file()
+        _, err = child.communicate(timeout=240)
+    finally:
+        child.kill()
+    assert child.returncode == 0, err
+    assert len(rows.read_text().splitlines()) == 1 + 4
+    assert len(list((out / "trajectories").glob("*.npz"))) == 4
 
 
 def test_fresh_on_a_folder_that_is_not_ours_is_refused_and_deletes_nothing(tmp_path,
@@ -63,9 +148,10 @@ def test_fresh_on_a_folder_that_is_not_ours_is_refused_and_deletes_nothing(tmp_p
     assert _files(out) == before
 
 
-def test_fresh_deletes_only_what_the_bench_wrote(tmp_path, suite_file, capsys):
-    out = tmp_path / "b"
-    assert main(["bench", str(suite_file), "--out", str(out)]) == 0
+@pytest.mark.slow
+def test_fresh_deletes_only_what_the_bench_wrote(tmp_path, suite_file, capsys, bench_folder):
+    out = _copy(bench_folder, tmp_path / "b")
+    capsys.readouterr()
     ours = set(_files(out))
     assert {"episodes.csv", "manifest.json", "report.md", "written.txt"} <= ours
     assert any(f.startswith("trajectories/") for f in ours)
@@ -80,11 +166,9 @@ def test_fresh_deletes_only_what_the_bench_wrote(tmp_path, suite_file, capsys):
     assert len((out / "episodes.csv").read_text().splitlines()) == 3
 
 
-def test_a_corrupt_manifest_is_a_named_error(tmp_path, suite_file, capsys):
-    out = tmp_path / "b"
-    assert main(["bench", str(suite_file), "--out", str(out)]) == 0
+def test_a_corrupt_manifest_is_a_named_error(suite_file, capsys, started_bench):
+    out = started_bench
     (out / "manifest.json").write_text("{ not json")
-    capsys.readouterr()
     assert main(["bench", str(suite_file), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert f"{out / 'manifest.json'} is not valid JSON" in err and "Traceback" not in err
