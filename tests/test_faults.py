@@ -705,3 +705,34 @@ def test_train_into_a_folder_of_other_files_is_refused(tmp_path, capsys):
     assert f"{out} is not a training run folder and holds files smpc-gym did not write " \
            "(final.txt)" in capsys.readouterr().err
     assert sorted(p.name for p in out.iterdir()) == ["final.txt"]
+
+
+def test_plot_of_a_folder_with_a_corrupt_manifest_is_named(started_bench, capsys):
+    (started_bench / "manifest.json").write_text("{ not json")
+    assert main(["plot", str(started_bench)]) == 2
+    err = capsys.readouterr().err
+    assert f"plot: {started_bench / 'manifest.json'} is not valid JSON" in err
+
+
+@pytest.mark.parametrize("change,expect", [
+    ({"observation_shape": [100_000_000]}, "observation_shape must be positive integers"),
+    ({"observation_shape": "161"}, "observation_shape must be positive integers"),
+    ({"action_low": [float("nan"), -1.0]}, "action_low / action_high must be finite"),
+    ({"kwargs": [1]}, "policy kwargs must be a mapping"),
+    ({"kwargs": {"net_arch": [64, -1]}}, "net_arch layer sizes must be integers in [1, 4096]"),
+    ({"kwargs": {"net_arch": {"pi": [4096] * 8, "vf": [4096] * 8}}}, "at most 50,000,000"),
+])
+def test_a_checkpoint_policy_of_impossible_sizes_is_refused(tmp_path, change, expect):
+    import shutil
+
+    from smpc_gym.agents.weights import load_checkpoint
+
+    src = Path(smpc_gym.__file__).parent / "data" / "checkpoints" / "ppo_Crosswind"
+    for suffix in (".json", ".pt", ".npz"):
+        shutil.copy(src.with_suffix(suffix), tmp_path / f"c{suffix}")
+    meta = json.loads((tmp_path / "c.json").read_text())
+    meta["policy"].update(change)
+    (tmp_path / "c.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError) as err:
+        load_checkpoint(tmp_path / "c")
+    assert expect in str(err.value) and "c.json" in str(err.value)

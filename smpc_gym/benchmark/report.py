@@ -136,8 +136,14 @@ def write_report(folder: str | Path) -> list[Path]:
     rows = read_rows(folder / "episodes.csv")
     if not rows:
         raise ValueError(f"{folder / 'episodes.csv'} holds no episodes")
-    manifest = json.loads((folder / "manifest.json").read_text()) \
-        if (folder / "manifest.json").is_file() else {}
+    try:
+        manifest = json.loads((folder / "manifest.json").read_text()) \
+            if (folder / "manifest.json").is_file() else {}
+    except ValueError as exc:
+        raise ValueError(f"{folder / 'manifest.json'} is not valid JSON ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise ValueError(f"{folder / 'manifest.json'} is not a bench manifest (a "
+                         f"{type(manifest).__name__}, not a mapping)")
     groups = _groups(rows)
     figs = benchmark_figures(folder, groups)
     failed = [r for r in rows if r["status"] != "ok"]
