@@ -736,3 +736,17 @@ def test_a_checkpoint_policy_of_impossible_sizes_is_refused(tmp_path, change, ex
     with pytest.raises(ValueError) as err:
         load_checkpoint(tmp_path / "c")
     assert expect in str(err.value) and "c.json" in str(err.value)
+
+
+def test_a_scene_of_too_many_elements_is_refused_while_reading(tmp_path, monkeypatch, capsys):
+    import gzip
+
+    from smpc_gym.obstacles import commonroad_xml
+
+    monkeypatch.setattr(commonroad_xml, "MAX_ELEMENTS", 10_000)
+    many = tmp_path / "many.xml.gz"
+    with gzip.open(many, "wb") as f:  # small on disk and in bytes, but 50,000 elements
+        f.write(b'<?xml version="1.0"?><commonRoad timeStepSize="0.1">' + b"<a/>" * 50_000
+                + b"</commonRoad>")
+    assert main(["import-commonroad", str(many), "--out", str(tmp_path / "x.npz")]) == 2
+    assert "more than 10,000 XML elements" in capsys.readouterr().err

@@ -20,7 +20,8 @@ range: the time step (:data:`DT_RANGE`), vehicle sizes (:data:`LENGTH_RANGE`,
 :data:`WIDTH_RANGE`), speeds (:data:`SPEED_RANGE`, and their agreement with the recorded
 positions: speeds in km/h or coordinates in mm disagree), the number of time steps,
 lanelets, points and obstacles, and the size of the (decompressed) XML
-(:data:`MAX_XML_BYTES`), read in bounded chunks.
+(:data:`MAX_XML_BYTES`) and its number of elements (:data:`MAX_ELEMENTS`), read in
+bounded chunks.
 """
 
 from __future__ import annotations
@@ -55,6 +56,8 @@ MAX_XML_BYTES = 100_000_000
 """Largest XML text read (after decompression)."""
 MAX_TIME_STEPS = 100_000
 """Largest time step index of a state (with the time step: the recording's length)."""
+MAX_ELEMENTS = 3_000_000
+"""Most XML elements read (each costs memory in the parsed tree)."""
 MAX_LANELETS = 10_000
 MAX_OBSTACLES = 10_000
 MAX_POINTS = 100_000
@@ -265,7 +268,12 @@ def read_scenario(path: str | Path) -> Scenario:
         raise CommonRoadError(f"{path}: {size:,} bytes; at most {MAX_XML_BYTES:,}")
     try:
         with (gzip.open(path) if path.suffix == ".gz" else path.open("rb")) as f:
-            root = ET.parse(_Bounded(f, MAX_XML_BYTES, path)).getroot()
+            events = ET.iterparse(_Bounded(f, MAX_XML_BYTES, path), events=("start",))
+            for n, _ in enumerate(events, 1):
+                if n > MAX_ELEMENTS:
+                    raise CommonRoadError(f"{path}: more than {MAX_ELEMENTS:,} XML elements; "
+                                          "refusing to read further")
+            root = events.root
     except (ET.ParseError, OSError, EOFError) as exc:
         raise CommonRoadError(f"{path}: not an XML file ({exc})") from None
     if root.tag != "commonRoad":
