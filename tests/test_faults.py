@@ -750,3 +750,20 @@ def test_a_scene_of_too_many_elements_is_refused_while_reading(tmp_path, monkeyp
                 + b"</commonRoad>")
     assert main(["import-commonroad", str(many), "--out", str(tmp_path / "x.npz")]) == 2
     assert "more than 10,000 XML elements" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("doctype,expect", [
+    ('<!DOCTYPE r [<!ENTITY x SYSTEM "file:///etc/passwd">]>', "external entity"),
+    ('<!DOCTYPE r [<!ENTITY a "aaaaaaaaaa">' + "".join(
+        f'<!ENTITY {c} "{("&" + p + ";") * 10}">' for p, c in zip("abcdefg", "bcdefgh",
+                                                                   strict=True)) + "]>",
+     "amplification"),
+])
+def test_external_entities_and_entity_expansion_are_refused(tmp_path, capsys, doctype, expect):
+    body = '<lanelet id="&x;"/>' if "SYSTEM" in doctype else "<x>&h;</x>"
+    f = tmp_path / "evil.xml"
+    f.write_text(f'<?xml version="1.0"?>{doctype}<commonRoad timeStepSize="0.1">{body}'
+                 "</commonRoad>")
+    assert main(["import-commonroad", str(f), "--out", str(tmp_path / "x.npz")]) == 2
+    err = capsys.readouterr().err
+    assert "not an XML file" in err and expect in err and "root:" not in err
