@@ -29,3 +29,16 @@ HighwayLaneDrop:
   id: smpc_gym/HighwayLaneDrop-v1
 HighwayLaneDropReplay:
   id: smpc_gym/HighwayLaneDropReplay-v1
+# Scenes where p makes a difference (the deterministic MPC is hit or leaves its bounds in more
+# than a tenth of the episodes): a stopped car detected with a large lateral error (0.5 m
+# per-episode offset std), and the bus passing it in a strong gust of uncertain place and size.
+StaticObstacle_noisy:
+  id: smpc_gym/StaticObstacle-v1
+  kwargs: {detection: {offset_std_ey: 0.5}}
+StaticObstacle_bus_gust:
+  id: smpc_gym/StaticObstacle-v1
+  kwargs:
+    vehicle: bus
+    wind: {mean: 0.0, components: [{kind: gust, s0: 70.0, length: 40.0, amplitude: 8.0}],
+           turbulence_std: 1.5, forecast_bias_std: 1.5, forecast_location_std: 10.0,
+           forecast_error_growth: 0.3, random_sign: true}

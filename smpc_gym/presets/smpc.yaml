@@ -1,6 +1,12 @@
 # SMPC agent presets: each key is a preset name, its mapping the PlannerSettings fields.
+smpc_p0.6:
+  p: 0.6
+smpc_p0.8:
+  p: 0.8
 smpc_p0.9:
   p: 0.9
+smpc_p0.95:
+  p: 0.95
 smpc_p0.99:
   p: 0.99
 smpc_blind:

@@ -239,7 +239,8 @@ def _figure(rows, cfg, out: Path) -> list[Path]:
         ax.fill_between(grid, 0.5 * grid, grid, color="0.9", label="[0.5, 1] (1 - p)")
         for scen, veh in cfg.cells:
             pts = [(1 - p, *_pooled(cells[(kind, scen, veh, p)], p)) for p in cfg.ps
-                   if (kind, scen, veh, p) in cells]
+                   if (kind, scen, veh, p) in cells
+                   and _mean(cells[(kind, scen, veh, p)], "planned_std_m") >= MIN_STD]
             if pts:
                 x, v, se = np.array(pts).T
                 ax.errorbar(x, np.maximum(v, 1e-4), yerr=3 * se, marker="o", capsize=3,
@@ -247,7 +248,7 @@ def _figure(rows, cfg, out: Path) -> list[Path]:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("1 - p (promised violation probability)")
-        ax.set_title(f"{kind} constraints, active at any step 1..T")
+        ax.set_title(f"{kind} constraints, active at any step 1..T (planned std >= 5 mm)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper left")
     axes[0].set_ylabel("Monte Carlo violation fraction (+- 3 SE)")
