@@ -545,6 +545,14 @@ def test_predict_refuses_bad_input_by_name(smpc_and_obs, bad, expect):
     assert expect in str(err.value)
 
 
+@pytest.mark.parametrize("starts", [[True] * 5, "x", [[True]]])
+def test_predict_refuses_an_episode_start_that_does_not_fit_the_batch(smpc_and_obs, starts):
+    agent, obs, _ = smpc_and_obs
+    with pytest.raises(ValueError, match=r"episode_start must be None or one bool per "
+                                         r"observation row \(1\)"):
+        agent.predict(obs, episode_start=starts)
+
+
 def test_predict_takes_a_list(smpc_and_obs):
     agent, obs, _ = smpc_and_obs
     action, _ = agent.predict(list(map(float, obs)))

@@ -264,7 +264,7 @@ class SMPCAgent:
                              "smpc_gym/envs/layout.py)")
         from .validation import check_observation
 
-        check_observation(observation, obs)  # numbers, 1..MAX_BATCH rows, magnitude
+        check_observation(observation, obs, episode_start)  # numbers, rows, magnitude
         single = obs.ndim == 1
         batch = obs[None] if single else obs
         if self._env_base is not None and self._env_base.episode_count != self._episode_seen:

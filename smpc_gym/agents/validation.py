@@ -64,11 +64,12 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def check_observation(observation: Any, obs: np.ndarray) -> None:
+def check_observation(observation: Any, obs: np.ndarray, episode_start: Any = None) -> None:
     """Checks of a ``predict`` input beyond its shape and finiteness (``obs``: it as a float
     array of a valid shape): numbers, not text or objects converted to numbers; 1 to
-    :data:`MAX_BATCH` rows; |values| <= :data:`MAX_OBS_MAGNITUDE`. Raises ``ValueError``
-    naming the type, batch size or value and what is allowed."""
+    :data:`MAX_BATCH` rows; |values| <= :data:`MAX_OBS_MAGNITUDE`; ``episode_start`` None or
+    one bool per row. Raises ``ValueError`` naming the type, batch size or value and what is
+    allowed."""
     kind = np.asarray(observation).dtype.kind if not isinstance(observation, np.ndarray) \
         else observation.dtype.kind
     if kind not in "biuf":
@@ -78,6 +79,11 @@ def check_observation(observation: Any, obs: np.ndarray) -> None:
     if not 1 <= n <= MAX_BATCH:
         raise ValueError(f"observation batch must hold 1 to {MAX_BATCH} rows, got {n} "
                          f"(shape {obs.shape})")
+    if episode_start is not None:
+        starts = np.atleast_1d(np.asarray(episode_start))
+        if starts.dtype.kind not in "biu" or starts.ndim != 1 or starts.size != n:
+            raise ValueError(f"episode_start must be None or one bool per observation row "
+                             f"({n}), got {episode_start!r}")
     rows = obs.reshape(n, -1)
     big = np.abs(rows) > MAX_OBS_MAGNITUDE
     if np.any(big):
