@@ -775,3 +775,20 @@ def test_external_entities_and_entity_expansion_are_refused(tmp_path, capsys, do
     assert main(["import-commonroad", str(f), "--out", str(tmp_path / "x.npz")]) == 2
     err = capsys.readouterr().err
     assert "not an XML file" in err and expect in err and "root:" not in err
+
+
+def test_fresh_never_deletes_outside_its_folder_whatever_written_txt_says(started_bench,
+                                                                          tmp_path, suite_file):
+    outside = tmp_path / "outside.txt"
+    outside.write_text("keep")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "data.csv").write_text("keep")
+    (started_bench / "linked").symlink_to(elsewhere)
+    with (started_bench / "written.txt").open("a") as f:
+        f.write(f"../outside.txt\n{outside}\nlinked/data.csv\n/etc/hostname\n")
+    from smpc_gym.benchmark.store import remove_written
+
+    gone = remove_written(started_bench)
+    assert outside.read_text() == "keep" and (elsewhere / "data.csv").read_text() == "keep"
+    assert "episodes.csv" in gone and not any(".." in g or g.startswith("/") for g in gone)
