@@ -367,7 +367,7 @@ def _report(folder, command: str) -> list:
     with FolderLock(folder, command):
         written = write_report(folder)
         if (Path(folder) / WRITTEN).is_file():
-            record_written(folder, *written)
+            record_written(folder, *(Path(w).resolve() for w in written))
     return written
 
 
@@ -494,7 +494,7 @@ def _plot(args: argparse.Namespace) -> int:
         print(f"plot: {exc}", file=sys.stderr)
         return 2
     if written and (folder / WRITTEN).is_file():  # a bench folder: its list of our files
-        record_written(folder, *written)
+        record_written(folder, *(Path(w).resolve() for w in written))
     if not written:
         print(f"plot: nothing to plot in {folder} (no */curve.csv, no episodes.csv)",
               file=sys.stderr)

@@ -149,8 +149,11 @@ def test_fresh_on_a_folder_that_is_not_ours_is_refused_and_deletes_nothing(tmp_p
 
 
 @pytest.mark.slow
-def test_fresh_deletes_only_what_the_bench_wrote(tmp_path, suite_file, capsys, bench_folder):
-    out = _copy(bench_folder, tmp_path / "b")
+def test_fresh_deletes_only_what_the_bench_wrote(tmp_path, suite_file, capsys, bench_folder,
+                                                 monkeypatch):
+    _copy(bench_folder, tmp_path / "b")
+    monkeypatch.chdir(tmp_path)
+    out = Path("b")  # relative, as typed
     capsys.readouterr()
     ours = set(_files(out))
     assert {"episodes.csv", "manifest.json", "report.md", "written.txt"} <= ours
@@ -164,6 +167,9 @@ def test_fresh_deletes_only_what_the_bench_wrote(tmp_path, suite_file, capsys, b
     assert (out / "notes.md").read_text() == "user notes"
     assert (out / "episodes.csv").read_text().splitlines()[0] == csv_before.splitlines()[0]
     assert len((out / "episodes.csv").read_text().splitlines()) == 3
+    listed = (out / "written.txt").read_text().splitlines()
+    assert {"report.md", "metrics_Short.png", "episodes.csv"} <= set(listed)
+    assert all((out / x).exists() for x in listed)
 
 
 def test_a_corrupt_manifest_is_a_named_error(suite_file, capsys, started_bench):

@@ -154,6 +154,8 @@ class FolderLock:
         self.shared = shared
         self.path = self.folder / name
         self.notes: list[str] = []
+        self.created = False
+        """Whether this holder created the lock file."""
         self._fd: int | None = None
 
     def _open(self) -> int:
@@ -199,7 +201,7 @@ class FolderLock:
         if self._fd is not None:
             if not self.shared:
                 os.ftruncate(self._fd, 0)
-            if remove and getattr(self, "created", False):
+            if remove and self.created:
                 self.path.unlink(missing_ok=True)
             os.close(self._fd)  # closing releases the flock
             self._fd = None
@@ -245,9 +247,9 @@ _KEEP = {".lock", WRITTEN}
 
 
 def record_written(folder: str | Path, *paths: str | Path) -> None:
-    """Append ``paths`` (inside ``folder``) to its :data:`WRITTEN` list (one write, fsynced;
-    the caller holds the folder's lock). Call before the file is written, so a crash never
-    leaves a file of ours that the list does not name."""
+    """Append ``paths`` (absolute, or relative to ``folder``) to its :data:`WRITTEN` list
+    (one write, fsynced; the caller holds the folder's lock). Call before the file is
+    written, so a crash never leaves a file of ours that the list does not name."""
     folder = Path(folder)
     root = folder.resolve()
     lines = []
