@@ -96,7 +96,7 @@ def test_train_takes_any_spelling_of_the_env(monkeypatch, capsys):
 
     monkeypatch.setattr(training, "TrainingRun", Fake)
     assert main(["train", "--algo", "ppo", "--env", "crosswind_BUS"]) == 0
-    assert seen["env_id"] == "smpc_gym/Crosswind-v0" and seen["env_kwargs"] == {"vehicle": "bus"}
+    assert seen["env_id"] == "smpc_gym/Crosswind-v1" and seen["env_kwargs"] == {"vehicle": "bus"}
     assert seen["out"] == "runs/ppo_Crosswind_bus_s0"
     assert main(["train", "--algo", "ppo", "--env", "Crosswnd"]) == 2
     assert "unknown scenario 'Crosswnd'" in capsys.readouterr().err
