@@ -155,6 +155,7 @@ def test_agent_below_p_share_follows_the_plan_statuses():
                                            / steps)
 
 
+@pytest.mark.slow
 def test_lower_p_falls_to_the_highest_level_that_needs_no_slack():
     # beside the stopped car (seed 96000, step 93) a new detection makes the p = 0.9 problem
     # need slack within the steering-rate limit; p = 0.8 needs none
@@ -175,3 +176,21 @@ def test_lower_p_falls_to_the_highest_level_that_needs_no_slack():
     with pytest.raises(ValueError, match="fallback_ps must be a non-empty tuple of risk "
                                          "levels in \\[0.5, 1\\)"):
         SMPCAgent(gym.make("smpc_gym/StaticObstacle-v1"), fallback_ps=(0.3,))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id,seed", [("smpc_gym/HighwayMergeReplay-v1", 96002),
+                                         ("smpc_gym/HighwayLaneDropReplay-v1", 96009)])
+def test_the_planner_stays_on_a_road_whose_lane_ends(env_id, seed):
+    # seen only at the ego (the -v0 ids), these episodes leave the road at the taper
+    # (s = 222.8 m and 202.7 m): with the bounds along the horizon they do not
+    env = gym.make(env_id)
+    agent = SMPCAgent(env, p=0.9)
+    obs, _ = env.reset(seed=seed)
+    offroad = False
+    while True:
+        obs, _, term, trunc, info = env.step(agent.predict(obs)[0])
+        offroad |= bool(info["offroad"])
+        if term or trunc:
+            break
+    assert not offroad and info["reason"] == "", info["reason"]
