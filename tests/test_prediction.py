@@ -194,3 +194,16 @@ def test_the_planner_stays_on_a_road_whose_lane_ends(env_id, seed):
         if term or trunc:
             break
     assert not offroad and info["reason"] == "", info["reason"]
+
+
+def test_the_vector_env_observes_the_single_envs_v1_episodes():
+    venv = gym.make_vec("smpc_gym/Crosswind-v1", num_envs=2,
+                        vectorization_mode="vector_entry_point")
+    single = gym.make("smpc_gym/Crosswind-v1")
+    o_v, _ = venv.reset(seed=[3, 4])
+    o_s, _ = single.reset(seed=3)
+    assert o_v.shape == (2, OBS_DIM_V1)
+    for _ in range(20):
+        np.testing.assert_array_equal(o_v[0], o_s)
+        o_v, *_ = venv.step(np.full((2, 2), 0.1, np.float32))
+        o_s, *_ = single.step(np.full(2, 0.1, np.float32))
