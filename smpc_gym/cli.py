@@ -518,37 +518,44 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _save_recording(cmd: str, rec, out: str):
-    """Save ``rec`` to exactly ``out`` under the file's lock; None after printing why not."""
-    from .benchmark.store import FileLock, FolderLocked
-
+    """Save ``rec`` to exactly ``out`` (the caller holds its lock); None after printing why
+    not."""
     try:
-        with FileLock(out, cmd):
-            return rec.save(out)
-    except (ValueError, FolderLocked, OSError) as exc:
+        return rec.save(out)
+    except (ValueError, OSError) as exc:
         print(f"{cmd}: {exc}", file=sys.stderr)
         return None
 
 
-def _check_out(cmd: str, out: str) -> bool:
-    """Refuse an unusable --out before any work (a folder, a name without .npz)."""
+def _locked_out(cmd: str, out: str, run) -> int:
+    """``run()`` holding the lock of the recording file ``out``, after refusing an unusable
+    --out (a folder, a name without .npz) or one in use, before any work."""
+    from .benchmark.store import FileLock, FolderLocked, NotOurFolder
     from .obstacles.recording import check_out_path
 
     try:
         check_out_path(out)
-    except ValueError as exc:
+        lock = FileLock(out, cmd)
+        lock.acquire()
+    except (ValueError, FolderLocked, NotOurFolder, OSError) as exc:
         print(f"{cmd}: --out: {exc}", file=sys.stderr)
-        return False
-    return True
+        return 2
+    try:
+        return run()
+    finally:
+        lock.release()
 
 
 def _record_traffic(args: argparse.Namespace) -> int:
+    return _locked_out("record-traffic", args.out, lambda: _record_traffic_locked(args))
+
+
+def _record_traffic_locked(args: argparse.Namespace) -> int:
     import json
     import time
 
     from .obstacles.highway import HighwayScene, record_traffic
 
-    if not _check_out("record-traffic", args.out):
-        return 2
     try:
         options = json.loads(args.traffic)
     except ValueError as exc:
@@ -594,10 +601,12 @@ def _record_traffic(args: argparse.Namespace) -> int:
 
 
 def _import_commonroad(args: argparse.Namespace) -> int:
+    return _locked_out("import-commonroad", args.out, lambda: _import_commonroad_locked(args))
+
+
+def _import_commonroad_locked(args: argparse.Namespace) -> int:
     from .obstacles.commonroad import CommonRoadError, import_commonroad
 
-    if not _check_out("import-commonroad", args.out):
-        return 2
     try:
         rec = import_commonroad(args.file, args.lanelet, args.dt, args.start_every,
                                 args.min_duration, args.min_speed)
