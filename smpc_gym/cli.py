@@ -359,18 +359,6 @@ def _reused(out, suite) -> int:
                for r in rows)
 
 
-def _report(folder, command: str) -> list:
-    """Write the report of a results folder under its lock, listing the files written."""
-    from .benchmark.report import write_report
-    from .benchmark.store import WRITTEN, FolderLock, record_written
-
-    with FolderLock(folder, command):
-        written = write_report(folder)
-        if (Path(folder) / WRITTEN).is_file():
-            record_written(folder, *(Path(w).resolve() for w in written))
-    return written
-
-
 def _bench(args: argparse.Namespace) -> int:
     import time
 
@@ -402,16 +390,23 @@ def _bench(args: argparse.Namespace) -> int:
     elif reused:
         print(f"{reused} of {n} episodes already in {args.out} (kept); running the other "
               f"{n - reused}; --fresh to start over", file=sys.stderr)
+    from .benchmark.report import write_report
     from .benchmark.runner import Interrupted
     from .benchmark.store import FolderLocked, ResultsWriteError
 
     t0 = time.perf_counter()
+    written: list = []
+    wall = []
+
+    def report(folder) -> None:  # still holding the folder's lock
+        wall.append(time.perf_counter() - t0)
+        written.extend(write_report(args.out))
+        folder.record(*(Path(w).resolve() for w in written))
+
     try:
         rows = run_suite(suite, args.out, args.workers, args.backend,
                          episode_timeout=args.episode_timeout, video=args.video,
-                         fresh=args.fresh)
-        wall = time.perf_counter() - t0
-        written = _report(args.out, "bench")
+                         fresh=args.fresh, then=report)
     except Interrupted as exc:
         print(f"bench: {exc}", file=sys.stderr)
         return 130
@@ -420,7 +415,7 @@ def _bench(args: argparse.Namespace) -> int:
         print(f"bench: {exc}", file=sys.stderr)
         return 2
     failed = sum(r["status"] != "ok" for r in rows)
-    ran = f"{n - reused} run in {wall:.1f} s with {args.workers} worker(s), backend " \
+    ran = f"{n - reused} run in {wall[0]:.1f} s with {args.workers} worker(s), backend " \
         f"{args.backend}" if n > reused else "none run"
     print(f"{len(rows)} episodes ({failed} failed; {reused} reused, {ran}); report: "
           f"{written[0]}")

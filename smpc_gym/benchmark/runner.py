@@ -275,7 +275,8 @@ def _failure_row(t: dict[str, Any], error: str) -> dict[str, Any]:
 def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "process",
               progress: bool = True, max_episodes: int | None = None,
               episode_timeout: float | None = None, notes: list[str] | None = None,
-              video: int = 0, fresh: bool = False) -> list[dict[str, Any]]:
+              video: int = 0, fresh: bool = False,
+              then: Any = None) -> list[dict[str, Any]]:
     """Run every task not yet ``ok`` in ``out/episodes.csv``; return all rows of the suite.
 
     ``max_episodes`` stops after that many new episodes (as a kill would); ``video`` records
@@ -284,7 +285,8 @@ def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "p
     ``episode_timeout`` (s) overrides the default limit of ``TIMEOUT_FACTOR`` x the scenario's
     real time; ``notes`` receives what opening the folder repaired. ``fresh`` deletes the
     files earlier runs wrote into ``out`` (those its ``written.txt`` lists, nothing else)
-    once the folder's lock is held; a folder that is not a bench folder is refused."""
+    once the folder's lock is held; a folder that is not a bench folder is refused.
+    ``then(folder)`` runs after the episodes, still holding the lock (the report)."""
     from tqdm import tqdm
 
     from ..executor import is_worker_failure, make_executor
@@ -368,5 +370,7 @@ def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "p
             if ex is not None:
                 ex.shutdown(wait=True, cancel_futures=not clean)
         rows = read_rows(folder.path)
+        if then is not None:
+            then(folder)
     keys = {(t["scenario"], t["agent"], t["seed"]) for t in suite.tasks()}
     return [r for r in rows if (r["scenario"], r["agent"], r["seed"]) in keys]
