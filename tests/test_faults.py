@@ -259,6 +259,15 @@ def test_tune_rounds_the_budget_to_every_trials_update_and_says_so(tmp_path, fak
     assert len(rows) == 3 and all("| 4,096 |" in r for r in rows)
 
 
+def test_sac_budgets_round_to_n_envs_times_train_freq():
+    pytest.importorskip("optuna")
+    from smpc_gym.agents.tuning import load_hyperparams, rollout_size, round_budget
+
+    assert rollout_size("sac", load_hyperparams("sac", "smpc_gym/StaticObstacle-v0")) == 16
+    assert rollout_size("sac", {"n_envs": 2, "train_freq": [3, "step"]}) == 6
+    assert round_budget(100, 16) == 112 and round_budget(5, 16) == 16
+
+
 def test_sb3_reaches_the_rounded_budget_exactly_for_every_sampled_rollout():
     """What the rounding relies on: PPO stops at the first update at or past the budget, so
     a multiple of n_envs x lcm(n_steps) is reached exactly by every n_steps choice (and 512
