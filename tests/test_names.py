@@ -12,6 +12,7 @@ from smpc_gym.benchmark.suite import (
     load_suite,
     resolve_agent,
     resolve_scenario,
+    scenario_entry,
     scenario_presets,
 )
 
@@ -28,11 +29,13 @@ def test_every_scenario_by_short_name_in_any_case(key):
 def test_every_registered_id_names_its_plain_preset():
     ids = [i for i in gym.registry if i.startswith("smpc_gym/")]
     assert ids
-    for env_id in ids:
+    for env_id in ids:  # every version: the presets hold the -v1 ids
         key = resolve_scenario(env_id)
-        assert PRESETS[key]["id"] == env_id and not PRESETS[key].get("kwargs")
+        assert PRESETS[key]["id"] == env_id.rsplit("-", 1)[0] + "-v1"
+        assert not PRESETS[key].get("kwargs")
         assert resolve_scenario(env_id.lower()) == key == resolve_scenario(env_id.upper())
         assert resolve_scenario(env_id.split("/")[1]) == key  # Crosswind-v0
+        assert scenario_entry(env_id)[1]["id"] == env_id  # the version given is kept
 
 
 def test_unknown_scenario_names_what_is_allowed():
@@ -50,6 +53,8 @@ def test_every_agent_name_in_any_case(name):
 def test_suite_accepts_any_spelling_and_smpc_is_the_default_preset():
     suite = load_suite(None, ["SMPC", "MPC"], ["crosswind", "smpc_gym/StaticObstacle-v0"], 1)
     assert list(suite.scenarios) == ["Crosswind", "StaticObstacle"]
+    assert suite.scenarios["StaticObstacle"]["id"] == "smpc_gym/StaticObstacle-v0"
+    assert suite.scenarios["Crosswind"]["id"] == "smpc_gym/Crosswind-v1"
     assert list(suite.agents) == ["smpc", "mpc"]
     assert suite.agents["smpc"] == {"kind": "smpc", "config": {}}
     assert suite.name == "default[agents=smpc,mpc; envs=Crosswind,StaticObstacle; episodes=1]"
@@ -71,8 +76,11 @@ def test_public_names_import_from_the_package_and_agents():
     assert lra is load_rl_agent and ro is rollout
     assert {SMPCAgent, MPCAgent, LaneKeepingAgent}
     env = smpc_gym.make("crosswind_bus", obstacles=[])
-    assert env.unwrapped.config.params.name == "bus" and env.spec.id == "smpc_gym/Crosswind-v0"
+    assert env.unwrapped.config.params.name == "bus" and env.spec.id == "smpc_gym/Crosswind-v1"
     env.close()
+    old = smpc_gym.make("Crosswind-v0")
+    assert old.spec.id == "smpc_gym/Crosswind-v0" and old.unwrapped.layout.name == "v0"
+    old.close()
 
 
 def test_shipped_checkpoint_name_in_any_case():
