@@ -68,7 +68,7 @@ def test_unknown_study_or_option_is_refused():
     with pytest.raises(ValueError, match="unknown option.*'pp'.*study 'risk'"):
         run_study("risk", config={"pp": [0.5]})
     assert set(STUDIES) == {"risk", "location", "crosswind", "uncertainty", "forms", "accuracy",
-                            "calibration"}
+                            "calibration", "horizon"}
 
 
 def test_accuracy_refinement_recovers_the_reference_margin(out):
