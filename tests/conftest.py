@@ -59,6 +59,8 @@ SLOW_TESTS = {
     "test_malicious_checkpoint_files_are_refused_and_run_nothing",
     "test_resume_continues_only_the_same_run_and_a_finished_one_is_not_redone",
     "test_missing_rl_extra_gives_one_clear_line",
+    "test_shipped_checkpoints_load_and_run",  # every shipped checkpoint, one episode each
+    "test_rl_agent_without_the_rl_extra_is_refused_before_running",  # a subprocess
     # test_rate_action.py
     "test_rate_policy_checkpoint_round_trip",
     # test_safety_filter.py
