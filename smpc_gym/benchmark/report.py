@@ -4,6 +4,8 @@ regenerates it without re-running anything. Figures: :mod:`smpc_gym.benchmark.fi
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 from collections import Counter
 from pathlib import Path
@@ -14,12 +16,18 @@ import numpy as np
 from .figures import benchmark_figures, executed_violations
 from .metrics import INTERVAL_KIND, METRICS, aggregate
 from .runner import read_rows
+from .store import safe_name
 
 TABLE_METRICS = ("collision_at_fault", "collision", "traffic_collisions", "offroad",
                  "any_violation", "violation_rate", "min_clearance",
                  "ey_rms", "extra_length", "a_lat_max", "jerk_rms", "steer_rate_max",
                  "return", "step_time_median", "step_time_p95", "step_time_max",
                  "real_time_factor")
+
+
+LEAD_METRICS = ("collision_at_fault", "offroad", "return", "min_clearance", "step_time_p95")
+"""The short table that leads each scenario of the report: at-fault collision rate, off-road
+rate, return, minimum clearance (m) and the 95th percentile of the control-step time (ms)."""
 
 
 def _fmt(m: float, lo: float, hi: float) -> str:
@@ -57,6 +65,46 @@ def results_table(rows: list[dict[str, Any]], metrics=TABLE_METRICS) -> str:
             lines.append(f"| {agent} | {len(rs)} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
+
+
+def _ranked(agents: dict[str, list[dict[str, Any]]]) -> list[tuple[str, list[dict[str, Any]]]]:
+    return sorted(agents.items(), key=lambda kv: (
+        np.nan_to_num(aggregate(kv[1], "collision_at_fault")[0], nan=2.0),
+        np.nan_to_num(aggregate(kv[1], "collision")[0], nan=2.0)))
+
+
+def lead_tables(rows: list[dict[str, Any]], figures: dict[str, str] | None = None) -> str:
+    """Markdown: per scenario the short table of :data:`LEAD_METRICS` (mean [95% interval],
+    agents ranked as in :func:`results_table`) and the scenario's trajectory figure, if any
+    (``figures``: scenario -> file name)."""
+    names = {"collision_at_fault": "at-fault collisions", "offroad": "off road",
+             "return": "return", "min_clearance": "min clearance m",
+             "step_time_p95": "step time p95 ms"}
+    lines = []
+    for scen, agents in _groups(rows).items():
+        lines += [f"### {scen}", "", "| agent | n | " + " | ".join(
+            names[m] for m in LEAD_METRICS) + " |", "|---|---|" + "---|" * len(LEAD_METRICS)]
+        for agent, rs in _ranked(agents):
+            lines.append(f"| {agent} | {len(rs)} | " + " | ".join(
+                _fmt(*aggregate(rs, m)) for m in LEAD_METRICS) + " |")
+        lines.append("")
+        if figures and scen in figures:
+            lines += [f"![trajectories of {scen}]({figures[scen]})", ""]
+    return "\n".join(lines)
+
+
+def summary_csv(rows: list[dict[str, Any]], metrics=TABLE_METRICS) -> str:
+    """CSV of the full table: one row per (scenario, agent) with the episode count and, per
+    metric, its mean and 95% interval (``<metric>``, ``<metric>_lo``, ``<metric>_hi``)."""
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(["scenario", "agent", "n", *[f"{m}{s}" for m in metrics
+                                            for s in ("", "_lo", "_hi")]])
+    for scen, agents in _groups(rows).items():
+        for agent, rs in _ranked(agents):
+            w.writerow([scen, agent, len(rs), *[f"{v:.6g}" for m in metrics
+                                               for v in aggregate(rs, m)]])
+    return out.getvalue()
 
 
 def status_counts(rows: list[dict[str, Any]]) -> dict[tuple[str, str], tuple[int, Counter]]:
@@ -165,7 +213,17 @@ def write_report(folder: str | Path) -> list[Path]:
               "the ego's front struck, or it was changing lanes), then by the total "
               "collision rate.", "",
               "## Results", ""]
-    lines += [results_table(rows)] if groups else ["No episode finished.", ""]
+    if groups:
+        traj = {s: f"trajectories_{safe_name(s)}.png" for s in groups
+                if f"trajectories_{safe_name(s)}.png" in {p.name for p in figs}}
+        lines += [lead_tables(rows, traj), "## All metrics", "",
+                  "Every metric per scenario (also in `summary.csv`).", "", results_table(rows)]
+        summary = folder / "summary.csv"
+        summary.write_text(summary_csv(rows))
+        tables = [summary]
+    else:
+        tables = []
+        lines += ["No episode finished.", ""]
     pts = executed_violations(groups)
     if pts:
         lines += ["## Executed violations vs p", "",
@@ -192,4 +250,4 @@ def write_report(folder: str | Path) -> list[Path]:
                                        for k, v in METRICS.items()]
     report = folder / "report.md"
     report.write_text("\n".join(lines) + "\n")
-    return [report, *figs]
+    return [report, *figs, *tables]
