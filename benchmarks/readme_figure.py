@@ -1,9 +1,9 @@
 """The README's and the docs' picture: one SMPC plan with its sigma band in replayed traffic.
 
-    python benchmarks/readme_figure.py [--seed 10002] [--out docs/img/smpc_traffic.png]
+    python benchmarks/readme_figure.py [--seed 10001] [--out docs/img/smpc_traffic.png]
 
-Runs SMPCAgent (p = 0.9) on HighwayReplay-v0 and draws, at the step where the plan moves
-furthest sideways (a lane change), the road, the true vehicle bodies, the planned CoG path
+Runs SMPCAgent (p = 0.9) on the HighwayReplay preset and draws, at the step where the plan
+moves furthest sideways (a lane change), the road, the true vehicle bodies, the planned CoG path
 with its +-Phi^-1(p) sigma band in e_y, and, every second of the horizon, where the plan puts
 the ego and the planner's ellipses around the other bodies.
 """
@@ -43,6 +43,7 @@ def main() -> None:
         obs, _, term, trunc, info = env.step(action)
         if term or trunc:
             break
+    env_id = env.spec.id.split("/")[-1]
     road = env.unwrapped.config.road
     vehicle = env.unwrapped.config.params
     env.close()
@@ -78,8 +79,8 @@ def main() -> None:
     ax.set_ylim(road.right_edge - 1, road.left_edge + 1)
     ax.set_xlabel("s (m)")
     ax.set_ylabel("e_y (m)")
-    ax.set_title("SMPC (p = 0.9) plan in replayed highway traffic (HighwayReplay-v0): bodies "
-                 "now (grey), the planner's ellipses around them at 0-4 s (dashed)", fontsize=9)
+    ax.set_title(f"SMPC (p = 0.9) plan in replayed highway traffic ({env_id}): bodies now "
+                 "(grey), the planner's ellipses around them at 0-4 s (dashed)", fontsize=9)
     ax.legend(loc="upper right", fontsize=8)
     fig.savefig(args.out, bbox_inches="tight")
     print(f"wrote {args.out} (lateral extent of the plan {best_dy:.2f} m)")
