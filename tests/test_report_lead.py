@@ -4,11 +4,13 @@ metric below it, and writes the full table as summary.csv."""
 
 import csv
 
+import pytest
 from test_report import _row, _write
 
 from smpc_gym.benchmark.report import LEAD_METRICS, TABLE_METRICS, write_report
 
 
+@pytest.mark.slow  # draws the report's figures
 def test_each_scenario_leads_with_the_short_table_and_the_full_one_follows(tmp_path):
     rows = [_row(scen, agent, s, collision_at_fault=float(agent == "lane_keeping"),
                  collision=float(agent == "lane_keeping"), min_clearance=0.5 + 0.1 * s,
