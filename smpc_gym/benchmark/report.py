@@ -123,7 +123,8 @@ def status_counts(rows: list[dict[str, Any]]) -> dict[tuple[str, str], tuple[int
 PLAN_STATUSES = ("optimal", "soft", "lower_p", "brake", "failed")
 """The statuses of one planning call (smpc_gym.planning.SMPCPlanner.counts)."""
 BELOW_P = ("lower_p", "brake")
-"""Statuses of a plan not run at the requested p: re-solved at p = 0.5, or the braking plan."""
+"""Statuses of a plan not run at the requested p: re-solved at a lower risk level
+(``PlannerSettings.fallback_ps``), or the braking plan."""
 
 
 def below_p_shares(rows: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, float]]:
@@ -161,7 +162,8 @@ def _below_p_table(rows: list[dict[str, Any]]) -> list[str]:
         return []
     lines = ["", "## Plans below the requested p", "",
              "Share of planning steps (and of episodes with at least one such step) whose plan "
-             "was not run at the agent's p: `lower_p` re-solved at p = 0.5 because the "
+             "was not run at the agent's p: `lower_p` re-solved at a lower p (the planner's "
+             "`fallback_ps`) because the "
              "tightened problem needed slack, `brake` the braking fallback.", "",
              "| scenario | agent | steps below p | episodes below p | lower_p steps | "
              "brake steps |", "|---|---|---|---|---|---|"]
