@@ -14,6 +14,7 @@ nav:
   - RL baselines: training.md
   - RL comparison: rl/README.md
   - Studies: studies.md
+  - Risk scenes: risk.md
   - Extending: extending.md
   - Performance: performance.md
   - Reliability: reliability.md
