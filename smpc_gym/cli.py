@@ -151,10 +151,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record the first N episodes of each (scenario, agent) as MP4 in "
                    "--out/videos (needs the video extra)")
     st = cmd("study", "reproduce one of the thesis's studies")
-    st.add_argument("name", help="risk, location, crosswind, uncertainty, forms, accuracy or "
-                    "calibration")
-    st.add_argument("--config", default=None, help="YAML of the study's options; None: "
-                    "benchmarks/studies/<name>.yaml if present")
+    st.add_argument("name", help="risk, location, crosswind, uncertainty, forms, accuracy, "
+                    "calibration or horizon")
+    st.add_argument("--config", default=None, help="YAML of the study's options; None: the "
+                    "shipped full-size config (smpc_gym/presets/studies/<name>.yaml, linked "
+                    "as benchmarks/studies/) if present")
     st.add_argument("--quick", action="store_true", help="the reduced form the tests run")
     st.add_argument("--out", default="out/studies", help="folder for the figure, CSV and text "
                     "(the committed write-ups in docs/studies are only replaced with --out "
@@ -430,11 +431,11 @@ def _study(args: argparse.Namespace) -> int:
     import smpc_gym  # noqa: F401
 
     from .benchmark.store import FileLock, FolderLocked, NotOurFolder
-    from .studies import run_study
+    from .studies import STUDY_CONFIG_DIR, run_study
 
     # an explicit --config always applies (on top of --quick); the shipped full-size config
-    # only without --quick
-    path = Path(args.config) if args.config else Path("benchmarks/studies") / f"{args.name}.yaml"
+    # (package data: the same study from a checkout or a wheel) only without --quick
+    path = Path(args.config) if args.config else STUDY_CONFIG_DIR / f"{args.name}.yaml"
     if args.config and not path.is_file():
         print(f"study: config {path} not found", file=sys.stderr)
         return 2

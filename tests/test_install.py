@@ -3,6 +3,7 @@ dependencies are borrowed from the running interpreter's site-packages, without 
 smpc_gym), then run ``smpc-gym bench`` on a tiny suite and ``smpc-gym train`` for a few hundred
 steps from a folder outside the checkout (about 40 s here, so it runs in ``make test``)."""
 
+import json
 import os
 import shutil
 import subprocess
@@ -60,3 +61,12 @@ def test_wheel_installs_and_runs_bench_and_train_outside_the_checkout(tmp_path):
                   "--timesteps", "256", "--n-envs", "1", "--eval-freq", "256",
                   "--no-progress", "--out", "t"], cwd=work)
     assert (work / "t" / "final.json").is_file(), train.stderr
+    # the same study configs as the checkout, from any working directory
+    shipped = _run([str(py), "-c", "import json; from smpc_gym.studies import STUDIES, "
+                    "shipped_config; print(json.dumps({n: shipped_config(n) for n in STUDIES}))"],
+                   cwd=work)
+    checkout = {n: (yaml.safe_load(f.read_text()) if (f := ROOT / "benchmarks" / "studies" /
+                                                      f"{n}.yaml").is_file() else {})
+                for n in json.loads(shipped.stdout)}
+    assert json.loads(shipped.stdout) == checkout
+    assert sum(1 for c in checkout.values() if c) >= 7

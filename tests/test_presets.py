@@ -43,3 +43,14 @@ def test_packaged_presets_are_the_top_level_files():
     for name, top in pairs.items():
         assert (PRESET_DIR / name).read_bytes() == top.read_bytes(), (
             f"smpc_gym/presets/{name} differs from {top.relative_to(ROOT)}: copy it over")
+
+
+def test_study_configs_exist_once_as_package_data():
+    """benchmarks/studies is a link to the packaged configs, not a copy."""
+    link = ROOT / "benchmarks" / "studies"
+    assert link.is_symlink()
+    assert link.resolve() == (ROOT / "smpc_gym" / "presets" / "studies").resolve()
+    from smpc_gym.studies import STUDY_CONFIG_DIR, shipped_config
+
+    assert STUDY_CONFIG_DIR.resolve() == link.resolve()
+    assert shipped_config("forms") == yaml.safe_load((link / "forms.yaml").read_text())

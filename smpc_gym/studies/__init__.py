@@ -1,6 +1,8 @@
 """The thesis's studies, each one command (``smpc-gym study NAME``), deterministic given its
-seeds: a figure, a CSV and a write-up in ``docs/studies/``. Full-size configs live in
-``benchmarks/studies/<name>.yaml``; ``--quick`` runs the reduced form the tests use."""
+seeds: a figure, a CSV and a write-up in ``docs/studies/``. Full-size configs ship with the
+package (``smpc_gym/presets/studies/<name>.yaml``, linked from the checkout's
+``benchmarks/studies/``), so an installed package and the checkout run the same study;
+``--quick`` runs the reduced form the tests use."""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ..options import refuse_unknown
+from ..presets import PRESET_DIR
 from . import accuracy, calibration, crosswind, forms, horizon, location, risk, uncertainty
 
 STUDIES = {"risk": (risk.run, risk.RiskConfig), "location": (location.run,
@@ -34,6 +37,20 @@ QUICK: dict[str, dict[str, Any]] = {
     "horizon": {"ps": (0.9,), "cells": (("Crosswind", "bus"),), "seeds": (98003, 98004),
                 "samples": 300, "workers": 1},
 }
+
+
+STUDY_CONFIG_DIR = PRESET_DIR / "studies"
+"""The full-size study configs (package data)."""
+
+
+def shipped_config(name: str) -> dict[str, Any]:
+    """The full-size config of study ``name`` (``{}`` where none ships)."""
+    import yaml
+
+    if name not in STUDIES:
+        raise ValueError(f"unknown study {name!r}; allowed: {sorted(STUDIES)}")
+    path = STUDY_CONFIG_DIR / f"{name}.yaml"
+    return (yaml.safe_load(path.read_text()) or {}) if path.is_file() else {}
 
 
 def run_study(name: str, out: str | Path = "out/studies", quick: bool = False,
