@@ -65,10 +65,11 @@ def _summary(rows):
             for r in rows}
 
 
-HANG_TIMEOUT = 5.0
+HANG_TIMEOUT = 10.0
 """--episode-timeout of the crash-and-hang test (s): the deadline runs from submission, so it
-must cover a fresh worker's start (spawn, imports, cached kernels: 2-3 s on a loaded 2-core
-host) and the 30-step episodes of the other agents."""
+must cover a fresh worker's start (spawn, imports, cached kernels: 2-3 s on a 2-core host,
+over 5 s when it is oversubscribed, where a crashed worker's episode then times out before
+its death is seen) and the 30-step episodes of the other agents."""
 
 EXPECTED = {("bad_agents:crash", 3): ("failed", "worker died"),
             ("bad_agents:crash", 4): ("failed", "worker died"),
