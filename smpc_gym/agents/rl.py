@@ -22,6 +22,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ..envs import versionless
 from ..envs.layout import LAYOUTS, layout_named, layout_of
 from ..envs.wrappers import InputRates, rate_to_command
 from ..presets import PRESET_DIR  # packaged copies of agents/<algo>.yaml
@@ -42,13 +43,6 @@ def env_layout(env_id: str) -> str:
     id does not set one)."""
     spec = gym.spec(env_id)
     return str((spec.kwargs or {}).get("observation_layout", "v0"))
-
-
-def versionless(env_id: str) -> str:
-    """``smpc_gym/Crosswind-v1`` -> ``smpc_gym/Crosswind``: the versions of an id differ in
-    their observation layout only (same dynamics, rewards and episodes)."""
-    base, sep, version = env_id.rpartition("-v")
-    return base if sep and version.isdigit() else env_id
 
 
 def checkpoint_layout(meta: dict[str, Any], name: str = "checkpoint") -> str:

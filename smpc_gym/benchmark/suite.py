@@ -34,6 +34,7 @@ from typing import Any
 
 import yaml
 
+from ..envs import versionless
 from ..envs.config import EVAL_SEEDS
 from ..presets import AGENT_FILE, SCENARIO_FILE
 
@@ -112,11 +113,6 @@ def scenario_presets() -> dict[str, dict[str, Any]]:
     return _read_yaml(SCENARIO_FILE, "scenario preset")
 
 
-def _versionless(env_id: str) -> str:
-    base, sep, version = env_id.rpartition("-v")
-    return base if sep and version.isdigit() else env_id
-
-
 def _version(name: str) -> str | None:
     """"v0" of ``smpc_gym/Crosswind-v0`` or ``Crosswind-v0``; None without a version."""
     base, sep, version = name.strip().rpartition("-v")
@@ -138,8 +134,8 @@ def resolve_scenario(name: str, presets: dict[str, Any] | None = None) -> str:
             return k
     plain = [k for k, e in presets.items() if not (e or {}).get("kwargs")]
     for k in plain:
-        eid = _versionless(presets[k]["id"].lower())
-        if _versionless(key) in (eid, eid.split("/")[-1]):
+        eid = versionless(presets[k]["id"].lower())
+        if versionless(key) in (eid, eid.split("/")[-1]):
             return k
     raise ValueError(f"unknown scenario {name!r}; allowed (short name or full id, any case): "
                      f"{sorted(presets)} (from {SCENARIO_FILE}) or "
@@ -155,7 +151,7 @@ def scenario_entry(name: str, presets: dict[str, Any] | None = None
     entry = {"id": presets[key]["id"], "kwargs": dict(presets[key].get("kwargs") or {})}
     version = _version(name)
     if version is not None:
-        entry["id"] = f"{_versionless(entry['id'])}-{version}"
+        entry["id"] = f"{versionless(entry['id'])}-{version}"
     return key, entry
 
 
@@ -258,7 +254,7 @@ def _resolve_rl(name: str, algo: str, path: str, scenarios: dict[str, Any],
         shipped = CHECKPOINT_DIR / f"{algo}_{s}"
         kwargs = {k: v for k, v in entry["kwargs"].items() if k != "max_episode_steps"}
         meta = checkpoint_meta(shipped)[1] if shipped.with_suffix(".json").is_file() else {}
-        same_id = _versionless(str(meta.get("env_id"))) == _versionless(entry["id"])
+        same_id = versionless(str(meta.get("env_id"))) == versionless(entry["id"])
         if not same_id or (meta.get("env_kwargs") or {}) != kwargs:
             raise ValueError(
                 f"{where}: agent {name!r} has no checkpoint of its own for scenario {s!r} "

@@ -51,6 +51,13 @@ VERSIONS = {"v0": "v0", "v1": "v1"}
 """Env id version -> observation layout (:mod:`.layout`)."""
 
 
+def versionless(env_id: str) -> str:
+    """``smpc_gym/Crosswind-v1`` -> ``smpc_gym/Crosswind``: the versions of an id differ in
+    their observation layout only (same dynamics, rewards and episodes)."""
+    base, sep, version = env_id.rpartition("-v")
+    return base if sep and version.isdigit() else env_id
+
+
 def register_envs() -> None:
     """Register the ids, every scenario in every version (idempotent)."""
     for version, layout in VERSIONS.items():

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..envs.config import EVAL_SEEDS
 from ..envs.rollout import rollout
-from .common import StudyResult, figure
+from .common import StudyResult, figure, save_figure
 
 REFERENCE = {"solver": "osqp", "eps": 1e-5, "receding_max_iter": 4000, "refine_max_iter": 0}
 
@@ -85,11 +85,7 @@ def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
     ax.set(xlabel="receding-horizon step p99 (ms)", ylabel="mean minimum clearance (m)",
            title=f"SMPC p = {cfg.p}: solver accuracy vs closed-loop margin")
     ax.legend()
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "accuracy.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    path = save_figure(fig, out, "accuracy")
 
     def get(scenario, planner):
         return next(r for r in rows if r["scenario"] == scenario and r["planner"] == planner)

@@ -33,7 +33,7 @@ from ..envs.rollout import rollout
 from ..obstacles.geometry import rectangles_signed_distance
 from ..vehicle.dynamics import rk4_step_batch
 from ..wind import mean_profile
-from .common import StudyResult, figure
+from .common import StudyResult, figure, save_figure
 
 ACTIVE_SLACK = 0.01  # m: a constraint whose planned slack is below this is active
 MAX_ACTIVE_STEP = 40  # the active step lies in the first 2 s of the plan (mid-avoidance)
@@ -271,11 +271,7 @@ def _figure(rows, closed, cfg, out: Path) -> list[Path]:
     ax2.set_title(f"closed loop: {cfg.closed_loop_seeds} seeds per p, car")
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3)
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "calibration.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    path = save_figure(fig, out, "calibration")
     return [path]
 
 

@@ -75,6 +75,18 @@ class StudyResult:
         return path
 
 
+def save_figure(fig, out: Path, name: str, dpi: int = 110) -> Path:
+    """Lay out ``fig``, write it to ``out/<name>.png`` (creating ``out``) and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def figure():
     import matplotlib
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..envs.rollout import rollout
 from ..vehicle.params import vehicle_preset
-from .common import StudyResult, figure
+from .common import StudyResult, figure, save_figure
 
 PROFILES = {
     "gust": {"mean": 0.0, "components": [{"kind": "gust", "s0": 120.0, "length": 40.0,
@@ -98,11 +98,7 @@ def run(cfg: CrosswindConfig, out: Path) -> StudyResult:
             ax.set_ylabel("e_y - e_ref (m)")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=6)
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "crosswind.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    path = save_figure(fig, out, "crosswind", dpi=100)
 
     def avg(agent, key, **match):
         sel = [r[key] for r in rows if r["agent"] == agent and all(

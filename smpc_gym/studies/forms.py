@@ -11,7 +11,14 @@ import gymnasium as gym
 import numpy as np
 
 from ..envs.rollout import rollout
-from .common import StudyResult, figure, plan_once, planned_clearance, single_horizon_input
+from .common import (
+    StudyResult,
+    figure,
+    plan_once,
+    planned_clearance,
+    save_figure,
+    single_horizon_input,
+)
 
 
 @dataclass(frozen=True)
@@ -68,11 +75,7 @@ def run(cfg: FormsConfig, out: Path) -> StudyResult:
             ax.set_ylabel(lab)
             ax.grid(axis="y", alpha=0.3)
     axes[0].legend()
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "forms.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    path = save_figure(fig, out, "forms")
 
     def mean(form, key, mode="single_horizon"):
         return float(np.mean([r[key] for r in rows if r["form"] == form and r["mode"] == mode]))

@@ -27,7 +27,6 @@ the analysed plan is reported too.
 
 from __future__ import annotations
 
-import copy
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +38,7 @@ from ..agents.smpc_agent import SMPCAgent
 from ..envs.layout import EGO, obstacle_slots
 from ..vehicle.dynamics import rk4_step_batch
 from ..wind import mean_profile
-from .common import StudyResult, figure
+from .common import StudyResult, figure, save_figure
 
 ACTIVE_SLACK = 0.01  # m: a constraint whose planned slack is below this is active
 MIN_GAMMA = 1e-3  # m: a constraint tightened by less than this promises nothing measurable
@@ -95,7 +94,7 @@ def _first_active_plans(agent, env, seed: int, max_steps: int) -> dict[str, tupl
         plan = agent.last_plan
         for kind, rows in zip(("road", "obstacle"), _active(plan), strict=True):
             if rows and kind not in found:
-                found[kind] = (obs.copy(), copy.deepcopy(plan), rows, s_abs, turb)
+                found[kind] = (obs.copy(), plan, rows, s_abs, turb)  # a new Plan each step
         if len(found) == 2:
             break
         obs, _, term, trunc, _ = env.step(action)
@@ -252,11 +251,7 @@ def _figure(rows, cfg, out: Path) -> list[Path]:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper left")
     axes[0].set_ylabel("Monte Carlo violation fraction (+- 3 SE)")
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "horizon.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    path = save_figure(fig, out, "horizon")
     return [path]
 
 

@@ -16,6 +16,7 @@ from .common import (
     monotone,
     plan_once,
     planned_clearance,
+    save_figure,
     single_horizon_input,
 )
 
@@ -62,11 +63,7 @@ def run(cfg: LocationConfig, out: Path) -> StudyResult:
         a.legend(fontsize=8)
     fig.suptitle("effect of the obstacle's place in the horizon (single horizon, open-loop "
                  "Sigma)")
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "location.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    path = save_figure(fig, out, "location")
     g0 = [r["gamma_m"] for r in rows if r["offset_m"] == cfg.offsets[0]]
     exact = []  # the same sweep with the exact (default) model, offset 0
     for d in (cfg.distances[0], cfg.distances[-1]):

@@ -16,6 +16,7 @@ from .common import (
     monotone,
     plan_once,
     planned_clearance,
+    save_figure,
     single_horizon_input,
 )
 
@@ -76,11 +77,7 @@ def run(cfg: RiskConfig, out: Path) -> StudyResult:
     ax2.set_title(f"feasibility boundary (obstacle {cfg.boundary_offset:g} m left of centre)")
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3)
-    fig.tight_layout()
-    path = out / "risk.png"
-    out.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    path = save_figure(fig, out, "risk")
     b = [r for r in rows if r["part"] == "boundary"]
     by_scale = [np.nanmean(np.nan_to_num([r["p"] for r in b if r["noise_scale"] == sc],
                                          nan=0.0)) for sc in cfg.boundary_scales]

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..envs.rollout import rollout
 from ..planning.uncertainty import risk_quantile
-from .common import StudyResult, figure, monotone
+from .common import StudyResult, figure, monotone, save_figure
 
 
 @dataclass(frozen=True)
@@ -89,11 +89,7 @@ def run(cfg: UncertaintyConfig, out: Path) -> StudyResult:
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "uncertainty.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    path = save_figure(fig, out, "uncertainty")
     h = cfg.leads[-1]
     claims = {"the band-exit rate falls as Sigma_w is scaled up": monotone(
                   [r[f"band_exit_rate_{h}"] for r in rows], increasing=False, tol=0.01),
