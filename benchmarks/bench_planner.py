@@ -65,12 +65,13 @@ def block_rebuild_cost(qp) -> float:
     T, K = qp.T, qp.K
     Ak = np.zeros((T, NX, NX))
     Bk = np.zeros((T, NX, NU))
-    m = qp.a_idx >= 0
-    Ak[m] = -qp.Ax[qp.a_idx[m]]
-    mb = qp.b_idx >= 0
-    Bk[mb] = -qp.Ax[qp.b_idx[mb]]
-    ns = qp.Ax[qp.os_idx]
-    ne = qp.Ax[qp.oe_idx]
+    ix = qp.index
+    m = ix.a >= 0
+    Ak[m] = -qp.Ax[ix.a[m]]
+    mb = ix.b >= 0
+    Bk[mb] = -qp.Ax[ix.b[mb]]
+    ns = qp.Ax[ix.obstacle_s]
+    ne = qp.Ax[ix.obstacle_ey]
     t = time.perf_counter()
     nx_all, nu_all = NX * (T + 1), NU * T
     # dynamics: x_{k+1} - A_k x_k - B_k u_k
@@ -113,7 +114,7 @@ def block_rebuild_cost(qp) -> float:
     if _CHECK:
         assert abs(A - qp.rebuild_matrices()[0]).max() < 1e-12, "block rebuild differs"
     s = osqp.OSQP()
-    s.setup(qp.P, qp.q.copy(), A, qp.l.copy(), qp.u.copy(), verbose=False, polishing=False,
+    s.setup(qp.P.copy(), qp.q.copy(), A, qp.l.copy(), qp.u.copy(), verbose=False, polishing=False,
             eps_abs=1e-3, eps_rel=1e-3, check_termination=10)
     s.solve(raise_error=False)
     return time.perf_counter() - t

@@ -1,6 +1,7 @@
-"""The registries of RL algorithms and agent kinds: every list of them in smpc-gym reads these.
+"""The registries of RL algorithms, agent kinds and QP solvers: every list of them in smpc-gym
+reads these.
 
-Two tables, filled with the built-ins when this module is imported:
+Three tables, filled with the built-ins when this module is imported:
 
 * **RL algorithms** (:func:`register_algorithm`): ``ppo``, ``sac`` and ``ppo_lag``
   (PPO-Lagrangian). An algorithm names its stable-baselines3 class, the SB3 algorithm whose
@@ -13,6 +14,10 @@ Two tables, filled with the built-ins when this module is imported:
   ``agents/smpc.yaml`` included) and ``lane_keeping`` (the LQR baseline). A registered name
   is an agent of every suite, ``--agents`` list and ``+filter`` wrapper; the benchmark
   builds it with its entry point.
+* **QP solvers** (:func:`register_solver`): ``hybrid``, ``osqp``, ``piqp`` and ``daqp``. A
+  solver is a factory ``factory(qp, settings) -> backend`` returning a
+  :class:`~smpc_gym.planning.backends.QPBackend`; ``PlannerSettings.solver`` accepts every
+  registered name, and the planner builds one backend per QP with it.
 
 The benchmark's structural kinds, which a suite derives from a name's form rather than from
 the name itself, are built here too (:func:`build_agent`): ``rl`` (an algorithm's
@@ -21,7 +26,7 @@ SMPC safety filter around another agent). Their names are reserved.
 
 Names are lower case (suites match them in any case) and may not hold ``:``, ``+`` or
 spaces, which carry meaning in agent names. Lookups of an unknown name raise ``ValueError``
-listing the known ones. :func:`isolated` restores both tables on exit (for tests).
+listing the known ones. :func:`isolated` restores all three tables on exit (for tests).
 A benchmark worker process starts with the built-ins and adopts the registrations of the
 process that runs the suite (:func:`added`, :func:`adopt`), so entry points must be
 ``"module:attr"`` strings or module-level callables (they are pickled, by reference).
@@ -111,6 +116,21 @@ class Algorithm:
 
 
 @dataclass(frozen=True)
+class Solver:
+    """A registered QP solver (:func:`register_solver`)."""
+
+    name: str
+    factory: str | Callable[..., Any]
+    """``factory(qp, settings) -> QPBackend`` (``qp`` a
+    :class:`~smpc_gym.planning.qp.HorizonQP`, ``settings`` the planner's
+    :class:`~smpc_gym.planning.PlannerSettings`), or ``"module:attr"`` naming it."""
+
+    def build(self, qp: Any, settings: Any) -> Any:
+        """The backend of this solver on ``qp``."""
+        return resolve_entry_point(self.factory, f"solver {self.name!r}: factory")(qp, settings)
+
+
+@dataclass(frozen=True)
 class AgentKind:
     """A registered agent kind (:func:`register_agent`)."""
 
@@ -139,7 +159,9 @@ class AgentKind:
 _ALGORITHMS: dict[str, Algorithm] = {}
 _AGENTS: dict[str, AgentKind] = {}
 _BUILDERS: dict[str, Callable[[dict[str, Any], Any, str], Any]] = {}
+_SOLVERS: dict[str, Solver] = {}
 _BUILTIN: dict[str, Algorithm | AgentKind] = {}
+_BUILTIN_SOLVERS: dict[str, Solver] = {}
 
 
 @dataclass(frozen=True)
@@ -149,6 +171,7 @@ class Registrations:
 
     algorithms: tuple[Algorithm, ...] = ()
     agents: tuple[AgentKind, ...] = ()
+    solvers: tuple[Solver, ...] = ()
 
 
 def _check_name(name: object, what: str) -> str:
@@ -210,6 +233,45 @@ def register_agent(name: str, entry_point: str | EntryPoint,
     return kind
 
 
+def register_solver(name: str, factory: str | Callable[..., Any]) -> Solver:
+    """Register QP solver ``name``: ``factory(qp, settings) -> backend`` (or
+    ``"module:attr"``), the backend following :class:`~smpc_gym.planning.backends.QPBackend`.
+    Afterwards ``PlannerSettings(solver=name)`` is accepted. Returns the entry. Refuses a
+    malformed or taken solver name; nothing is imported here."""
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise ValueError(f"solver name {name!r} must be lower case letters, digits, '_', '.' "
+                         "or '-', starting with a letter")
+    if name in _SOLVERS:
+        raise ValueError(f"solver name {name!r} is already registered; "
+                         f"unregister_solver({name!r}) first")
+    if not (callable(factory) or isinstance(factory, str)):
+        raise ValueError(f"solver {name!r}: factory must be a callable or a 'module:attr' "
+                         f"string, got {type(factory).__name__}")
+    entry = Solver(name, factory)
+    _SOLVERS[name] = entry
+    return entry
+
+
+def unregister_solver(name: str) -> None:
+    """Remove solver ``name``; ValueError naming the registered ones when it is not one."""
+    if name not in _SOLVERS:
+        raise ValueError(f"no solver registered as {name!r}; solvers: {solver_names()}")
+    del _SOLVERS[name]
+
+
+def solver_names() -> tuple[str, ...]:
+    """The registered QP solvers, in registration order (built-ins first)."""
+    return tuple(_SOLVERS)
+
+
+def solver(name: str) -> Solver:
+    """The registered solver ``name``; ValueError naming the known ones otherwise."""
+    try:
+        return _SOLVERS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"solver must be one of {list(_SOLVERS)}, got {name!r}") from None
+
+
 def unregister(name: str) -> None:
     """Remove algorithm or agent ``name``; ValueError when neither is registered."""
     if name in _ALGORITHMS:
@@ -223,16 +285,15 @@ def unregister(name: str) -> None:
 
 @contextmanager
 def isolated() -> Iterator[None]:
-    """Both tables as they were on entry, again on exit: registrations made inside (a test's)
+    """All tables as they were on entry, again on exit: registrations made inside (a test's)
     do not outlive the block, and built-ins removed inside come back."""
-    algos, agents = dict(_ALGORITHMS), dict(_AGENTS)
+    algos, agents, solvers = dict(_ALGORITHMS), dict(_AGENTS), dict(_SOLVERS)
     try:
         yield
     finally:
-        _ALGORITHMS.clear()
-        _ALGORITHMS.update(algos)
-        _AGENTS.clear()
-        _AGENTS.update(agents)
+        for table, saved in ((_ALGORITHMS, algos), (_AGENTS, agents), (_SOLVERS, solvers)):
+            table.clear()
+            table.update(saved)
 
 
 def added() -> Registrations:
@@ -242,7 +303,8 @@ def added() -> Registrations:
     each episode)."""
     return Registrations(
         tuple(a for n, a in _ALGORITHMS.items() if _BUILTIN.get(n) is not a),
-        tuple(k for n, k in _AGENTS.items() if _BUILTIN.get(n) is not k))
+        tuple(k for n, k in _AGENTS.items() if _BUILTIN.get(n) is not k),
+        tuple(v for n, v in _SOLVERS.items() if _BUILTIN_SOLVERS.get(n) is not v))
 
 
 def adopt(registrations: Registrations | None) -> None:
@@ -256,6 +318,8 @@ def adopt(registrations: Registrations | None) -> None:
     for k in registrations.agents:
         _ALGORITHMS.pop(k.name, None)
         _AGENTS[k.name] = k
+    for v in registrations.solvers:
+        _SOLVERS[v.name] = v
 
 
 def algorithm_names() -> tuple[str, ...]:
@@ -356,7 +420,7 @@ def _filter(spec: dict[str, Any], env: Any, scenario: str) -> Any:
 
 
 def _register_builtins() -> None:
-    """The built-in algorithms and agents, in the order the lists show them."""
+    """The built-in algorithms, agents and solvers, in the order the lists show them."""
     register_algorithm("ppo", "stable_baselines3:PPO", base="ppo",
                        search_space="smpc_gym.agents.tuning:sample_ppo")
     register_algorithm("sac", "stable_baselines3:SAC", base="sac",
@@ -366,6 +430,9 @@ def _register_builtins() -> None:
     register_agent("smpc", _smpc, {}, check=_check_smpc)
     register_agent("lane_keeping", _lane_keeping)
     _BUILDERS.update(rl=_rl, factory=_factory, filter=_filter)
+    for name in ("hybrid", "osqp", "piqp", "daqp"):  # planning/backends/__init__.py
+        register_solver(name, f"smpc_gym.planning.backends:{name}_solver")
+    _BUILTIN_SOLVERS.update(_SOLVERS)
     _BUILTIN.update(_ALGORITHMS)
     _BUILTIN.update(_AGENTS)
 

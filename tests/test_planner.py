@@ -46,9 +46,9 @@ def test_qp_solution_equals_independent_solver():
     s = clarabel.DefaultSettings()
     s.verbose = False
     sol = clarabel.DefaultSolver(P.tocsc(), q, Acl, b, cones, s).solve()
-    X_ref = np.asarray(sol.x)[: qp.iu].reshape(-1, 6)
-    res = qp.solve()
-    X = res.x[: qp.iu].reshape(-1, 6)
+    X_ref = qp.split(np.asarray(sol.x))[0]
+    res = pl.backend.solve(eps=1e-7)
+    X = qp.split(res.x)[0]
     np.testing.assert_allclose(X[:, [4, 5]], X_ref[:, [4, 5]], atol=2e-3)
 
 
@@ -221,11 +221,11 @@ def test_shifted_primal_dual_warm_start_cuts_admm_iterations():
         a, _ = ag.predict(obs)
         obs, *_ = env.step(a)
         if k >= 10 and k % 5 == 0:
-            qp = ag.planners[0].qp
+            be = ag.planners[0].backend
             warm += ag.last_plan.qp_iterations
-            qp.reset()
-            qp.push()
-            cold += qp.solve().iter
+            be.reset()
+            be.push()
+            cold += be.solve().iter
     assert warm <= 0.6 * cold
 
 

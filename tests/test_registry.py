@@ -43,6 +43,7 @@ def restored_registry():
         yield
     assert registry.agent_names() == ("smpc", "lane_keeping")
     assert registry.algorithm_names() == ("ppo", "sac", "ppo_lag")
+    assert registry.solver_names() == ("hybrid", "osqp", "piqp", "daqp")
 
 
 def _suite_file(tmp_path, **fields):
@@ -160,6 +161,7 @@ BLOCKS = re.findall(r"^```python\n(.*?)^```", EXTENDING.read_text(), flags=re.S 
 def test_extending_has_registration_snippets():
     assert any("register_agent" in b for b in BLOCKS)
     assert any("register_algorithm" in b for b in BLOCKS)
+    assert any("register_solver" in b for b in BLOCKS)
 
 
 @pytest.mark.parametrize("i", range(len(BLOCKS)))

@@ -181,27 +181,29 @@ def modified_run():
     import piqp
 
     from smpc_gym.planning import smpc
+    from smpc_gym.planning.backends import OSQPBackend
     from smpc_gym.planning.qp import HorizonQP
 
     rec = {"sent": [], "built": {}, "caps": [], "targets": []}
     real = piqp.SparseSolver
-    update_mat, init = HorizonQP._update_mat, HorizonQP.__init__
-    solve, set_first = smpc.SMPCPlanner._solve, smpc.SMPCPlanner.set_first_input
+    update_mat, init = OSQPBackend.update_matrices, HorizonQP.__init__
+    iterate, set_first = smpc.SMPCPlanner._iterate, smpc.SMPCPlanner.set_first_input
 
     def spy_mat(self, Px, Ax):
-        rec["sent"].append((id(self), Px is not None))
+        rec["sent"].append((id(self.qp), Px is not None))
         return update_mat(self, Px, Ax)
 
     def keep(self, *args, **kw):
         init(self, *args, **kw)
         rec["built"][id(self)] = self.P.data.copy()
 
-    def spy_solve(self, qp, *args):
-        res = solve(self, qp, *args)
+    def spy_solve(self, *args, **kw):
+        res, extra = iterate(self, *args, **kw)
         if self._dist_on:
+            qp = self.qp
             A, lo, up, q = qp.rebuild_matrices()
             rec["caps"].append((qp.K, A, lo, up, q, res, rec["targets"][-1]))
-        return res
+        return res, extra
 
     def spy_set(self, pin=None, target=None, weight=None):
         rec["targets"].append(None if target is None else np.array(target))
@@ -210,9 +212,9 @@ def modified_run():
     _SpySolver.calls = []
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(piqp, "SparseSolver", lambda: _SpySolver(real))
-        mp.setattr(HorizonQP, "_update_mat", spy_mat)
+        mp.setattr(OSQPBackend, "update_matrices", spy_mat)
         mp.setattr(HorizonQP, "__init__", keep)
-        mp.setattr(smpc.SMPCPlanner, "_solve", spy_solve)
+        mp.setattr(smpc.SMPCPlanner, "_iterate", spy_solve)
         mp.setattr(smpc.SMPCPlanner, "set_first_input", spy_set)
         env = gym.make("smpc_gym/StaticObstacle-v0")
         sf = SafetyFilterAgent(LaneKeepingAgent(env), env)
@@ -237,18 +239,20 @@ def test_a_modified_step_leaves_P_as_set_up(modified_run):
     their set-up on, and no QP's P values change."""
     sf, sent, calls = modified_run["sf"], modified_run["sent"], modified_run["piqp"]
     pl = sf.planners[0]
-    qps = [*pl._qps.values(), *pl._dist_qps.values()]
-    assert {id(q) for q in pl._dist_qps.values()} & {i for i, _ in sent}  # they did solve
+    own = {k: be.qp for k, be in pl.backends().items()}
+    dist = {k: be.qp for k, be in pl.backends(distance=True).items()}
+    qps = [*own.values(), *dist.values()]
+    assert {id(q) for q in dist.values()} & {i for i, _ in sent}  # they did solve
     for q in qps:  # P at most once per QP (one episode here): the calibration
         assert sum(p for i, p in sent if i == id(q)) <= 1
     assert sum(p for _, p in sent) < 0.1 * len(sent)
     assert calls and all("P" not in keys for what, keys in calls if what == "update")
     assert sum(what == "setup" for what, _ in calls) <= len(qps)
     w = np.asarray(sf.settings.weights.r)
-    for k, dq in pl._dist_qps.items():  # the planner's P, u_0's R (only) replaced by W
-        diff = (dq.P - pl._qps[k].P).tocoo()
-        assert set(zip(diff.row, diff.col, strict=True)) == {(dq.iu, dq.iu),
-                                                              (dq.iu + 1, dq.iu + 1)}
+    for k, dq in dist.items():  # the planner's P, u_0's R (only) replaced by W
+        diff = (dq.P - own[k].P).tocoo()
+        iu = dq.layout.inputs
+        assert set(zip(diff.row, diff.col, strict=True)) == {(iu, iu), (iu + 1, iu + 1)}
         np.testing.assert_allclose(diff.data, 2 * sf.weight - 2 * w, rtol=1e-12)
     for q in qps:  # and the values stayed as built
         np.testing.assert_array_equal(q.P.data, modified_run["built"][id(q)])
@@ -286,16 +290,16 @@ def test_a_filtered_step_solves_the_reweighted_qp(modified_run):
     assert len(caps) >= kinds.count("filtered") + kinds.count("fallback")
     checked = {"piqp": 0, "osqp": 0}
     for K, A, lo, up, q, res, target in caps:
-        own = pl._qps[K]
-        iu = own.iu
+        own = pl.backend_for(K).qp
+        iu, r_rate = own.layout.inputs, own.layout.input_rate
         P_old = own.P.tolil()  # the formulation that moved P's u_0 entries at every such step
         for j in range(2):
             P_old[iu + j, iu + j] += 2.0 * (sf.weight[j] - w.r[j])
         # q: the stage values' u_0 entries (-2 Rd u_prev, u_prev the rate rows' centre)
-        u_prev = 0.5 * (lo[own.r_rate:own.r_rate + 2] + up[own.r_rate:own.r_rate + 2])
+        u_prev = 0.5 * (lo[r_rate:r_rate + 2] + up[r_rate:r_rate + 2])
         np.testing.assert_allclose(q[iu:iu + 2], -2 * np.asarray(w.rd) * u_prev
                                    - 2 * sf.weight * target, rtol=1e-9, atol=1e-9)
-        if not np.isfinite(res.x).all() or res.status_val not in (1, 2):
+        if not np.isfinite(res.x).all() or not res.status.converged:
             continue
         Pf = sp.csc_matrix(P_old)
         ref = _clarabel_qp(Pf, q, A, lo, up)
@@ -336,7 +340,7 @@ def test_trial_steps_and_first_input_arguments_are_checked():
     with pytest.raises(ValueError, match="fallback"):
         pl.step(sf._planner_input(0, obs), fallback=("brakes",))
     with pytest.raises(ValueError, match="first_weight"):
-        pl._qps[1].set_first_input(target=np.zeros(2))
+        pl.backend_for(1).qp.set_first_input(target=np.zeros(2))
     pl.set_first_input()
 
 

@@ -1,6 +1,7 @@
-"""QP solver paths (PlannerSettings.solver): the same plans as a tight independent reference
-(Clarabel at 1e-9) on captured closed-loop QPs, slack active included; multipliers in OSQP's
-convention; the fallback chain and reset determinism per solver."""
+"""QP solvers behind the backend protocol (PlannerSettings.solver): the same plans as a tight
+independent reference (Clarabel at 1e-9) on captured closed-loop QPs, slack active included;
+multipliers in one sign convention; named statuses; the fallback chain and reset determinism
+per solver; a registered toy solver runs the planner and a suite."""
 
 import gymnasium as gym
 import numpy as np
@@ -11,8 +12,10 @@ from test_planner import _drive  # one episode-driving helper for both files
 import smpc_gym  # noqa: F401
 from smpc_gym.agents import SMPCAgent, decode_observation
 from smpc_gym.planning import PlannerSettings, SMPCPlanner
+from smpc_gym.planning.backends import QPBackend, QPStatus
+from smpc_gym.planning.backends.daqp import DAQPBackend
+from smpc_gym.planning.backends.piqp import PIQPBackend
 from smpc_gym.planning.qp import BIG
-from smpc_gym.planning.solvers import PIQPBackend
 from smpc_gym.vehicle import VEHICLE_PRESETS
 
 SOLVERS = ("osqp", "piqp", "hybrid", "daqp")
@@ -64,11 +67,12 @@ def captured():
 
 
 def _load(pl: SMPCPlanner, cap):
+    """The planner's backend for the captured QP's size, its QP holding the captured values."""
     _, K, Ax, lo, up, q = cap
-    qp = pl._qp_for(K)
+    be = pl.backend_for(K)
+    qp = be.qp
     qp.Ax[:], qp.l[:], qp.u[:], qp.q[:] = Ax, lo, up, q
-    pl.qp = qp
-    return qp
+    return be
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
@@ -80,30 +84,31 @@ def test_every_solver_gives_the_reference_plan(captured, solver):
     eps = 1e-7 if solver == "osqp" else 1e-3
     pl = SMPCPlanner(VEHICLE_PRESETS["car"], 0.05, PlannerSettings(
         horizon=20, solver=solver, eps=eps, max_iter=200000))
-    n_soft = 0
+    n_soft = n_exact = 0
     for i, cap in enumerate(captured):
-        qp = _load(pl, cap)
+        be = _load(pl, cap)
+        qp, L = be.qp, be.qp.layout
+        assert isinstance(be, QPBackend)
         ref = _clarabel(qp)
-        n_soft += ref[qp.ier:].max() > 1e-6
-        if solver not in ("piqp", "daqp"):
-            qp.reset()
-            qp.push()
-        n_exact = pl.solver_counts["exact"]
-        res = pl._solve(qp, None, None, None if solver == "osqp" else 40)
-        assert pl._usable(res), res.status
-        X, Xr = res.x[:qp.iu], ref[:qp.iu]
-        slack, slack_ref = res.x[qp.ier:], ref[qp.ier:]
+        n_soft += ref[L.road_slack:].max() > 1e-6
+        be.reset()
+        be.push()
+        res = be.solve(budget=None if solver == "osqp" else 40, eps=eps)
+        assert pl._usable(res), res.description
+        X, Xr = res.x[:L.inputs], ref[:L.inputs]
+        slack, slack_ref = res.x[L.road_slack:], ref[L.road_slack:]
         if i == len(captured) - 1:
             assert slack_ref.max() > 0.5  # the infeasible scene: the slack is active
-        if solver == "hybrid" and pl.solver_counts["exact"] == n_exact:
+        n_exact += "exact" in res.events
+        if solver == "hybrid" and "exact" not in res.events:
             assert res.prim_res <= pl.cfg.refine_tolerance
             continue
         np.testing.assert_allclose(X.reshape(-1, 6)[:, 4:], Xr.reshape(-1, 6)[:, 4:], atol=1e-3)
         np.testing.assert_allclose(slack, slack_ref, atol=1e-3)
     if solver == "hybrid":
-        assert pl.solver_counts["exact"] >= 2  # PIQP did run (the slack-active QP at least)
+        assert n_exact >= 2  # PIQP did run (the slack-active QP at least)
     if solver == "daqp":  # DAQP's condensed optimum where no slack is active, else PIQP's
-        assert pl.solver_counts["exact"] == n_soft and 1 <= n_soft < len(captured)
+        assert n_exact == n_soft and 1 <= n_soft < len(captured)
 
 
 def test_piqp_multipliers_in_osqp_convention(captured):
@@ -111,10 +116,10 @@ def test_piqp_multipliers_in_osqp_convention(captured):
     hybrid's next OSQP solve is warm-started from them) and are deterministic."""
     pl = SMPCPlanner(VEHICLE_PRESETS["car"], 0.05, PlannerSettings(horizon=20, solver="piqp"))
     for cap in (captured[2], captured[-1]):
-        qp = _load(pl, cap)
+        qp = _load(pl, cap).qp
         ex = PIQPBackend(qp)
         r = ex.solve()
-        assert r.status_val == 1 and r.exact_iter > 0 and r.prim_res < 1e-6
+        assert r.status is QPStatus.SOLVED and r.exact_iter > 0 and r.prim_res < 1e-6
         A, *_ = qp.rebuild_matrices()
         P = qp.P + sp.triu(qp.P, 1).T
         grad = P @ r.x + qp.q
@@ -155,6 +160,8 @@ def test_a_piqp_failure_is_a_status_not_an_exception(solver, monkeypatch):
         obs, *_ = env.step(a)
     assert ag.status_counts.get("brake", 0) > 0
     assert "injected" in ag.last_plan.solver_status or solver == "hybrid"
+    if solver == "piqp":
+        assert ag.last_plan.solver_status.startswith(QPStatus.UNSOLVED.value)
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
@@ -181,25 +188,26 @@ def _random_horizon_qp(rng, T=12, K=2):
     from smpc_gym.planning.qp import HorizonQP, QPWeights
 
     qp = HorizonQP(T, K, QPWeights(), [-0.5, -6.0], [0.5, 3.0], [0.05, 0.5])
+    L, ix = qp.layout, qp.index
     for k in range(T):
         A = np.eye(6) + 0.05 * rng.standard_normal((6, 6))
         B = 0.1 * rng.standard_normal((6, 2))
-        qp.Ax[qp.a_idx[k]] = -A
-        qp.Ax[qp.b_idx[k]] = -B
+        qp.Ax[ix.a[k]] = -A
+        qp.Ax[ix.b[k]] = -B
         c = 0.05 * rng.standard_normal(6)
-        r = qp.r_dyn + 6 * k
+        r = L.dynamics + 6 * k
         qp.l[r:r + 6] = qp.u[r:r + 6] = c
     x0 = rng.standard_normal(6)
-    qp.l[:6] = qp.u[:6] = x0
+    qp.l[L.block("initial")] = qp.u[L.block("initial")] = x0
     du = np.tile([0.05, 0.5], T)
-    qp.l[qp.r_rate:qp.r_road] = -du
-    qp.u[qp.r_rate:qp.r_road] = du
-    qp.q[:qp.iu] = rng.standard_normal(qp.iu)
-    qp.q[qp.iu:qp.ier] = rng.standard_normal(qp.ier - qp.iu)
+    qp.l[L.block("input_rate")] = -du
+    qp.u[L.block("input_rate")] = du
+    qp.q[L.block("states")] = rng.standard_normal(L.inputs)
+    qp.q[L.block("inputs")] = rng.standard_normal(L.road_slack - L.inputs)
     for j in range(K):
-        qp.Ax[qp.os_idx[j]] = rng.standard_normal(T)
-        qp.Ax[qp.oe_idx[j]] = rng.standard_normal(T)
-        qp.l[qp.r_obs + j * T:qp.r_obs + (j + 1) * T] = -1e3
+        qp.Ax[ix.obstacle_s[j]] = rng.standard_normal(T)
+        qp.Ax[ix.obstacle_ey[j]] = rng.standard_normal(T)
+        qp.l[L.obstacle + j * T:L.obstacle + (j + 1) * T] = -1e3
     return qp
 
 
@@ -207,19 +215,17 @@ def test_condensed_qp_has_the_sparse_qp_optimum_on_random_instances():
     """DAQP on the condensed QP (states eliminated by the compiled recursion) gives the
     optimum Clarabel (1e-9) finds on the full sparse QP, to 1e-4, on random instances; its states
     meet the dynamics rows to 1e-9; the input boxes are active somewhere (a real QP)."""
-    from smpc_gym.planning.solvers import DAQPBackend
-
     rng = np.random.default_rng(0)
     n_active = 0
     for _ in range(8):
         qp = _random_horizon_qp(rng)
         be = DAQPBackend(qp, PIQPBackend(qp))
         res = be.solve()
-        assert res.status == "solved (daqp)" and be.fallbacks == 0
+        assert res.status is QPStatus.SOLVED and not res.events and be.fallbacks == 0
         ref = _clarabel(qp)
         np.testing.assert_allclose(res.x, ref, atol=1e-4)
         assert res.prim_res < 1e-9
-        U = res.x[qp.iu:qp.ier]
+        U = res.x[qp.layout.block("inputs")]
         n_active += int(np.sum(np.isclose(np.abs(U), np.tile([0.5, 6.0], qp.T))
                                | np.isclose(U, np.tile([0.5, 3.0], qp.T))))
     assert n_active > 0
@@ -228,18 +234,16 @@ def test_condensed_qp_has_the_sparse_qp_optimum_on_random_instances():
 def test_daqp_warm_start_from_the_shifted_active_set_gives_the_cold_optimum(captured):
     """The active set of the previous solve as DAQP's initial working set (what the planner
     hands it) changes the work, not the answer; a DAQP error falls back to PIQP."""
-    from smpc_gym.planning.solvers import DAQPBackend
-
     pl = SMPCPlanner(VEHICLE_PRESETS["car"], 0.05, PlannerSettings(horizon=20, solver="daqp"))
     prev = None
     for cap in captured[:-1]:
-        qp = _load(pl, cap)
-        be = pl._condensed[qp.K]
+        be = _load(pl, cap)
+        qp = be.qp
         cold = be.solve()
-        if cold.status != "solved (daqp)":
+        if "exact" in cold.events:
             continue
         if prev is not None:
-            warm = be.solve(qp.shifted_dual(prev.y, qp.K, True))
+            warm = be.solve(warm_y=qp.shifted_dual(prev.y, qp.K, True))
             np.testing.assert_allclose(warm.x, cold.x, atol=1e-7)
         prev = cold
     assert prev is not None
@@ -247,8 +251,156 @@ def test_daqp_warm_start_from_the_shifted_active_set_gives_the_cold_optimum(capt
     def boom(*a, **k):
         raise RuntimeError("injected")
 
-    qp = _load(pl, captured[0])
+    qp = _load(pl, captured[0]).qp
     be = DAQPBackend(qp, PIQPBackend(qp))
     be._daqp = type("Broken", (), {"solve": staticmethod(boom)})
     r = be.solve()
-    assert r.status_val == 1 and "injected" in r.status and be.fallbacks == 1
+    assert r.status is QPStatus.SOLVED and "injected" in r.detail and be.fallbacks == 1
+    assert r.events == ("exact",)
+
+
+def test_the_layout_names_every_block_where_the_matrix_has_it():
+    """QPLayout against the assembled A: each named row block touches exactly the columns its
+    rows are about (dynamics: x_k, x_{k+1}, u_k; road and comfort: e_y / r of x_{k+1} and the
+    road slack; obstacles: s, e_y and their own slack; slack rows: one slack each), and the
+    blocks tile A's rows and columns."""
+    from smpc_gym.planning.layout import COLUMN_BLOCKS, ROW_BLOCKS
+    from smpc_gym.planning.qp import HorizonQP, QPWeights
+    from smpc_gym.vehicle.dynamics import EY, NX, R, S
+
+    T, K = 7, 3
+    qp = HorizonQP(T, K, QPWeights(), [-0.5, -6.0], [0.5, 3.0], [0.05, 0.5])
+    L, A = qp.layout, qp.A.tocsr()
+    assert A.shape == (L.n_rows, L.n_vars)
+    rows = [L.block(b) for b in ROW_BLOCKS]
+    cols = [L.block(b) for b in COLUMN_BLOCKS]
+    for blocks, n in ((rows, L.n_rows), (cols, L.n_vars)):
+        assert blocks[0].start == 0 and blocks[-1].stop == n
+        assert all(a.stop == b.start for a, b in zip(blocks, blocks[1:], strict=False))
+
+    def touched(r):
+        return set(A.indices[A.indptr[r]:A.indptr[r + 1]])
+
+    for i in range(NX):
+        assert touched(L.initial + i) == {L.state(0, i)}
+    for k in range(T):
+        for i in range(NX):
+            c = touched(L.dynamics + NX * k + i)
+            assert L.state(k + 1, i) in c
+            assert c <= {L.state(k + 1, i), *(L.state(k, j) for j in range(NX)),
+                         L.input(k, 0), L.input(k, 1)}
+        for j in range(2):
+            assert touched(L.input_box + 2 * k + j) == {L.input(k, j)}
+            assert touched(L.input_rate + 2 * k + j) == (
+                {L.input(k, j)} | ({L.input(k - 1, j)} if k else set()))
+        for r in (L.road + 2 * k, L.road + 2 * k + 1):
+            assert touched(r) == {L.state(k + 1, EY), L.road_slack + k}
+        for r in (L.comfort + 2 * k, L.comfort + 2 * k + 1):
+            assert touched(r) == {L.state(k + 1, R), L.road_slack + k}
+        for j in range(K):
+            assert touched(L.obstacle + j * T + k) == {
+                L.state(k + 1, S), L.state(k + 1, EY), L.obstacle_slack + j * T + k}
+    for c in range(L.road_slack, L.n_vars):
+        assert touched(L.slack + c - L.road_slack) == {c}
+    X, U, er, eo = L.split(np.arange(L.n_vars, dtype=float))
+    assert X[2, EY] == L.state(2, EY) and U[3, 1] == L.input(3, 1)
+    assert er[0] == L.road_slack and eo[1, 0] == L.obstacle_slack + T
+    with pytest.raises(ValueError, match="unknown QP block 'rows'; rows: "):
+        L.block("rows")
+    assert qp.index.rows == L.rows()
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_solving_leaves_the_shared_matrices_as_built(solver):
+    """P and A (shared by every QP of one shape) keep their values through set-up, matrix
+    updates and solves of every backend. osqp-python keeps the matrices it is set up with and
+    overwrites their data on each update; handed the shared ones it rescaled every other QP's
+    P."""
+    env = gym.make("smpc_gym/Crosswind-v1", obstacles=[{"s0": 45.0}])
+    ag = SMPCAgent(env, horizon=20, solver=solver)
+    obs, _ = env.reset(seed=0)
+    ag.predict(obs)
+    qp = ag.planners[0].qp
+    P0, A0 = qp.P.data.copy(), qp.A.data.copy()
+    for _ in range(15):
+        a, _ = ag.predict(obs)
+        obs, *_ = env.step(a)
+    np.testing.assert_array_equal(qp.P.data, P0)
+    np.testing.assert_array_equal(qp.A.data, A0)
+    np.testing.assert_array_equal(qp.P.data, qp._build_P().data)
+
+
+def test_statuses_are_named_and_a_failed_solve_is_a_result():
+    """OSQP stopped by a budget of 1 iteration reports MAX_ITER; non-finite data makes every
+    backend return UNSOLVED (or its fallback's result) with the solver's words, not raise."""
+    from smpc_gym.planning.backends import OSQPBackend
+
+    rng = np.random.default_rng(1)
+    qp = _random_horizon_qp(rng)
+    be = OSQPBackend(qp)
+    be.push()
+    assert be.solve(budget=1).status is QPStatus.MAX_ITER
+    assert be.solve().status is QPStatus.SOLVED
+    qp.q[0] = np.nan
+    ex = PIQPBackend(qp).solve()
+    assert ex.status is QPStatus.UNSOLVED and "non-finite" in ex.detail
+    assert np.isnan(ex.x).all() and ex.description.startswith("unsolved (piqp error")
+
+
+class CountingBackend:
+    """A toy solver: PIQP, counting its solves (module level, so a benchmark worker process
+    imports it by name)."""
+
+    solves = 0
+
+    def __init__(self, qp, settings):
+        self.qp, self.inner = qp, PIQPBackend(qp, eps=settings.exact_eps)
+
+    def push(self):
+        self.inner.push()
+
+    def reset(self):
+        self.inner.reset()
+
+    def solve(self, warm_x=None, warm_y=None, budget=None, eps=None):
+        CountingBackend.solves += 1
+        return self.inner.solve()
+
+
+def counting_smpc(env, scenario, config):
+    """Agent entry point: the SMPC on the toy solver (module level, for worker processes)."""
+    return SMPCAgent(env, horizon=30, solver="counting")
+
+
+def test_a_registered_solver_runs_the_planner_and_a_suite(tmp_path):
+    """One registration makes a backend a PlannerSettings.solver: it drives the planner (the
+    same plans as the solver it wraps) and a suite's SMPC agent in a benchmark worker
+    process; unknown solver names list the registered ones."""
+    import yaml
+
+    from smpc_gym import registry
+    from smpc_gym.benchmark import load_suite, run_suite
+
+    with registry.isolated():
+        registry.register_solver("counting", CountingBackend)
+        assert "counting" in registry.solver_names()
+        env = gym.make("smpc_gym/Crosswind-v1", obstacles=[{"s0": 50.0}])
+        toy = _drive(SMPCAgent(env, horizon=30, solver="counting"), env, 2, 20)
+        assert CountingBackend.solves >= 20
+        np.testing.assert_array_equal(toy, _drive(SMPCAgent(env, horizon=30, solver="piqp"),
+                                                  env, 2, 20))
+        path = tmp_path / "suite.yaml"
+        path.write_text(yaml.safe_dump({
+            "name": "toy_solver", "seeds": [3],
+            "scenarios": [{"Short": {"id": "smpc_gym/StaticObstacle-v1",
+                                     "kwargs": {"max_episode_steps": 15}}}],
+            "agents": ["smpc_counting"]}))
+        registry.register_agent("smpc_counting", counting_smpc)
+        rows = run_suite(load_suite(path), tmp_path / "run", workers=1, progress=False)
+        assert [(r["status"], int(r["steps"])) for r in rows] == [("ok", 15)]
+        with pytest.raises(ValueError, match=r"no solver registered as 'counting'"):
+            registry.unregister_solver("counting")
+            registry.unregister_solver("counting")
+    with pytest.raises(ValueError, match=r"solver must be one of \['hybrid', 'osqp', 'piqp', "
+                                         r"'daqp'\], got 'counting'"):
+        PlannerSettings(solver="counting")

@@ -84,9 +84,6 @@ class SafetyFilterAgent(SMPCAgent):
         if config.get("algorithm", "receding") != "receding":
             raise ValueError("the safety filter re-plans at every step: algorithm must be "
                              "'receding'")
-        if config.get("solver") == "daqp":  # the re-weighted QPs have no condensed backend
-            raise ValueError("the safety filter re-weights the first input in the sparse QP: "
-                             "solver must be 'hybrid', 'osqp' or 'piqp', not 'daqp'")
         super().__init__(env, **config)
         bind = getattr(policy, "for_env", None)  # a policy on input rates: this env's limits
         if callable(bind) and env is not None:

@@ -269,12 +269,12 @@ def _registrations() -> registry.Registrations | None:
     import pickle
 
     extra = registry.added()
-    if not extra.algorithms and not extra.agents:
+    if not extra.algorithms and not extra.agents and not extra.solvers:
         return None
     try:
         pickle.dumps(extra)
     except (pickle.PicklingError, AttributeError, TypeError) as exc:
-        names = [e.name for e in (*extra.algorithms, *extra.agents)]
+        names = [e.name for e in (*extra.algorithms, *extra.agents, *extra.solvers)]
         raise ValueError(f"registrations {names} cannot reach the worker processes: {exc}; "
                          "give entry points as 'module:attr' strings or module-level "
                          "callables") from None

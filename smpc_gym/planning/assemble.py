@@ -11,11 +11,21 @@ LTV/LPV models; this module only strings them together without per-step numpy te
 from __future__ import annotations
 
 from math import sqrt
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from ..vehicle.dynamics import interp1, lpv_matrices, ltv_matrices, rk4_step, wind_force_gain
+from ..vehicle.dynamics import (
+    EY,
+    VX,
+    S,
+    interp1,
+    lpv_matrices,
+    ltv_matrices,
+    rk4_step,
+    wind_force_gain,
+)
 from .obstacle_constraints import minkowski_boxes, obstacle_halfplanes
 from .uncertainty import (
     location_coefficients,
@@ -23,7 +33,6 @@ from .uncertainty import (
     propagate_covariance_forecast,
 )
 
-VX, R, EY, S = 0, 2, 4, 5
 GAP_RECOVERY = 1.0  # m/s: how fast a following gap that a cut-in closed is demanded back
 GAP_BRAKE = 4.0  # m/s^2: the braking with which the ego is assumed to stop closing on a leader
 ROLLOUT_SUBSTEPS = 2  # RK4 sub-steps per control step of the planner's nonlinear rollout
@@ -68,29 +77,142 @@ def _gradient(y, ds):
     return g
 
 
+class Model(NamedTuple):
+    """What stays fixed for a planner: the prediction model, the tightening and the cost."""
+
+    ltv: bool
+    """The exact Jacobian (LTV) along the linearisation trajectory; False: LPV (eq. 3.6)."""
+    exact: bool
+    """Zero-order-hold discretisation; False: forward Euler (eq. 3.7)."""
+    rollout: bool
+    """Linearise along the nonlinear rollout of the guessed inputs (LTV only)."""
+    wind_aware: bool
+    """Use the wind forecast (mean as a known disturbance, std in Sigma)."""
+    form: int
+    """Obstacle constraint form (:data:`~smpc_gym.planning.obstacle_constraints.LINEAR` or
+    ``QUADRATIC``)."""
+    dt: float
+    """Control step (s)."""
+    params: np.ndarray
+    """The vehicle's parameter vector (:meth:`~smpc_gym.vehicle.params.VehicleParams.as_array`)."""
+    mu: np.ndarray
+    """(6,) model-mismatch mean added to each step (zeros without bias correction)."""
+    sigma_w: np.ndarray
+    """(6, 6) model-mismatch covariance per step."""
+    theta_min: float
+    """Passing-side clamp of the linearisation angle (rad)."""
+    a_lat_max: float
+    """Comfort bound on |vx r| (m/s^2)."""
+    time_gap: float
+    """Following time gap behind a leader (s)."""
+    du_max: np.ndarray
+    """(2,) input change per step allowed (rad, m/s^2)."""
+    qd: np.ndarray
+    """(6,) diagonal of the state weight Q."""
+    q_terminal: float
+    """Factor on Q at the last step."""
+    rd: np.ndarray
+    """(2,) diagonal of the input-rate weight."""
+    big: float
+    """The finite "infinity" of the QP's bounds."""
+    ego_half: np.ndarray
+    """(2,) half length and half width of the planner's vehicle (m)."""
+    stretch: float
+    """Enclosing-ellipse stretch (``PlannerSettings.ellipse_stretch``)."""
+    heading_margin: float
+    """Added to the predicted |heading| when sizing the ego's body (rad)."""
+
+
+class Scene(NamedTuple):
+    """What the planner is told at one control step (from
+    :class:`~smpc_gym.planning.PlannerInput`), as arrays."""
+
+    x0: np.ndarray
+    """(6,) measured state."""
+    u_prev: np.ndarray
+    """(2,) input applied last step."""
+    obstacles: np.ndarray
+    """(K, 10) obstacle rows (docs/contract.md)."""
+    wind_mean: np.ndarray
+    """Forecast mean (m/s), by position (``wind_ds`` > 0) or by step."""
+    wind_std: np.ndarray
+    """Forecast std (m/s), on the same grid."""
+    wind_ds: float
+    """Forecast grid spacing (m); <= 0: one value per step."""
+    curvature: np.ndarray
+    """Road curvature ahead (1/m)."""
+    curvature_ds: float
+    """Its grid spacing (m)."""
+    road_lo: np.ndarray
+    """Lower e_y bound ahead (m)."""
+    road_hi: np.ndarray
+    """Upper e_y bound ahead (m)."""
+    road_ds: float
+    """Their grid spacing (m)."""
+    ey_ref: float
+    """Lateral reference (m)."""
+    v_ref: float
+    """Speed reference (m/s)."""
+    forecast_error: np.ndarray
+    """(bias std, trend std, turbulence std, phi) of the forecast; empty: independent."""
+
+
+class Diagnostics(NamedTuple):
+    """What the pass leaves for the plan, filled in place (``K`` obstacle slots, ``T`` steps)."""
+
+    Sigma: np.ndarray
+    """(T+1, 6, 6) predicted state covariance (eq. 3.14)."""
+    gamma_road: np.ndarray
+    """(T,) tightening of the road bounds (m)."""
+    normals: np.ndarray
+    """(K, T, 2) obstacle half-plane normals on (s, e_y)."""
+    rhs: np.ndarray
+    """(K, T) right-hand sides of the obstacle rows."""
+    gamma_obstacles: np.ndarray
+    """(K, T) tightening of the obstacle rows."""
+    centers: np.ndarray
+    """(K, T, 2) predicted obstacle centres."""
+    axes: np.ndarray
+    """(K, T, 2) enclosing ellipses' semi-axes."""
+    road_bounds: np.ndarray
+    """(2, T) untightened e_y bounds at the predicted s."""
+
+
 @njit(cache=True)
-def stage_values(ltv, exact, rollout, wind_aware, form, Xg, Ug, x0, u_prev, ob, wind_mean,
-                 wind_std, wind_ds, curv, curv_ds, road_lo, road_hi, road_ds, ey_ref, v_ref, dt,
-                 p, mu, sigma_w, Kfb, zq,
-                 theta_min, a_lat_max, sides, time_gap, order,
-                 Ax, l, u, q, a_idx, b_idx, os_idx, oe_idx, r_dyn, r_rate, r_road, r_yaw,
-                 r_obs, iu, du_max, qd, q_terminal, rd, big, ego_half, stretch, heading_margin,
-                 forecast_error, Sigma, g_road, n, rhs, gam, centers, axes, road_b):
-    """Fill the QP values for one iteration and the plan's diagnostics (Sigma, g_road, n, rhs,
-    gam, centers, axes: the enclosing ellipses' semi-axes; road_b (2, T): the untightened e_y
-    bounds at the predicted s) in place. ``Xg`` (T+1, 6), ``Ug``
-    (T, 2) is the linearisation guess; with ``rollout`` the LTV model is linearised along
-    the nonlinear model rolled out from ``x0`` under ``Ug`` and the forecast mean instead,
-    each step's affine term taken from that rollout (the nominal of ``Ug`` is then the
-    nonlinear prediction), and the rollout written back into ``Xg``. The forecast
-    (``wind_mean``, ``wind_std``) is sampled at the predicted s_k when ``wind_ds`` > 0 (its
-    grid spacing, m), else by step. The e_y bounds of the state at step k + 1 are
-    ``road_lo`` / ``road_hi`` (samples ``road_ds`` m apart) at its predicted s (eq. 3.8
-    with s-varying bounds). The QP's obstacle slot ``qj`` gets observation slot
-    ``order[qj]`` (-1: a void row). ``ego_half`` (2,) the planner vehicle's half length and
-    width (m), ``stretch`` and ``heading_margin`` size the enclosing ellipses.
-    ``forecast_error`` (bias std, trend std, turbulence std, phi) of the wind forecast: its
-    errors are propagated as correlated augmented states; empty: independent per step."""
+def stage_values(model, scene, Xg, Ug, Kfb, zq, sides, order, index, values, out):
+    """Fill the QP values for one iteration and the plan's diagnostics in place.
+
+    ``model`` (:class:`Model`), ``scene`` (:class:`Scene`); ``Xg`` (T+1, 6), ``Ug`` (T, 2)
+    the linearisation guess; with ``model.rollout`` the LTV model is linearised along the
+    nonlinear model rolled out from ``x0`` under ``Ug`` and the forecast mean instead, each
+    step's affine term taken from that rollout (the nominal of ``Ug`` is then the nonlinear
+    prediction), and the rollout written back into ``Xg``. ``Kfb`` (2, 6) the feedback gain
+    of the closed-loop prediction, ``zq`` the risk quantile (eq. 3.19), ``sides`` (K,) the
+    passing sides, ``order`` the observation slot of each QP obstacle slot (-1: a void row).
+    ``index`` (:class:`~smpc_gym.planning.qp.StageIndex`) says where to write in ``values``
+    (:class:`~smpc_gym.planning.qp.QPValues`); ``out`` (:class:`Diagnostics`). The forecast
+    is sampled at the predicted s_k when ``wind_ds`` > 0, else by step. The e_y bounds of the
+    state at step k + 1 are ``road_lo`` / ``road_hi`` at its predicted s (eq. 3.8 with
+    s-varying bounds). Returns the largest model entry outside the stored pattern (0 when
+    the pattern holds)."""
+    ltv, exact, rollout, wind_aware, form = (model.ltv, model.exact, model.rollout,
+                                             model.wind_aware, model.form)
+    dt, p, mu, sigma_w = model.dt, model.params, model.mu, model.sigma_w
+    theta_min, a_lat_max, time_gap = model.theta_min, model.a_lat_max, model.time_gap
+    du_max, qd, q_terminal, rd, big = (model.du_max, model.qd, model.q_terminal, model.rd,
+                                       model.big)
+    ego_half, stretch, heading_margin = model.ego_half, model.stretch, model.heading_margin
+    x0, u_prev, ob = scene.x0, scene.u_prev, scene.obstacles
+    wind_mean, wind_std, wind_ds = scene.wind_mean, scene.wind_std, scene.wind_ds
+    curv, curv_ds = scene.curvature, scene.curvature_ds
+    road_lo, road_hi, road_ds = scene.road_lo, scene.road_hi, scene.road_ds
+    ey_ref, v_ref, forecast_error = scene.ey_ref, scene.v_ref, scene.forecast_error
+    a_idx, b_idx, os_idx, oe_idx = index.a, index.b, index.obstacle_s, index.obstacle_ey
+    r_dyn, r_rate, r_road = index.rows.dynamics, index.rows.input_rate, index.rows.road
+    r_yaw, r_obs, iu = index.rows.comfort, index.rows.obstacle, index.rows.inputs
+    Ax, l, u, q = values.Ax, values.l, values.u, values.q
+    Sigma, g_road, n, rhs = out.Sigma, out.gamma_road, out.normals, out.rhs
+    gam, centers, axes, road_b = out.gamma_obstacles, out.centers, out.axes, out.road_bounds
     T = Ug.shape[0]
     K = ob.shape[0]
     s_grid = np.arange(curv.shape[0]) * curv_ds
@@ -207,7 +329,7 @@ def stage_values(ltv, exact, rollout, wind_aware, form, Xg, Ug, x0, u_prev, ob, 
         pts[k, 0], pts[k, 1] = Xg[k + 1, S], Xg[k + 1, EY]
     obstacle_halfplanes(form, pts, centers, boxes, stretch, sides, Sig_ego, Sig_obs, zq,
                         theta_min, active, n, rhs, gam, gaps, axes)
-    # --- write into the QP (qp.HorizonQP's layout) ---
+    # --- write into the QP (its layout: planning/layout.py) ---
     miss = 0.0  # largest model entry outside the stored structural pattern (must stay 0)
     for k in range(T):
         for i in range(6):

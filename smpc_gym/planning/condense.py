@@ -15,11 +15,13 @@ from ..vehicle.dynamics import NU, NX
 
 
 @njit(cache=True)
-def condense_dynamics(Ax, l, a_idx, b_idx, r_init, r_dyn, S, s):
+def condense_dynamics(Ax, l, index, S, s):
     """Fill ``S`` (NX (T+1), NU T) and ``s`` (NX (T+1)) from the dynamics rows of a
-    :class:`~smpc_gym.planning.qp.HorizonQP` (CSC values ``Ax``, bounds ``l``, the stage
-    index maps ``a_idx`` / ``b_idx`` (T, NX, NX / NU), -1 where structurally zero): the rows
-    read ``x_{k+1} - A_k x_k - B_k u_k = c_k``. Cost O(T^2 NX^2 NU)."""
+    :class:`~smpc_gym.planning.qp.HorizonQP` (CSC values ``Ax``, bounds ``l``, its
+    :class:`~smpc_gym.planning.qp.StageIndex` ``index``): the rows read
+    ``x_{k+1} - A_k x_k - B_k u_k = c_k``. Cost O(T^2 NX^2 NU)."""
+    a_idx, b_idx = index.a, index.b
+    r_init, r_dyn = index.rows.initial, index.rows.dynamics
     T = a_idx.shape[0]
     S[:, :] = 0.0
     for i in range(NX):

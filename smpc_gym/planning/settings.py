@@ -8,14 +8,13 @@ from typing import NoReturn
 
 import numpy as np
 
+from ..registry import solver_names
 from ..vehicle.dynamics import NU, NX
 from ..vehicle.noise import check_sigma
 from .obstacle_constraints import LINEAR, QUADRATIC
 from .qp import QPWeights
-from .solvers import SOLVERS
 
 FORMS = {"linear": LINEAR, "quadratic": QUADRATIC}
-REFINE_CHUNK = 20  # ADMM iterations between two checks of the violation during refinement
 MODELS = ("ltv", "lpv", "ltv_euler", "lpv_euler")
 LINEARISATIONS = ("rollout", "guess")
 FALLBACKS = ("lower_p", "brake")
@@ -87,8 +86,10 @@ class PlannerSettings:
     ``refine_max_iter``), "piqp" (PIQP's sparse interior point alone on the same QP, exact to
     ``exact_eps``; PIQP has no warm start) or "daqp" (DAQP's dual active set on the condensed
     QP, states eliminated, warm-started from the shifted active set; exact; PIQP on the full
-    QP where a slack is needed). Every solver gives the same Plan, statuses and fallback
-    chain (docs/performance.md: the step time per solver, and why "hybrid" is the default)."""
+    QP where a slack is needed), or any solver registered with
+    :func:`smpc_gym.registry.register_solver`. Every solver gives the same Plan, statuses and
+    fallback chain (docs/performance.md: the step time per solver, and why "hybrid" is the
+    default)."""
     exact_eps: float = 1e-8
     """PIQP's absolute tolerance (its relative one is a tenth of it)."""
     eps: float = 1e-3
@@ -141,7 +142,7 @@ class PlannerSettings:
         if not (_real(self.p) and 0.5 <= self.p < 1.0):
             _refuse("risk parameter p", self.p, "in [0.5, 1)")
         for name, choices in (("form", FORMS), ("model", MODELS),
-                              ("linearisation", LINEARISATIONS), ("solver", SOLVERS)):
+                              ("linearisation", LINEARISATIONS), ("solver", solver_names())):
             v = getattr(self, name)
             if not (isinstance(v, str) and v in choices):
                 _refuse(name, v, f"one of {list(choices)}")

@@ -3,7 +3,8 @@
 One iteration (given a guess of the trajectory):
   linearise the model along the guess (LPV eq. 3.5-3.7, or the exact Jacobian: LTV) ->
   propagate Sigma (eq. 3.14, with the wind-forecast std) -> tighten road and obstacle
-  constraints by gamma (eq. 3.19) -> write the QP values in place -> OSQP solve (warm).
+  constraints by gamma (eq. 3.19) -> write the QP values in place -> the configured
+  backend's solve (warm-started).
 
 The thesis splits ``u = h + c`` (nominal inputs + SMPC correction, eq. 3.12-3.13, 3.20, 3.23).
 Since its cost ``||h + c||_R`` and constraints only involve ``u``, solving the tightened QP for
@@ -20,14 +21,15 @@ from collections import Counter
 import numpy as np
 
 from ..obstacles.geometry import enclosing_ellipse_axes
+from ..registry import solver
 from ..vehicle.dynamics import EY, NU, NX, VX, S, lpv_matrices, structural_pattern
 from ..vehicle.noise import default_mismatch
 from ..vehicle.params import VehicleParams
-from .assemble import stage_values
+from .assemble import Diagnostics, Model, Scene, stage_values
+from .backends import QPBackend, QPResult, usable
 from .obstacle_constraints import choose_side, traffic_side
-from .qp import BIG, HorizonQP, QPResult
-from .settings import FORMS, REFINE_CHUNK, Plan, PlannerInput, PlannerSettings
-from .solvers import DAQPBackend, PIQPBackend
+from .qp import BIG, HorizonQP
+from .settings import FORMS, Plan, PlannerInput, PlannerSettings
 from .uncertainty import lqr_gain, risk_quantile
 
 __all__ = ["Plan", "PlannerInput", "PlannerSettings", "SMPCPlanner"]
@@ -62,14 +64,16 @@ class SMPCPlanner:
         self.exact = not settings.model.endswith("_euler")
         """Exact (zero-order hold) discretisation of the prediction model, else Euler."""
         self._pattern = structural_pattern(self._p, exact=self.exact)
+        self._solver = solver(settings.solver)
         self._qps: dict[int, HorizonQP] = {}
-        self._exact: dict[int, PIQPBackend] = {}  # solvers "piqp" / "hybrid", per QP size
-        self._condensed: dict[int, DAQPBackend] = {}  # solver "daqp", per QP size
+        self._backends: dict[int, QPBackend] = {}  # one per QP (obstacle count)
         for k in range(self.K, 0, -1):  # all sizes up front: no setup inside a control loop
             self.qp = self._qp_for(k)
+        self.backend: QPBackend = self._backends[self.qp.K]
+        """The backend of :attr:`qp`, the QP of the last solve."""
         # the safety filter's re-weighted first input: QPs with W on u_0 in P (set_first_input)
         self._dist_qps: dict[int, HorizonQP] = {}
-        self._dist_exact: dict[int, PIQPBackend] = {}
+        self._dist_backends: dict[int, QPBackend] = {}
         self._dist_on = False  # the next plans solve those
         self._fallback = settings.fallback  # this step's fallback chain (step(fallback=...))
         self.u_min, self.u_max = u_min, u_max
@@ -85,8 +89,15 @@ class SMPCPlanner:
         self._no_gain = np.zeros((NU, NX))
         self._theta_min = float(np.deg2rad(settings.theta_min_deg))
         self._ego_half = np.array([0.5 * params.length, 0.5 * params.width])
-        self._qd = np.asarray(settings.weights.q, float)
-        self._rd = np.asarray(settings.weights.rd, float)
+        self._model = Model(
+            ltv=settings.model.startswith("ltv"), exact=self.exact,
+            rollout=settings.linearisation == "rollout", wind_aware=settings.wind_aware,
+            form=FORMS[settings.form], dt=dt, params=self._p, mu=self.mu,
+            sigma_w=self.sigma_w, theta_min=self._theta_min, a_lat_max=settings.a_lat_max,
+            time_gap=settings.time_gap, du_max=du, qd=np.asarray(settings.weights.q, float),
+            q_terminal=float(settings.weights.q_terminal),
+            rd=np.asarray(settings.weights.rd, float), big=BIG, ego_half=self._ego_half,
+            stretch=settings.ellipse_stretch, heading_margin=settings.heading_margin)
         self._eps = settings.eps  # the tolerance of the algorithm running
         self.counts: Counter[str] = Counter()
         """Plan statuses ("optimal", "soft", "lower_p", "brake"), one per planning call."""
@@ -102,12 +113,10 @@ class SMPCPlanner:
         self._prev: Plan | None = None
         self._prev_z: np.ndarray | None = None
         self._prev_y: tuple[np.ndarray, int, np.ndarray] | None = None  # (y, K, order)
-        for qp in self._qps.values():  # cold start: an episode must not depend on the last
-            qp.reset()
-        for qp in self._dist_qps.values():
-            qp.reset()
-        for ex in (*self._exact.values(), *self._dist_exact.values()):  # PIQP's
-            ex.reset()  # preconditioner: set up from the next QP
+        # cold start: an episode must not depend on the last (iterates, step sizes, scaling
+        # and preconditioners set up from the next QP)
+        for be in (*self._backends.values(), *self._dist_backends.values()):
+            be.reset()
         self._sides: list[tuple[float, float, int]] = []
 
     def set_first_input(self, pin: np.ndarray | None = None, target: np.ndarray | None = None,
@@ -132,7 +141,7 @@ class SMPCPlanner:
         """Set up (once per weight) the QPs of ``set_first_input(target=...)``: one per
         obstacle count, as the planner's own, with u_0's input weight R replaced by ``weight``
         (2,) (per rad^2, per (m/s^2)^2). Call before the control loop: setting up costs a few
-        OSQP and PIQP set-ups."""
+        solver set-ups."""
         w = np.asarray(weight, float)
         if w.shape != (NU,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
             raise ValueError(f"the distance weight must be two positive numbers, got {weight!r}")
@@ -140,17 +149,12 @@ class SMPCPlanner:
                                              w):
             return
         s = self.cfg
-        if s.solver == "daqp":
-            raise ValueError("the re-weighted first input runs on the sparse QP: solver must be "
-                             "'hybrid', 'osqp' or 'piqp', not 'daqp'")
-        self._dist_qps, self._dist_exact = {}, {}
+        self._dist_qps, self._dist_backends = {}, {}
         for k in range(self.K, 0, -1):
-            qp = HorizonQP(self.T, k, s.weights, *self._box, eps=s.eps, max_iter=s.max_iter,
-                           a_pattern=self._pattern[0], b_pattern=self._pattern[1],
-                           first_weight=w)
+            qp = HorizonQP(self.T, k, s.weights, *self._box, a_pattern=self._pattern[0],
+                           b_pattern=self._pattern[1], first_weight=w)
             self._dist_qps[k] = qp
-            if s.solver != "osqp":
-                self._dist_exact[k] = PIQPBackend(qp, eps=s.exact_eps)
+            self._dist_backends[k] = self._solver.build(qp, s)
 
     def warm_state(self) -> tuple:
         """What the next receding-horizon step starts from (previous plan, its primal / dual
@@ -159,12 +163,13 @@ class SMPCPlanner:
         :meth:`restore_warm_state` undoes a trial step, so that another problem can be solved
         from the same start and :attr:`counts` / :attr:`solver_counts` count only the steps
         that were kept."""
-        return (self._prev, self._prev_z, self._prev_y, self.qp, list(self._sides),
-                Counter(self.counts), Counter(self.solver_counts))
+        return (self._prev, self._prev_z, self._prev_y, self.qp, self.backend,
+                list(self._sides), Counter(self.counts), Counter(self.solver_counts))
 
     def restore_warm_state(self, state: tuple) -> None:
         """Go back to a :meth:`warm_state` (the QP solvers keep their adaptive step size)."""
-        self._prev, self._prev_z, self._prev_y, self.qp, sides, counts, solver_counts = state
+        (self._prev, self._prev_z, self._prev_y, self.qp, self.backend, sides, counts,
+         solver_counts) = state
         self._sides = list(sides)
         self.counts, self.solver_counts = Counter(counts), Counter(solver_counts)
 
@@ -174,14 +179,21 @@ class SMPCPlanner:
         inactive observation slots cost no rows, which keeps the OSQP factorisation small."""
         if k_obs not in self._qps:
             s = self.cfg
-            self._qps[k_obs] = HorizonQP(self.T, k_obs, s.weights, *self._box, eps=s.eps,
-                                         max_iter=s.max_iter, a_pattern=self._pattern[0],
-                                         b_pattern=self._pattern[1])
-            if s.solver != "osqp":
-                self._exact[k_obs] = PIQPBackend(self._qps[k_obs], eps=s.exact_eps)
-            if s.solver == "daqp":
-                self._condensed[k_obs] = DAQPBackend(self._qps[k_obs], self._exact[k_obs])
+            qp = HorizonQP(self.T, k_obs, s.weights, *self._box, a_pattern=self._pattern[0],
+                           b_pattern=self._pattern[1])
+            self._qps[k_obs] = qp
+            self._backends[k_obs] = self._solver.build(qp, s)
         return self._qps[k_obs]
+
+    def backend_for(self, k_obs: int) -> QPBackend:
+        """The backend of the planner's QP with ``k_obs`` obstacle slots (1..n_obstacles)."""
+        self._qp_for(k_obs)
+        return self._backends[k_obs]
+
+    def backends(self, distance: bool = False) -> dict[int, QPBackend]:
+        """The backends by obstacle count: the planner's own, or (``distance``) those of the
+        re-weighted first input (:meth:`set_distance_weight`; empty before it)."""
+        return dict(self._dist_backends if distance else self._backends)
 
     def feedback_gain(self, vx: float) -> np.ndarray:
         """The LQR gain K (2, 6) the closed-loop prediction assumes at speed vx (u = h + K e;
@@ -229,47 +241,52 @@ class SMPCPlanner:
                  sides: np.ndarray, warm: np.ndarray | None, warm_y: np.ndarray | None = None,
                  admm_iter: int | None = None):
         """One linearise-solve iteration: the compiled stage pass fills the QP in place."""
-        T, K, cfg, w = self.T, self.K, self.cfg, self.cfg.weights
+        T, K, cfg = self.T, self.K, self.cfg
         order = self._order(inp)
-        qp = self._dist_qps[order.size] if self._dist_on else self._qp_for(order.size)
-        if warm is not None and warm.size != qp.nz:  # obstacle count changed: keep x, u
-            warm = np.concatenate([warm[:qp.ieo], np.zeros(qp.nz - qp.ieo)])
-        self.qp = qp
+        if self._dist_on:
+            qp, backend = self._dist_qps[order.size], self._dist_backends[order.size]
+        else:
+            qp, backend = self._qp_for(order.size), self._backends[order.size]
+        L = qp.layout
+        if warm is not None and warm.size != L.n_vars:  # obstacle count changed: keep x, u
+            warm = np.concatenate([warm[:L.obstacle_slack],
+                                   np.zeros(L.n_vars - L.obstacle_slack)])
+        self.qp, self.backend = qp, backend
         Kfb = self._gain(inp.x0[VX]) if cfg.feedback else self._no_gain
-        Sigma = np.empty((T + 1, NX, NX))
-        g_road, n = np.empty(T), np.empty((K, T, 2))
-        rhs, gam, centers = np.empty((K, T)), np.empty((K, T)), np.empty((K, T, 2))
-        axes = np.empty((K, T, 2))
-        road_b = np.empty((2, T))
-        road_lo, road_hi = self._road_bounds(inp)
+        out = Diagnostics(Sigma=np.empty((T + 1, NX, NX)), gamma_road=np.empty(T),
+                          normals=np.empty((K, T, 2)), rhs=np.empty((K, T)),
+                          gamma_obstacles=np.empty((K, T)), centers=np.empty((K, T, 2)),
+                          axes=np.empty((K, T, 2)), road_bounds=np.empty((2, T)))
         Xl = np.array(Xg, dtype=float)  # the linearisation trajectory (the rollout is written in)
-        miss = stage_values(cfg.model.startswith("ltv"), self.exact,
-                     cfg.linearisation == "rollout", cfg.wind_aware, FORMS[cfg.form], Xl,
-                     np.ascontiguousarray(Ug, dtype=float), inp.x0, inp.u_prev, inp.obstacles,
-                     np.asarray(inp.wind_mean, float), np.asarray(inp.wind_std, float),
-                     float(inp.wind_ds), inp.curvature, float(inp.curvature_ds), road_lo,
-                     road_hi, float(inp.road_ds), inp.ey_ref, inp.v_ref,
-                     self.dt, self._p, self.mu, self.sigma_w, Kfb, zq, self._theta_min,
-                     cfg.a_lat_max, sides.astype(np.float64), cfg.time_gap, order,
-                     qp.Ax, qp.l, qp.u, qp.q, qp.a_idx, qp.b_idx, qp.os_idx, qp.oe_idx,
-                     qp.r_dyn, qp.r_rate, qp.r_road, qp.r_yaw, qp.r_obs, qp.iu,
-                     qp.du_max, self._qd, float(w.q_terminal), self._rd, BIG,
-                     self._ego_half, cfg.ellipse_stretch, cfg.heading_margin,
-                     self._forecast_error(inp), Sigma, g_road, n, rhs, gam, centers, axes,
-                     road_b)
+        miss = stage_values(self._model, self._scene(inp), Xl,
+                            np.ascontiguousarray(Ug, dtype=float), Kfb, zq,
+                            sides.astype(np.float64), order, qp.index, qp.values, out)
         if miss > 1e-12:  # a structural zero of the model was not one: say so, keep driving
             if not self.solver_counts["pattern_miss"]:
                 warnings.warn(f"model entry {miss:g} outside the QP's stored sparsity pattern; "
                               "the plan uses the truncated model", RuntimeWarning, stacklevel=2)
             self.solver_counts["pattern_miss"] += 1
         qp.apply_first_input()
-        if cfg.solver not in ("piqp", "daqp"):  # these read the values at their solve
-            qp.push()
-        res = self._solve(qp, warm, warm_y, admm_iter)
-        return res, dict(sigma=Sigma, gamma_road=g_road, road_bounds=road_b,
-                         gamma_obstacles=gam, normals=n,
-                         rhs=rhs, obstacle_centers=centers, obstacle_axes=axes,
-                         active=inp.obstacles[:, 0] > 0.5)
+        backend.push()
+        res = backend.solve(warm, warm_y, admm_iter, self._eps)
+        for event in res.events:
+            self.solver_counts[event] += 1
+        return res, dict(sigma=out.Sigma, gamma_road=out.gamma_road,
+                         road_bounds=out.road_bounds, gamma_obstacles=out.gamma_obstacles,
+                         normals=out.normals, rhs=out.rhs, obstacle_centers=out.centers,
+                         obstacle_axes=out.axes, active=inp.obstacles[:, 0] > 0.5)
+
+    def _scene(self, inp: PlannerInput) -> Scene:
+        """The step's input as the compiled pass reads it (arrays and floats of fixed types)."""
+        road_lo, road_hi = self._road_bounds(inp)
+        return Scene(x0=np.asarray(inp.x0, float), u_prev=np.asarray(inp.u_prev, float),
+                     obstacles=np.asarray(inp.obstacles, float),
+                     wind_mean=np.asarray(inp.wind_mean, float),
+                     wind_std=np.asarray(inp.wind_std, float), wind_ds=float(inp.wind_ds),
+                     curvature=np.asarray(inp.curvature, float),
+                     curvature_ds=float(inp.curvature_ds), road_lo=road_lo, road_hi=road_hi,
+                     road_ds=float(inp.road_ds), ey_ref=float(inp.ey_ref),
+                     v_ref=float(inp.v_ref), forecast_error=self._forecast_error(inp))
 
     @staticmethod
     def _road_bounds(inp: PlannerInput) -> tuple[np.ndarray, np.ndarray]:
@@ -289,66 +306,6 @@ class SMPCPlanner:
             return np.zeros(0)
         return np.asarray(inp.forecast_error, dtype=float)
 
-    def _solve(self, qp: HorizonQP, warm, warm_y, admm_iter: int | None) -> QPResult:
-        """Solve the pushed QP with the configured ``solver``.
-
-        "osqp": OSQP at ``eps`` (at most ``admm_iter`` iterations), then, while some
-        constraint is violated by more than ``refine_tolerance``, more ADMM iterations in
-        chunks (at most ``refine_max_iter`` in all): OSQP's relative tolerance alone lets
-        plans break the tightened constraints by centimetres, which cost the SMPC over half
-        its closed-loop margin. A solve still too far from feasible goes on at ``eps`` up to
-        ``max_iter``. "piqp": PIQP alone. "hybrid": OSQP as above without the refinement;
-        PIQP where that leaves a constraint off by more than ``refine_tolerance``. "daqp":
-        DAQP on the condensed QP from the shifted active set ``warm_y``, PIQP where a slack
-        is needed (solvers.DAQPBackend)."""
-        cfg = self.cfg
-        if cfg.solver == "piqp":
-            return self._exact_for(qp).solve()
-        if cfg.solver == "daqp":
-            res = self._condensed[qp.K].solve(warm_y)
-            if res.status != "solved (daqp)":
-                self.solver_counts["exact"] += 1
-            return res
-        res = qp.solve(warm, warm_y, admm_iter, eps=self._eps)
-        if cfg.solver == "hybrid":
-            return self._hybrid(qp, res, admm_iter is not None)
-        spent = res.iter
-        if (cfg.refine_max_iter and res.status_val in (1, 2, 7)
-                and res.prim_res > cfg.refine_tolerance):
-            self.solver_counts["refined"] += 1
-            added = 0
-            while res.prim_res > cfg.refine_tolerance and added < cfg.refine_max_iter:
-                # a tiny eps: our own test (the violation in metres) decides when to stop
-                res = qp.solve(max_iter=min(REFINE_CHUNK, cfg.refine_max_iter - added),
-                               eps=1e-9)
-                added += res.iter
-                if res.status_val not in (1, 2, 7):
-                    break
-            spent += added
-        if res.status_val == 7 and not self._usable(res):
-            res = qp.solve(max_iter=max(cfg.max_iter - spent, 10), eps=self._eps)  # go on
-            spent += res.iter
-        res.iter = spent
-        return res
-
-    def _hybrid(self, qp: HorizonQP, res: QPResult, budget: bool) -> QPResult:
-        """OSQP's solve ``res`` if it meets every constraint to ``refine_tolerance`` (and, on a
-        solve without an ADMM ``budget``, i.e. single horizon, converged to ``eps``), else
-        PIQP's; OSQP's if PIQP fails and OSQP's is usable (the fallback chain otherwise)."""
-        ok = res.status_val in (1, 2) or (budget and res.status_val == 7)
-        if ok and res.prim_res <= self.cfg.refine_tolerance and np.isfinite(res.x).all():
-            return res
-        self.solver_counts["exact"] += 1
-        ex = self._exact_for(qp).solve()
-        ex.iter = res.iter
-        if self._usable(ex) or not self._usable(res):
-            return ex
-        return res
-
-    def _exact_for(self, qp: HorizonQP) -> PIQPBackend:
-        """PIQP on ``qp`` (the planner's own QP or a re-weighted one)."""
-        return (self._dist_exact if self._dist_qps.get(qp.K) is qp else self._exact)[qp.K]
-
     def _initial_guess(self, inp: PlannerInput) -> tuple[np.ndarray, np.ndarray]:
         T = self.T
         X = np.zeros((T + 1, NX))
@@ -360,12 +317,9 @@ class SMPCPlanner:
         return X, np.zeros((T, NU))
 
     def _usable(self, res: QPResult) -> bool:
-        """Solved to OSQP's tolerance, or stopped at an iteration budget with every constraint
-        met to within ``slack_tolerance`` (m)."""
-        if res.status_val not in (1, 2):
-            if res.status_val != 7 or not res.prim_res <= self.cfg.slack_tolerance:
-                return False
-        return bool(np.isfinite(res.x).all())
+        """Converged, or stopped at an iteration budget with every constraint met to within
+        ``slack_tolerance`` (m); and finite."""
+        return usable(res, self.cfg.slack_tolerance)
 
     def _finish(self, res, extra, p, iters, t0, sides) -> Plan:
         if self._usable(res):
@@ -379,7 +333,7 @@ class SMPCPlanner:
             U = np.zeros((self.T, NU))
             slack, status = float("inf"), "failed"
         return Plan(states=X.copy(), inputs=U.copy(), status=status,
-                    solver_status=res.status, p_used=p, iterations=iters,
+                    solver_status=res.description, p_used=p, iterations=iters,
                     solve_time=time.perf_counter() - t0, max_slack=slack, sides=sides,
                     qp_iterations=res.iter, exact_iterations=res.exact_iter,
                     violation=float(res.prim_res), **extra)
@@ -531,12 +485,14 @@ class SMPCPlanner:
         qp = self.qp  # the QP the previous solution belongs to
         ds = float(self._prev.states[1, S])
         warm = qp.shifted(self._prev_z)
-        warm[S:qp.iu:NX] -= ds  # s is measured from the ego at planning time
-        Xg = warm[:qp.iu].reshape(self.T + 1, NX).copy()  # the guess: the shifted plan
+        iu = qp.layout.inputs
+        warm[S:iu:NX] -= ds  # s is measured from the ego at planning time
+        X_warm, U_warm, _, _ = qp.split(warm)
+        Xg = X_warm.copy()  # the guess: the shifted plan
         Xg[0] = inp.x0
-        Ug = warm[qp.iu:qp.ier].reshape(self.T, NU).copy()
+        Ug = U_warm.copy()
         warm_y = None
-        if self._prev_y is not None and self.cfg.solver != "piqp":  # OSQP's dual warm start
+        if self._prev_y is not None:  # the dual warm start (backends without one ignore it)
             y, k_prev, order_prev = self._prev_y
             order = self._order(inp)
             warm_y = self._qp_for(order.size).shifted_dual(

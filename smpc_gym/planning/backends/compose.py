@@ -1,0 +1,85 @@
+"""Backends made of backends: ADMM refined to a violation tolerance, and a first-order solve
+checked and, where it falls short, replaced by an exact one."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import QPBackend, QPResult, QPStatus, usable
+from .osqp import OSQPBackend
+
+REFINE_CHUNK = 20  # ADMM iterations between two checks of the violation during refinement
+
+
+class RefinedADMM:
+    """OSQP, then, while some constraint is violated by more than ``refine_tolerance``, more
+    ADMM iterations from the last iterate in chunks (at most ``refine_max_iter`` in all):
+    OSQP's relative tolerance alone lets plans break the tightened constraints by centimetres.
+    A solve stopped by its budget and still not usable (:func:`usable` at
+    ``slack_tolerance``) goes on at ``eps`` up to ``max_iter`` iterations in all."""
+
+    def __init__(self, admm: OSQPBackend, refine_tolerance: float, refine_max_iter: int,
+                 slack_tolerance: float):
+        self.admm, self.qp = admm, admm.qp
+        self.refine_tolerance, self.refine_max_iter = refine_tolerance, refine_max_iter
+        self.slack_tolerance = slack_tolerance
+
+    def push(self) -> None:
+        self.admm.push()
+
+    def reset(self) -> None:
+        self.admm.reset()
+
+    def solve(self, warm_x: np.ndarray | None = None, warm_y: np.ndarray | None = None,
+              budget: int | None = None, eps: float | None = None) -> QPResult:
+        res = self.admm.solve(warm_x, warm_y, budget, eps)
+        spent, events = res.iter, res.events
+        going = (res.status.converged or res.status is QPStatus.MAX_ITER)
+        if self.refine_max_iter and going and res.prim_res > self.refine_tolerance:
+            events = (*events, "refined")
+            added = 0
+            while res.prim_res > self.refine_tolerance and added < self.refine_max_iter:
+                # a tiny eps: our own test (the violation in metres) decides when to stop
+                res = self.admm.solve(budget=min(REFINE_CHUNK, self.refine_max_iter - added),
+                                      eps=1e-9)
+                added += res.iter
+                if not (res.status.converged or res.status is QPStatus.MAX_ITER):
+                    break
+            spent += added
+        if res.status is QPStatus.MAX_ITER and not usable(res, self.slack_tolerance):
+            res = self.admm.solve(budget=max(self.admm.max_iter - spent, 10), eps=eps)
+            spent += res.iter
+        res.iter, res.events = spent, events
+        return res
+
+
+class CheckedExact:
+    """``first`` (a first-order backend) when its solve meets every constraint to
+    ``refine_tolerance`` (and, on a solve without an iteration ``budget``, converged), else
+    ``exact``'s solve of the same values; ``first``'s when ``exact`` fails and ``first``'s is
+    usable at ``slack_tolerance``."""
+
+    def __init__(self, first: QPBackend, exact: QPBackend, refine_tolerance: float,
+                 slack_tolerance: float):
+        self.first, self.exact, self.qp = first, exact, first.qp
+        self.refine_tolerance, self.slack_tolerance = refine_tolerance, slack_tolerance
+
+    def push(self) -> None:
+        self.first.push()
+        self.exact.push()
+
+    def reset(self) -> None:
+        self.first.reset()
+        self.exact.reset()
+
+    def solve(self, warm_x: np.ndarray | None = None, warm_y: np.ndarray | None = None,
+              budget: int | None = None, eps: float | None = None) -> QPResult:
+        res = self.first.solve(warm_x, warm_y, budget, eps)
+        ok = res.status.converged or (budget is not None and res.status is QPStatus.MAX_ITER)
+        if ok and res.prim_res <= self.refine_tolerance and np.isfinite(res.x).all():
+            return res
+        ex = self.exact.solve(warm_x, warm_y, budget, eps)
+        ex.iter, ex.events = res.iter, (*res.events, *ex.events, "exact")
+        if usable(ex, self.slack_tolerance) or not usable(res, self.slack_tolerance):
+            return ex
+        return res
