@@ -189,9 +189,9 @@ def modified_run():
     update_mat, init = OSQPBackend.update_matrices, HorizonQP.__init__
     iterate, set_first = smpc.SMPCPlanner._iterate, smpc.SMPCPlanner.set_first_input
 
-    def spy_mat(self, Px, Ax):
+    def spy_mat(self, Px, Ax, **vectors):
         rec["sent"].append((id(self.qp), Px is not None))
-        return update_mat(self, Px, Ax)
+        return update_mat(self, Px, Ax, **vectors)
 
     def keep(self, *args, **kw):
         init(self, *args, **kw)
@@ -369,3 +369,17 @@ def test_a_trial_step_is_undone_when_the_obstacle_count_changes():
     assert pl.qp.K == k_before
     plan = pl.step(more)
     assert plan.status in ("optimal", "soft", "lower_p") and pl.qp.K == k_before + 1
+
+
+def test_the_filter_runs_on_every_registered_solver():
+    """The re-weighted QPs get the planner's backend kind (DAQP's condensed QP included): a
+    lane keeper behind the filter on solver daqp gives finite actions, counted per step."""
+    env = gym.make("smpc_gym/StaticObstacle-v1")
+    sf = SafetyFilterAgent(LaneKeepingAgent(env), env, solver="daqp", horizon=30)
+    obs, _ = env.reset(seed=10000)
+    for _ in range(80):
+        a, _ = sf.predict(obs)
+        assert np.all(np.isfinite(a))
+        obs, *_ = env.step(a)
+    assert sum(sf.filter_counts.values()) == 80
+    assert sf.planners[0].backends(distance=True)

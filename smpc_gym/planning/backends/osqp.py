@@ -52,9 +52,11 @@ class OSQPBackend:
         self._scaling: tuple[np.ndarray, np.ndarray, float] | None = None  # (D, E, c)
         self._pushed_Ax: np.ndarray | None = None
 
-    def update_matrices(self, Px: np.ndarray | None, Ax: np.ndarray) -> None:
-        """Send scaled matrix values to OSQP (P only when given; it is constant per QP)."""
-        self.solver.update(Ax=Ax, **({} if Px is None else {"Px": Px}))
+    def update_matrices(self, Px: np.ndarray | None, Ax: np.ndarray,
+                        **vectors: np.ndarray) -> None:
+        """Send scaled matrix values to OSQP (P only when given; it is constant per QP), and
+        any scaled ``q`` / ``l`` / ``u`` with them."""
+        self.solver.update(Ax=Ax, **({} if Px is None else {"Px": Px}), **vectors)
 
     def _calibrate(self) -> None:
         """Ruiz scaling (D, E, c) from the present problem; P (constant) is rescaled once."""
@@ -70,14 +72,17 @@ class OSQPBackend:
         after :meth:`reset` fixes the scaling."""
         qp = self.qp
         matrix = self._pushed_Ax is None or not np.array_equal(qp.Ax, self._pushed_Ax)
-        if self._scaling is None:
-            self._calibrate()
-        elif matrix:
-            self.update_matrices(None, qp.Ax * self._a_scale)
         if matrix:
             self._pushed_Ax = qp.Ax.copy()
+        if self._scaling is None:
+            self._calibrate()  # sends P and A, scaled
+            matrix = False
         D, E, c = self._scaling
-        self.solver.update(q=(c * D) * qp.q, l=E * qp.l, u=E * qp.u)
+        vectors = {"q": (c * D) * qp.q, "l": E * qp.l, "u": E * qp.u}
+        if matrix:  # one call: the wrapper's per-call work is paid once
+            self.update_matrices(None, qp.Ax * self._a_scale, **vectors)
+        else:
+            self.solver.update(**vectors)
 
     def reset(self) -> None:
         """Cold start: zero primal / dual iterates, the initial rho (adaptive rho moves it) and
