@@ -15,7 +15,9 @@ upper bound, whichever solver produced them, so that a dual warm start may cross
 from __future__ import annotations
 
 import enum
+import importlib
 from dataclasses import dataclass
+from types import ModuleType
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
@@ -70,6 +72,15 @@ class QPResult:
     def description(self) -> str:
         """The status and, when there is one, the solver's detail."""
         return self.status.value if not self.detail else f"{self.status.value} ({self.detail})"
+
+
+def require(module: str, hint: str) -> ModuleType:
+    """Import solver package ``module``, or raise an ImportError saying which solver needs it
+    and how to install it (``hint``)."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise ImportError(f"{hint} ({e})") from e
 
 
 def usable(res: QPResult, slack_tolerance: float) -> bool:

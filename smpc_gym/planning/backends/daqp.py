@@ -18,7 +18,7 @@ import scipy.sparse as sp
 
 from ..condense import condense_dynamics, condensed_cost, empty_condensed, expand_states
 from ..qp import BIG, HorizonQP
-from .base import QPBackend, QPResult, QPStatus
+from .base import QPBackend, QPResult, QPStatus, require
 
 _DAQP_INF = 1e30  # DAQP's infinite bound
 _DAQP_ACTIVE, _DAQP_LOWER = 1, 2  # sense bits: in the initial working set, at its lower bound
@@ -28,13 +28,9 @@ QP's (the L1 weight is 1e3 per metre)."""
 
 
 def require_daqp():
-    """The ``daqp`` module, or an ImportError naming the extra that installs it."""
-    try:
-        import daqp
-    except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError("solver 'daqp' needs DAQP: pip install 'smpc-gym[exact]' "
-                          "(or pip install daqp)") from e
-    return daqp
+    """The ``daqp`` module, or an ImportError naming the package that installs it."""
+    return require("daqp", "solver 'daqp' needs DAQP: pip install 'smpc-gym[exact]' "
+                           "(or pip install daqp)")
 
 
 class DAQPBackend:

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..qp import BIG, HorizonQP
-from .base import QPResult, QPStatus
+from .base import QPResult, QPStatus, require
 
 STATUS = {"PIQP_SOLVED": QPStatus.SOLVED, "PIQP_MAX_ITER_REACHED": QPStatus.MAX_ITER,
           "PIQP_PRIMAL_INFEASIBLE": QPStatus.PRIMAL_INFEASIBLE,
@@ -26,12 +26,8 @@ STATUS = {"PIQP_SOLVED": QPStatus.SOLVED, "PIQP_MAX_ITER_REACHED": QPStatus.MAX_
 
 def require_piqp():
     """The ``piqp`` module, or an ImportError naming the package that installs it."""
-    try:
-        import piqp
-    except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError("solver 'piqp' / 'hybrid' needs PIQP (a dependency of smpc-gym): "
-                          "pip install piqp") from e
-    return piqp
+    return require("piqp", "solver 'piqp' / 'hybrid' needs PIQP (a dependency of smpc-gym): "
+                           "pip install piqp")
 
 
 def row_gather(qp: HorizonQP, rows: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray]:
