@@ -147,7 +147,10 @@ def test_a_piqp_failure_is_a_status_not_an_exception(solver, monkeypatch):
     solution and the plan brakes (or, in the hybrid, keeps a usable OSQP answer)."""
     import piqp
 
+    calls = []
+
     def boom(self):
+        calls.append(1)
         raise RuntimeError("injected")
 
     monkeypatch.setattr(piqp.SparseSolver, "solve", boom)
@@ -162,6 +165,8 @@ def test_a_piqp_failure_is_a_status_not_an_exception(solver, monkeypatch):
     assert "injected" in ag.last_plan.solver_status or solver == "hybrid"
     if solver == "piqp":
         assert ag.last_plan.solver_status.startswith(QPStatus.UNSOLVED.value)
+    else:  # every exact attempt counted, also where OSQP's answer was kept
+        assert ag.solver_counts["exact"] == len(calls) > 0
 
 
 @pytest.mark.parametrize("solver", SOLVERS)

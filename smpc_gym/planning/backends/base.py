@@ -10,6 +10,8 @@ handles (a control loop must not die of a solver failure).
 
 Multipliers follow one sign convention, ``P z + q + A^T y = 0`` with ``y > 0`` on an active
 upper bound, whichever solver produced them, so that a dual warm start may cross backends.
+A backend that does not see some rows leaves their multipliers at 0 and says so (DAQP's
+condensed QP has no initial-state and dynamics rows).
 """
 
 from __future__ import annotations

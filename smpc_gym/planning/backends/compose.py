@@ -79,7 +79,9 @@ class CheckedExact:
         if ok and res.prim_res <= self.refine_tolerance and np.isfinite(res.x).all():
             return res
         ex = self.exact.solve(warm_x, warm_y, budget, eps)
-        ex.iter, ex.events = res.iter, (*res.events, *ex.events, "exact")
+        events = (*res.events, *ex.events, "exact")  # counted whichever answer is used
+        ex.iter, ex.events = res.iter, events
         if usable(ex, self.slack_tolerance) or not usable(res, self.slack_tolerance):
             return ex
+        res.events = events
         return res

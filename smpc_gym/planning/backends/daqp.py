@@ -8,7 +8,9 @@ obstacle rows). Its optimum is the slack QP's exactly when every slack's reduced
 condition); otherwise (or when the hard rows are infeasible, or DAQP fails) the full QP goes
 to the fallback backend (PIQP), so the slack formulation stays exact. DAQP's working set
 starts from the active rows of the multipliers it is given (the previous solve's, shifted one
-step).
+step). Its multipliers cover the input, rate, road, comfort, obstacle and slack rows; the
+initial-state and dynamics rows, eliminated by the condensing, get 0 (enough for DAQP's own
+warm start, which reads the inequality rows only).
 """
 
 from __future__ import annotations

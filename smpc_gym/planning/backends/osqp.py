@@ -96,8 +96,11 @@ class OSQPBackend:
               budget: int | None = None, eps: float | None = None) -> QPResult:
         """At most ``budget`` ADMM iterations (default ``max_iter``) to tolerance ``eps``
         (default the set-up's). Without a warm start OSQP goes on from its last iterate."""
-        if self._scaling is None:
-            raise RuntimeError("OSQPBackend.solve() before push()")
+        if self._scaling is None:  # nothing pushed since the set-up or reset()
+            L = self.qp.layout
+            return QPResult(x=np.full(L.n_vars, np.nan), y=np.zeros(L.n_rows),
+                            status=QPStatus.UNSOLVED, iter=0, prim_res=np.inf,
+                            detail="solve() before push(): no values to solve")
         D, E, c = self._scaling
         settings = (self.max_iter if budget is None else int(budget),
                     self.eps if eps is None else float(eps))
@@ -112,7 +115,9 @@ class OSQPBackend:
             r = self.solver.solve(raise_error=False)
             x, y = D * r.x, (E / c) * r.y
             status = STATUS.get(int(r.info.status_val), QPStatus.UNSOLVED)
-            detail, it = "" if status is QPStatus.SOLVED else str(r.info.status), r.info.iter
+            words = str(r.info.status)  # OSQP's own, where it says more than the status
+            detail = "" if words == status.value else words
+            it = r.info.iter
         except Exception as e:  # a control loop must not die of a solver failure
             L = self.qp.layout
             x, y = np.full(L.n_vars, np.nan), np.zeros(L.n_rows)
