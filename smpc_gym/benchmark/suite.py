@@ -57,15 +57,19 @@ not run on it (RL checkpoints are per env id)."""
 
 DEFAULT_SUITE: dict[str, Any] = {
     "name": "default",
+    # the two risk scenes last: there the deterministic MPC collides or leaves the bounds
+    # in 20-30% of episodes, so a rate shows what p buys (docs/risk.md)
     "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay", "NGSIM",
-                  "HighwayMergeReplay", "HighwayLaneDropReplay"],
+                  "HighwayMergeReplay", "HighwayLaneDropReplay", "StaticObstacle_noisy",
+                  "StaticObstacle_bus_gust"],
     "agents": ["smpc_p0.9", "smpc_p0.99", "smpc_blind", "smpc_realtime", "mpc", "lane_keeping",
                "ppo", "sac"],
     "seeds": list(EVAL_SEEDS[:5]),
     # RL on HighwayReplay: the checkpoints trained on the recording's 40 training scenes (the
     # 5 default seeds play scenes 0-4 of them)
     "checkpoints": {algo: {s: SKIP for s in ("NGSIM", "HighwayMergeReplay",
-                                             "HighwayLaneDropReplay")}
+                                             "HighwayLaneDropReplay", "StaticObstacle_noisy",
+                                             "StaticObstacle_bus_gust")}
                     | {"HighwayReplay": f"{algo}_HighwayReplay_train"}
                     for algo in ("ppo", "sac")},
 }
