@@ -77,29 +77,25 @@ class RoadVectorEnv(VectorEnv):
         self._etab = cfg.road.edge_table()
         self._centres = np.array([cfg.road.lane_center(i) for i in range(cfg.road.n_lanes)])
         self._ego_size = (float(cfg.params.length), float(cfg.params.width))
+        self._rate = np.zeros(m)  # scripted obstacles: no growth of the position std
         self._base_cfg = constants(cfg, WindState(spec=cfg.wind, dt=cfg.dt))
-        self._st = np.zeros((n, core.N_STATE))
-        self._cfg = np.tile(self._base_cfg, (n, 1))
-        self._tables = np.zeros((n, m, w, 3))
-        self._nwp = np.ones((n, m), dtype=np.int64)
         fr0 = self._stream.frame(0.0)
-        self._half = np.tile(fr0.half, (n, 1, 1))
-        self._active = np.tile(fr0.active, (n, 1))
-        self._det = np.zeros((n, m, 2))
-        self._keys = np.zeros(n, dtype=np.uint64)
-        self._steps = np.zeros(n, dtype=np.int64)
+        self._live = vector_core.Episodes(
+            state=np.zeros((n, core.N_STATE)), cfg=np.tile(self._base_cfg, (n, 1)),
+            tables=np.zeros((n, m, w, 3)), n_wp=np.ones((n, m), dtype=np.int64),
+            half=np.tile(fr0.half, (n, 1, 1)), active=np.tile(fr0.active, (n, 1)),
+            det_off=np.zeros((n, m, 2)), keys=np.zeros(n, dtype=np.uint64),
+            steps=np.zeros(n, dtype=np.int64))
+        self._st = self._live.state  # the plant states (``states``)
         # the next episode of each sub-env, drawn ahead
-        self._p_st = np.zeros((n, core.N_STATE))
-        self._p_wind = np.zeros((n, vector_core.N_WIND))
-        self._p_tables = np.zeros((n, m, w, 3))
-        self._p_nwp = np.ones((n, m), dtype=np.int64)
-        self._p_det = np.zeros((n, m, 2))
-        self._p_keys = np.zeros(n, dtype=np.uint64)
+        self._pending = vector_core.Pending(
+            state=np.zeros((n, core.N_STATE)), wind=np.zeros((n, vector_core.N_WIND)),
+            tables=np.zeros((n, m, w, 3)), n_wp=np.ones((n, m), dtype=np.int64),
+            det_off=np.zeros((n, m, 2)), keys=np.zeros(n, dtype=np.uint64))
         # scratch of the compiled loop
-        self._pos, self._vel = np.zeros((n, m, 2)), np.zeros((n, m, 2))
-        self._head = np.zeros((n, m))
-        self._rate = np.zeros(m)
-        self._obs64 = np.zeros((n, self.layout.dim))
+        self._frame = vector_core.Frame(pos=np.zeros((n, m, 2)), vel=np.zeros((n, m, 2)),
+                                        head=np.zeros((n, m)),
+                                        obs64=np.zeros((n, self.layout.dim)))
         self._truth = np.zeros((n, m, 5))
         self._rngs = [np.random.default_rng(i) for i in range(n)]
         self._needs_reset = np.zeros(n, dtype=bool)
@@ -111,23 +107,38 @@ class RoadVectorEnv(VectorEnv):
         child = rng.integers(0, 2**63 - 1, size=3)
         wind = WindState.reset(cfg.wind, cfg.dt, np.random.default_rng(child[0]))
         self._stream.reset(np.random.default_rng(child[1]))
-        self._p_tables[i] = self._stream.table
-        self._p_nwp[i] = self._stream.n_wp
+        nxt = self._pending
+        nxt.tables[i] = self._stream.table
+        nxt.n_wp[i] = self._stream.n_wp
         det = cfg.detection
-        self._p_det[i] = np.random.default_rng(child[2]).standard_normal(self._p_det[i].shape) * (
-            det.offset_std_s, det.offset_std_ey)
-        self._p_keys[i] = np.uint64(rng.integers(0, 2**63 - 1))
-        self._p_st[i] = initial_state(cfg, rng)
-        self._p_st[i, core.S_TURB] = wind.turbulence
-        self._p_wind[i] = wind.sign, wind.bias, wind.shift, wind.trend
+        nxt.det_off[i] = np.random.default_rng(child[2]).standard_normal(
+            nxt.det_off[i].shape) * (det.offset_std_s, det.offset_std_ey)
+        nxt.keys[i] = np.uint64(rng.integers(0, 2**63 - 1))
+        nxt.state[i] = initial_state(cfg, rng)
+        nxt.state[i, core.S_TURB] = wind.turbulence
+        nxt.wind[i] = wind.sign, wind.bias, wind.shift, wind.trend
+
+    def _world(self) -> vector_core.World:
+        """The loop's shared read-only inputs (rebuilt only when ``max_episode_steps``
+        changes)."""
+        max_steps = -1 if self.max_episode_steps is None else int(self.max_episode_steps)
+        world = getattr(self, "_world_now", None)
+        if world is None or world.max_steps != max_steps:
+            world = self._world_now = vector_core.World(
+                params=self._p, knots_s=self._ks, knots_kappa=self._kv, wind_table=self._wtab,
+                world_table=self._rtab, edge_table=self._etab, obs_low=self._lo,
+                obs_high=self._hi, layout=self.layout.code, base_cfg=self._base_cfg,
+                max_steps=max_steps, obstacle_rate=self._rate)
+        return world
 
     def _run(self, actions: np.ndarray, start: np.ndarray):
         """One pass of the compiled loop; fresh output arrays."""
-        n, m = self.num_envs, self._half.shape[1]
-        obs = np.empty((n, self.layout.dim), dtype=np.float32)
-        out = np.empty((n, core.N_OUT))
-        flags = np.empty((n, vector_core.N_FLAGS), dtype=bool)
-        truth = np.empty((n, m, 5))
+        n, m = self.num_envs, self._live.half.shape[1]
+        res = vector_core.Outputs(obs=np.empty((n, self.layout.dim), dtype=np.float32),
+                                  out=np.empty((n, core.N_OUT)),
+                                  flags=np.empty((n, vector_core.N_FLAGS), dtype=bool),
+                                  truth=np.empty((n, m, 5)))
+        world = self._world()
         k = self.threads.next()
         if k == 1:
             loop = vector_core.vector_step_serial
@@ -135,17 +146,12 @@ class RoadVectorEnv(VectorEnv):
             numba.set_num_threads(k)
             loop = vector_core.vector_step_parallel
         t0 = time.perf_counter()
-        loop(self._st, actions, self._cfg, self._base_cfg, self._p, self._ks, self._kv,
-             self._wtab, self._tables, self._nwp, self._half, self._active, self._det,
-             self._keys, self._lo, self._hi, self._rtab, self._etab, self.layout.code, self._steps,
-             -1 if self.max_episode_steps is None else int(self.max_episode_steps), start,
-             self._p_st, self._p_wind, self._p_tables, self._p_nwp, self._p_det, self._p_keys,
-             self._pos, self._vel, self._head, self._rate, self._obs64, obs, out, flags, truth)
+        loop(world, self._live, self._pending, self._frame, res, actions, start)
         self.threads.record(k, time.perf_counter() - t0)
-        self._truth = truth
+        self._truth = res.truth
         for i in np.flatnonzero(start):
             self._draw(i)
-        return obs, out, flags, truth
+        return res.obs, res.out, res.flags, res.truth
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         """Reset every sub-env: sub-env ``i`` gets ``seed + i`` (or ``seed[i]`` for a list), so
