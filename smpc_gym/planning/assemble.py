@@ -26,7 +26,9 @@ from ..vehicle.dynamics import (
     rk4_step,
     wind_force_gain,
 )
+from .layout import RowOffsets
 from .obstacle_constraints import minkowski_boxes, obstacle_halfplanes
+from .qp import QPValues, StageIndex
 from .uncertainty import (
     location_coefficients,
     propagate_covariance,
@@ -178,8 +180,9 @@ class Diagnostics(NamedTuple):
     """(2, T) untightened e_y bounds at the predicted s."""
 
 
-@njit(cache=True)
-def stage_values(model, scene, Xg, Ug, Kfb, zq, sides, order, index, values, out):
+def stage_values(model: Model, scene: Scene, Xg: np.ndarray, Ug: np.ndarray, Kfb: np.ndarray,
+                 zq: float, sides: np.ndarray, order: np.ndarray, index: StageIndex,
+                 values: QPValues, out: Diagnostics) -> float:
     """Fill the QP values for one iteration and the plan's diagnostics in place.
 
     ``model`` (:class:`Model`), ``scene`` (:class:`Scene`); ``Xg`` (T+1, 6), ``Ug`` (T, 2)
@@ -195,6 +198,27 @@ def stage_values(model, scene, Xg, Ug, Kfb, zq, sides, order, index, values, out
     state at step k + 1 are ``road_lo`` / ``road_hi`` at its predicted s (eq. 3.8 with
     s-varying bounds). Returns the largest model entry outside the stored pattern (0 when
     the pattern holds)."""
+    return _stage_values_flat(*model, *scene, Xg, Ug, Kfb, zq, sides, order, *index[:4],
+                              *index.rows, *values, *out)
+
+
+# The compiled entry takes the structures' fields flat (numba's dispatcher types a flat array
+# argument in C, a named tuple of arrays in Python) and rebuilds them; the slices follow the
+# field counts checked here.
+_SIZES = (len(Model._fields), len(Scene._fields), len(StageIndex._fields),
+          len(RowOffsets._fields), len(QPValues._fields), len(Diagnostics._fields))
+assert _SIZES == (20, 14, 5, 9, 4, 8), _SIZES
+
+
+@njit(cache=True)
+def _stage_values_flat(*a):
+    return _stage_values(Model(*a[0:20]), Scene(*a[20:34]), a[34], a[35], a[36], a[37], a[38],
+                         a[39], StageIndex(a[40], a[41], a[42], a[43], RowOffsets(*a[44:53])),
+                         QPValues(*a[53:57]), Diagnostics(*a[57:65]))
+
+
+@njit(cache=True)
+def _stage_values(model, scene, Xg, Ug, Kfb, zq, sides, order, index, values, out):
     ltv, exact, rollout, wind_aware, form = (model.ltv, model.exact, model.rollout,
                                              model.wind_aware, model.form)
     dt, p, mu, sigma_w = model.dt, model.params, model.mu, model.sigma_w
