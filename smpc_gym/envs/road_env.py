@@ -3,6 +3,7 @@ obstacles."""
 
 from __future__ import annotations
 
+from math import isfinite
 from typing import Any
 
 import gymnasium as gym
@@ -229,7 +230,7 @@ class RoadEnv(gym.Env):
         if a.shape != (2,):
             raise ValueError(f"{self.spec.id if self.spec else 'RoadEnv'}: action must have "
                              f"shape (2,), got {np.shape(action)}")
-        if not np.all(np.isfinite(a)):
+        if not (isfinite(a[0]) and isfinite(a[1])):
             raise ValueError(f"{self.spec.id if self.spec else 'RoadEnv'}: action must be "
                              f"finite, got {action!r}")
         if self._wind is None:
@@ -245,23 +246,23 @@ class RoadEnv(gym.Env):
                                self._det_off, self._key, self._obs, self._lo, self._hi,
                                self._out, self._rtab, self._etab, self.layout.code)
         self.stream.advance(t_next, self._st[:6])
-        o = self._out
+        o = self._out.tolist()  # Python floats, converted in one call
         truth = fr.truth()
         collided = bool(o[core.R_COLLISION])
         info = {
-            "cost": float(o[core.R_COST]),
+            "cost": o[core.R_COST],
             "collision": collided,
             "collision_at_fault": collided and collision_at_fault(
                 self._st, self._ego_size, truth, self._centres, self._rtab),
             "traffic_collisions": int(self.stream.traffic_collisions),
             "offroad": bool(o[core.R_OFFROAD]),
-            "clearance": float(o[core.R_CLEARANCE]),
-            "wind": float(o[core.R_WIND]),
-            "delta": float(o[core.R_DELTA]),
-            "a_x": float(o[core.R_AX]),
-            "a_lat": float(o[core.R_ALAT]),
-            "jerk": float(o[core.R_JERK]),
-            "steer_rate": float(o[core.R_DRATE]),
+            "clearance": o[core.R_CLEARANCE],
+            "wind": o[core.R_WIND],
+            "delta": o[core.R_DELTA],
+            "a_x": o[core.R_AX],
+            "a_lat": o[core.R_ALAT],
+            "jerk": o[core.R_JERK],
+            "steer_rate": o[core.R_DRATE],
             "bound_violation": bool(o[core.R_BOUND]),
             "reason": core.REASONS[reason],
             "state": self._st[:6].copy(),
@@ -276,8 +277,7 @@ class RoadEnv(gym.Env):
         truncated = bool(reason == 0 and horizon is not None and t_next >= horizon - 1e-9)
         if truncated:
             info["recording_end"] = True
-        return (self._obs.astype(np.float32), float(o[core.R_REWARD]), reason != 0, truncated,
-                info)
+        return (self._obs.astype(np.float32), o[core.R_REWARD], reason != 0, truncated, info)
 
     def render(self):
         """The top-down view of the road around the ego (an RGB array for ``"rgb_array"``, a
