@@ -17,7 +17,9 @@ Three tables, filled with the built-ins when this module is imported:
 * **QP solvers** (:func:`register_solver`): ``hybrid``, ``osqp``, ``piqp`` and ``daqp``. A
   solver is a factory ``factory(qp, settings) -> backend`` returning a
   :class:`~smpc_gym.planning.backends.QPBackend`; ``PlannerSettings.solver`` accepts every
-  registered name, and the planner builds one backend per QP with it.
+  registered name, and the planner builds one backend per QP with it. The table lives with
+  the backends (:mod:`smpc_gym.planning.backends`, so that the planner does not import this
+  module); its functions are re-exported here.
 
 The benchmark's structural kinds, which a suite derives from a name's form rather than from
 the name itself, are built here too (:func:`build_agent`): ``rl`` (an algorithm's
@@ -37,7 +39,6 @@ This module imports neither the benchmark nor the agents: entry points given as
 
 from __future__ import annotations
 
-import importlib
 import json
 import re
 from collections.abc import Callable, Iterator, Mapping
@@ -45,6 +46,25 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from .entry_points import resolve_entry_point
+from .planning.backends import (
+    Solver,
+    added_solvers,
+    adopt_solvers,
+    register_solver,
+    restore_solver_table,
+    solver,
+    solver_names,
+    solver_table,
+    unregister_solver,
+)
+
+__all__ = ["Algorithm", "AgentKind", "Registrations", "Solver", "adopt", "added", "agent_kind",
+           "agent_names", "algorithm", "algorithm_names", "build_agent", "is_agent",
+           "is_algorithm", "isolated", "lagrangian_algorithms", "register_agent",
+           "register_algorithm", "register_solver", "resolve_entry_point", "solver",
+           "solver_names", "tunable_algorithms", "unregister", "unregister_solver"]
 
 EntryPoint = Callable[[Any, str, dict[str, Any]], Any]
 """``entry_point(env, scenario, config) -> agent``: ``env`` the scenario's env (built, not
@@ -58,23 +78,6 @@ STRUCTURAL_KINDS = ("rl", "factory", "filter")
 """Kinds the benchmark derives from an agent name's form (``ppo:<path>``,
 ``package.module:factory``, ``<agent>+filter``); reserved, never agent names."""
 _NAME = re.compile(r"[a-z][a-z0-9_.-]*")
-
-
-def resolve_entry_point(target: str | Callable[..., Any], what: str) -> Callable[..., Any]:
-    """``target`` itself when callable, else the attribute ``attr`` of module ``module`` in
-    ``"module:attr"``; refuses one that does not import or is not callable, naming it."""
-    if callable(target):
-        return target
-    mod, sep, attr = str(target).partition(":")
-    if not sep or not mod or not attr:
-        raise ValueError(f"{what} {target!r} must be a callable or a 'module:attr' string")
-    try:
-        obj = getattr(importlib.import_module(mod), attr)
-    except (ImportError, AttributeError) as exc:
-        raise ValueError(f"{what} {target!r} is not importable: {exc}") from None
-    if not callable(obj):
-        raise ValueError(f"{what} {target!r} is not callable")
-    return obj
 
 
 @dataclass(frozen=True)
@@ -116,21 +119,6 @@ class Algorithm:
 
 
 @dataclass(frozen=True)
-class Solver:
-    """A registered QP solver (:func:`register_solver`)."""
-
-    name: str
-    factory: str | Callable[..., Any]
-    """``factory(qp, settings) -> QPBackend`` (``qp`` a
-    :class:`~smpc_gym.planning.qp.HorizonQP`, ``settings`` the planner's
-    :class:`~smpc_gym.planning.PlannerSettings`), or ``"module:attr"`` naming it."""
-
-    def build(self, qp: Any, settings: Any) -> Any:
-        """The backend of this solver on ``qp``."""
-        return resolve_entry_point(self.factory, f"solver {self.name!r}: factory")(qp, settings)
-
-
-@dataclass(frozen=True)
 class AgentKind:
     """A registered agent kind (:func:`register_agent`)."""
 
@@ -159,9 +147,7 @@ class AgentKind:
 _ALGORITHMS: dict[str, Algorithm] = {}
 _AGENTS: dict[str, AgentKind] = {}
 _BUILDERS: dict[str, Callable[[dict[str, Any], Any, str], Any]] = {}
-_SOLVERS: dict[str, Solver] = {}
 _BUILTIN: dict[str, Algorithm | AgentKind] = {}
-_BUILTIN_SOLVERS: dict[str, Solver] = {}
 
 
 @dataclass(frozen=True)
@@ -233,45 +219,6 @@ def register_agent(name: str, entry_point: str | EntryPoint,
     return kind
 
 
-def register_solver(name: str, factory: str | Callable[..., Any]) -> Solver:
-    """Register QP solver ``name``: ``factory(qp, settings) -> backend`` (or
-    ``"module:attr"``), the backend following :class:`~smpc_gym.planning.backends.QPBackend`.
-    Afterwards ``PlannerSettings(solver=name)`` is accepted. Returns the entry. Refuses a
-    malformed or taken solver name; nothing is imported here."""
-    if not isinstance(name, str) or not _NAME.fullmatch(name):
-        raise ValueError(f"solver name {name!r} must be lower case letters, digits, '_', '.' "
-                         "or '-', starting with a letter")
-    if name in _SOLVERS:
-        raise ValueError(f"solver name {name!r} is already registered; "
-                         f"unregister_solver({name!r}) first")
-    if not (callable(factory) or isinstance(factory, str)):
-        raise ValueError(f"solver {name!r}: factory must be a callable or a 'module:attr' "
-                         f"string, got {type(factory).__name__}")
-    entry = Solver(name, factory)
-    _SOLVERS[name] = entry
-    return entry
-
-
-def unregister_solver(name: str) -> None:
-    """Remove solver ``name``; ValueError naming the registered ones when it is not one."""
-    if name not in _SOLVERS:
-        raise ValueError(f"no solver registered as {name!r}; solvers: {solver_names()}")
-    del _SOLVERS[name]
-
-
-def solver_names() -> tuple[str, ...]:
-    """The registered QP solvers, in registration order (built-ins first)."""
-    return tuple(_SOLVERS)
-
-
-def solver(name: str) -> Solver:
-    """The registered solver ``name``; ValueError naming the known ones otherwise."""
-    try:
-        return _SOLVERS[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"solver must be one of {list(_SOLVERS)}, got {name!r}") from None
-
-
 def unregister(name: str) -> None:
     """Remove algorithm or agent ``name``; ValueError when neither is registered."""
     if name in _ALGORITHMS:
@@ -287,13 +234,14 @@ def unregister(name: str) -> None:
 def isolated() -> Iterator[None]:
     """All tables as they were on entry, again on exit: registrations made inside (a test's)
     do not outlive the block, and built-ins removed inside come back."""
-    algos, agents, solvers = dict(_ALGORITHMS), dict(_AGENTS), dict(_SOLVERS)
+    algos, agents, solvers = dict(_ALGORITHMS), dict(_AGENTS), solver_table()
     try:
         yield
     finally:
-        for table, saved in ((_ALGORITHMS, algos), (_AGENTS, agents), (_SOLVERS, solvers)):
+        for table, saved in ((_ALGORITHMS, algos), (_AGENTS, agents)):
             table.clear()
             table.update(saved)
+        restore_solver_table(solvers)
 
 
 def added() -> Registrations:
@@ -304,7 +252,7 @@ def added() -> Registrations:
     return Registrations(
         tuple(a for n, a in _ALGORITHMS.items() if _BUILTIN.get(n) is not a),
         tuple(k for n, k in _AGENTS.items() if _BUILTIN.get(n) is not k),
-        tuple(v for n, v in _SOLVERS.items() if _BUILTIN_SOLVERS.get(n) is not v))
+        added_solvers())
 
 
 def adopt(registrations: Registrations | None) -> None:
@@ -318,8 +266,7 @@ def adopt(registrations: Registrations | None) -> None:
     for k in registrations.agents:
         _ALGORITHMS.pop(k.name, None)
         _AGENTS[k.name] = k
-    for v in registrations.solvers:
-        _SOLVERS[v.name] = v
+    adopt_solvers(registrations.solvers)
 
 
 def algorithm_names() -> tuple[str, ...]:
@@ -420,7 +367,7 @@ def _filter(spec: dict[str, Any], env: Any, scenario: str) -> Any:
 
 
 def _register_builtins() -> None:
-    """The built-in algorithms, agents and solvers, in the order the lists show them."""
+    """The built-in algorithms and agents, in the order the lists show them."""
     register_algorithm("ppo", "stable_baselines3:PPO", base="ppo",
                        search_space="smpc_gym.agents.tuning:sample_ppo")
     register_algorithm("sac", "stable_baselines3:SAC", base="sac",
@@ -430,9 +377,6 @@ def _register_builtins() -> None:
     register_agent("smpc", _smpc, {}, check=_check_smpc)
     register_agent("lane_keeping", _lane_keeping)
     _BUILDERS.update(rl=_rl, factory=_factory, filter=_filter)
-    for name in ("hybrid", "osqp", "piqp", "daqp"):  # planning/backends/__init__.py
-        register_solver(name, f"smpc_gym.planning.backends:{name}_solver")
-    _BUILTIN_SOLVERS.update(_SOLVERS)
     _BUILTIN.update(_ALGORITHMS)
     _BUILTIN.update(_AGENTS)
 

@@ -8,9 +8,9 @@ from typing import NoReturn
 
 import numpy as np
 
-from ..registry import solver_names
 from ..vehicle.dynamics import NU, NX
 from ..vehicle.noise import check_sigma
+from .backends import solver_names
 from .obstacle_constraints import LINEAR, QUADRATIC
 from .qp import QPWeights
 

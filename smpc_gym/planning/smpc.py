@@ -21,12 +21,11 @@ from collections import Counter
 import numpy as np
 
 from ..obstacles.geometry import enclosing_ellipse_axes
-from ..registry import solver
 from ..vehicle.dynamics import EY, NU, NX, VX, S, lpv_matrices, structural_pattern
 from ..vehicle.noise import default_mismatch
 from ..vehicle.params import VehicleParams
 from .assemble import Diagnostics, Model, Scene, stage_values
-from .backends import QPBackend, QPResult, usable
+from .backends import QPBackend, QPResult, solver, usable
 from .obstacle_constraints import choose_side, traffic_side
 from .qp import BIG, HorizonQP
 from .settings import FORMS, Plan, PlannerInput, PlannerSettings
