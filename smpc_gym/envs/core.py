@@ -17,7 +17,7 @@ from numba import njit
 
 from ..obstacles.geometry import rectangles_signed_distance
 from ..road import WORLD_DS, road_to_world
-from ..vehicle.dynamics import interp1, rk4_step
+from ..vehicle.dynamics import EPSI, EY, NX, VX, VY, R, S, interp1, rk4_step
 from ..wind import forecast_ahead, forecast_along, mean_profile
 from .layout import (
     DS_AHEAD,
@@ -36,9 +36,10 @@ from .layout import (
     WIND0,
 )
 
-# --- per-env state vector ---------------------------------------------------------------
-(S_VX, S_VY, S_R, S_EPSI, S_EY, S_S, S_DELTA, S_AX, S_AY, S_T, S_TURB, S_STEP) = range(12)
-N_STATE = 12
+# --- per-env state vector: the plant state (vehicle.dynamics' indices), then bookkeeping ---
+S_VX, S_VY, S_R, S_EPSI, S_EY, S_S = VX, VY, R, EPSI, EY, S
+S_DELTA, S_AX, S_AY, S_T, S_TURB, S_STEP = range(NX, NX + 6)
+N_STATE = NX + 6
 
 # --- per-env constants ------------------------------------------------------------------
 (C_DT, C_NSUB, C_DMAX, C_DRATE, C_AMIN, C_AMAX, C_ARATE, C_VREF, C_EREF, C_HL, C_HW,
