@@ -2,8 +2,8 @@
 NEXT_STEP autoreset, the float32 observation and the per-step outputs written in the same pass.
 
 A sub-env's next episode is drawn ahead (by :class:`~smpc_gym.envs.vector.RoadVectorEnv`, from
-its own generator in the order :class:`~smpc_gym.envs.road_env.RoadEnv` draws it) into the
-``p_*`` arrays; the loop starts it in place when the last step ended the episode. The serial
+its own generator in the order :class:`~smpc_gym.envs.road_env.RoadEnv` draws it) into
+:class:`Pending`; the loop starts it in place when the last step ended the episode. The serial
 and the parallel driver run the same per-env body, so results do not depend on the thread
 count.
 """
