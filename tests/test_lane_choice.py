@@ -195,6 +195,44 @@ def test_a_vehicle_cutting_in_ahead_is_followed_unless_it_merges_from_an_ending_
     assert traffic_side(**args, v_ey=1.5, v_ego=24.0, cut_in=False) is None
 
 
+def test_the_target_lanes_leader_is_followed_during_a_lane_change():
+    """Changing into the next lane with a slower vehicle ahead in it: the ego falls in behind
+    it (follow rule) when it can at CUT_IN_DECEL, instead of being held on one side of it; a
+    vehicle too close to brake for, or outside the target lane, is passed on a side."""
+    from smpc_gym.planning.obstacle_constraints import traffic_side
+
+    args = dict(e_o=4.0, v_s=15.0, a=4.85, b=2.3, ey_ego=0.0, ey_ref=4.0, v_ego=22.0)
+    assert traffic_side(ds=25.0, **args) == 0  # 7 m/s to shed in 20 m at 4 m/s^2: behind it
+    assert traffic_side(ds=8.0, **args) is None  # 7 m/s in 3 m: too late, pass on a side
+    assert traffic_side(ds=25.0, **{**args, "e_o": 8.0}) is None  # not in the target lane
+    assert traffic_side(ds=25.0, **{**args, "v_s": 0.5}) is None  # a parked car: passed
+    assert traffic_side(ds=25.0, **args, cut_in=False) is None  # merging from an ending lane
+
+
+@pytest.mark.slow
+def test_returning_to_the_home_lane_falls_in_behind_its_slow_leader():
+    """HighwayLaneDropReplay seed 10009: returning from the left lane with a slower car 25 m
+    ahead in the home lane, the ego was held left of that car by a pass-on-the-left row,
+    passed it on the right into the dropped lane and struck the queue at that lane's end. It
+    now falls in behind it and ends the recording without a collision, on the road."""
+    pytest.importorskip("highway_env")
+    from smpc_gym.agents import SMPCAgent
+
+    env = gym.make("smpc_gym/HighwayLaneDropReplay-v1")
+    agent = SMPCAgent(env, p=0.9)
+    obs, _ = env.reset(seed=10009)
+    hit = off = False
+    for _ in range(400):
+        action, _ = agent.predict(obs)
+        obs, _, te, tr, info = env.step(action)
+        hit |= bool(info["collision"])
+        off |= bool(info["offroad"])
+        if te or tr:
+            break
+    assert not hit and not off
+    env.close()
+
+
 def test_vehicles_in_an_ending_lane_are_marked_as_merging():
     ch = _chooser()
     lo, hi = _bounds(100.0)

@@ -177,19 +177,22 @@ def traffic_side(ds: float, e_o: float, v_s: float, a: float, b: float, ey_ego: 
                  ey_ref: float, v_ey: float = 0.0, v_ego: float = 0.0,
                  cut_in: bool = True) -> int | None:
     """Traffic rule before :func:`choose_side`: 0 = follow a moving vehicle ahead that occupies
-    the target lane while the ego is behind it, or that will within ``CUT_IN_TIME`` at its
+    the target lane, when the ego overlaps it laterally or (a lane change into that lane, the
+    vehicle in an open lane: ``cut_in``) can fall in behind it at ``CUT_IN_DECEL``, or that will
+    occupy it within ``CUT_IN_TIME`` at its
     lateral speed ``v_ey`` (m/s; a merging or cutting-in vehicle is yielded to, not passed)
     when the ego (at ``v_ego``, m/s) can match its speed at ``CUT_IN_DECEL`` within the free
     distance ``ds - a``, and ``cut_in`` holds (the agent clears it for a vehicle merging from
     a lane that ends); 2 = ignore a vehicle behind in the ego's lane; None = no rule applies
     (pass on a side)."""
     overlaps_ego = abs(ey_ego - e_o) < b
-    if v_s > 1.0 and ds > 0.0 and overlaps_ego and abs(ey_ref - e_o) < b:
-        return 0
-    toward = ey_ref - e_o
     closing = max(v_ego - v_s, 0.0)
-    if cut_in and v_s > 1.0 and ds > 0.0 and toward * v_ey > 0.0 and \
-            closing * closing <= 2.0 * CUT_IN_DECEL * (ds - a):
+    behind_possible = closing * closing <= 2.0 * CUT_IN_DECEL * (ds - a)
+    if v_s > 1.0 and ds > 0.0 and abs(ey_ref - e_o) < b and (
+            overlaps_ego or (cut_in and behind_possible)):
+        return 0  # the target lane's leader: followed in that lane, and during a lane change
+    toward = ey_ref - e_o
+    if cut_in and v_s > 1.0 and ds > 0.0 and toward * v_ey > 0.0 and behind_possible:
         e_soon = e_o + v_ey * min(CUT_IN_TIME, toward / v_ey)  # never past the target lane
         if abs(ey_ref - e_soon) < b and abs(ey_ego - e_soon) < b:
             return 0
