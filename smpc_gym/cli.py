@@ -293,7 +293,7 @@ def _train(args: argparse.Namespace) -> int:
 
     name, env_id, env_kwargs = found
     common = dict(timesteps=args.timesteps, n_envs=args.n_envs, eval_freq=args.eval_freq,
-                  hyperparams=args.hyperparams, env_kwargs=env_kwargs)
+                  hyperparams=args.hyperparams, env_kwargs=env_kwargs, scenario=name)
     if args.cost_budget is not None:
         common["cost_budget"] = args.cost_budget
     try:

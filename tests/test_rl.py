@@ -346,3 +346,22 @@ def test_learning_curve_band_runs_to_the_longest_seed_and_drops_the_short_ones()
     np.testing.assert_allclose(mu[3:], [16.5, 21.0, 25.5, 30.0])  # the long seed alone after
     np.testing.assert_allclose(lo[:3], [0.0, 5.0, 10.0])
     np.testing.assert_allclose(hi[:3], [2.0, 7.0, 12.0])
+
+
+def test_a_preset_run_is_named_and_recorded_by_its_scenario():
+    """A run of a scenario preset that adds kwargs to its id (StaticObstacle_noisy) is named
+    by the preset in its folder and its recorded command, so the command reproduces it."""
+    from types import SimpleNamespace
+
+    pytest.importorskip("stable_baselines3")
+    from smpc_gym.agents.training import TrainingRun, run_name
+
+    assert run_name("smpc_gym/StaticObstacle-v1", "StaticObstacle_noisy") == \
+        "StaticObstacle_noisy"
+    assert run_name("smpc_gym/StaticObstacle-v1") == "StaticObstacle"
+    run = TrainingRun("ppo", "smpc_gym/StaticObstacle-v1", timesteps=1000,
+                      env_kwargs={"detection": {"offset_std_ey": 0.5}},
+                      scenario="StaticObstacle_noisy")
+    assert run.out.name == "ppo_StaticObstacle_noisy_s0"
+    command = run.meta(SimpleNamespace(num_timesteps=0))["command"]
+    assert command.startswith("smpc-gym train --algo ppo --env StaticObstacle_noisy ")

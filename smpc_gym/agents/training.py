@@ -100,7 +100,7 @@ class TrainingRun:
                  eval_freq: int | None = None, eval_seeds: tuple[int, ...] = CURVE_SEEDS,
                  hyperparams: str | Path | None = None, env_kwargs: dict | None = None,
                  progress: bool = True, extend: bool = False,
-                 cost_budget: float | None = None):
+                 cost_budget: float | None = None, scenario: str | None = None):
         require_sb3()
         hp = load_hyperparams(algo, env_id, hyperparams)
         spec = registry.algorithm(algo)
@@ -134,7 +134,10 @@ class TrainingRun:
         self.eval_seeds = tuple(eval_seeds)
         self.eval_freq = int(eval_freq if eval_freq is not None else
                              max(self.timesteps // EVALUATIONS, MIN_EVAL_FREQ))
-        name = env_id.split("/")[-1].split("-")[0]
+        self.scenario = scenario
+        """The scenario name the run was asked for (a preset may add ``env_kwargs`` to its
+        id); None: the id itself. It names the run in ``command`` and the default folder."""
+        name = run_name(env_id, scenario)
         self.out = Path(out or f"runs/{algo}_{name}_s{seed}")
         self.progress = progress
         self.extend = bool(extend)
@@ -245,7 +248,8 @@ class TrainingRun:
                 "hyperparams": self.hp, "sb3": stable_baselines3.__version__,
                 **({"lagrangian": self.multiplier.state()} if self.multiplier else {}),
                 "wall_time": self._t_wall + (time.perf_counter() - self._t0),
-                "command": f"smpc-gym train --algo {self.algo} --env {self.env_id} "
+                "command": f"smpc-gym train --algo {self.algo} "
+                           f"--env {self.scenario or self.env_id} "
                            f"--timesteps {self.timesteps} --seed {self.seed} "
                            f"--n-envs {self.n_envs}"}
 
@@ -500,6 +504,14 @@ def _steps_done(folder: Path) -> int:
         return 0
 
 
+def run_name(env_id: str, scenario: str | None = None) -> str:
+    """The name of a run's scenario in folder names: the scenario preset's (``StaticObstacle_
+    noisy``) when given, else the id's without namespace and version (``StaticObstacle``)."""
+    if scenario:
+        return scenario.split("/")[-1].split("-v")[0]
+    return env_id.split("/")[-1].split("-")[0]
+
+
 def train_many(algo: str, env_id: str, seeds: list[int], out: str | Path, workers: int = 1,
                backend: str = "process", references: bool = True, progress: bool = True,
                poll_s: float = 2.0, **kwargs: Any) -> list[dict[str, Any]]:
@@ -533,7 +545,7 @@ def _train_many(algo: str, env_id: str, seeds: list[int], out: Path, workers: in
 
     from ..executor import make_executor
 
-    name = env_id.split("/")[-1].split("-")[0]
+    name = run_name(env_id, kwargs.get("scenario"))
     tasks = [dict(algo=algo, env_id=env_id, seed=s, out=out / f"{algo}_{name}_s{s}",
                   progress=False, **kwargs) for s in seeds]
     per_run = kwargs.get("timesteps") or split_hyperparams(
