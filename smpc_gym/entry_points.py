@@ -5,9 +5,13 @@ imports nothing of smpc-gym."""
 from __future__ import annotations
 
 import importlib
+import re
 from collections.abc import Callable
 from typing import Any
 
+REGISTERED_NAME = re.compile(r"[a-z][a-z0-9_.-]*")
+"""What a registered name (algorithm, agent kind, solver) may be: lower case letters, digits,
+'_', '.' or '-', starting with a letter."""
 
 def resolve_entry_point(target: str | Callable[..., Any], what: str) -> Callable[..., Any]:
     """``target`` itself when callable, else the attribute ``attr`` of module ``module`` in

@@ -40,14 +40,13 @@ This module imports neither the benchmark nor the agents: entry points given as
 from __future__ import annotations
 
 import json
-import re
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .entry_points import resolve_entry_point
+from .entry_points import REGISTERED_NAME, resolve_entry_point
 from .planning.backends import (
     Solver,
     added_solvers,
@@ -77,7 +76,6 @@ weights-only checkpoint format (:mod:`smpc_gym.agents.weights`) rebuilds these t
 STRUCTURAL_KINDS = ("rl", "factory", "filter")
 """Kinds the benchmark derives from an agent name's form (``ppo:<path>``,
 ``package.module:factory``, ``<agent>+filter``); reserved, never agent names."""
-_NAME = re.compile(r"[a-z][a-z0-9_.-]*")
 
 
 @dataclass(frozen=True)
@@ -161,7 +159,7 @@ class Registrations:
 
 
 def _check_name(name: object, what: str) -> str:
-    if not isinstance(name, str) or not _NAME.fullmatch(name):
+    if not isinstance(name, str) or not REGISTERED_NAME.fullmatch(name):
         raise ValueError(f"{what} name {name!r} must be lower case letters, digits, '_', '.' "
                          "or '-', starting with a letter (no ':', '+' or spaces)")
     if name in STRUCTURAL_KINDS:

@@ -64,14 +64,12 @@ class SMPCPlanner:
         """Exact (zero-order hold) discretisation of the prediction model, else Euler."""
         self._pattern = structural_pattern(self._p, exact=self.exact)
         self._solver = solver(settings.solver)
-        self._qps: dict[int, HorizonQP] = {}
-        self._backends: dict[int, QPBackend] = {}  # one per QP (obstacle count)
+        self._backends: dict[int, QPBackend] = {}  # one per obstacle count (backend.qp)
         for k in range(self.K, 0, -1):  # all sizes up front: no setup inside a control loop
             self.qp = self._qp_for(k)
         self.backend: QPBackend = self._backends[self.qp.K]
         """The backend of :attr:`qp`, the QP of the last solve."""
         # the safety filter's re-weighted first input: QPs with W on u_0 in P (set_first_input)
-        self._dist_qps: dict[int, HorizonQP] = {}
         self._dist_backends: dict[int, QPBackend] = {}
         self._dist_on = False  # the next plans solve those
         self._fallback = settings.fallback  # this step's fallback chain (step(fallback=...))
@@ -130,10 +128,10 @@ class SMPCPlanner:
             if weight is None:
                 raise ValueError("set_first_input(target=...) needs the distance weight")
             self.set_distance_weight(weight)
-        for qp in self._qps.values():
-            qp.set_first_input(pin)
-        for qp in self._dist_qps.values():
-            qp.set_first_input(pin, target)
+        for be in self._backends.values():
+            be.qp.set_first_input(pin)
+        for be in self._dist_backends.values():
+            be.qp.set_first_input(pin, target)
         self._dist_on = target is not None
 
     def set_distance_weight(self, weight: np.ndarray) -> None:
@@ -144,16 +142,10 @@ class SMPCPlanner:
         w = np.asarray(weight, float)
         if w.shape != (NU,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
             raise ValueError(f"the distance weight must be two positive numbers, got {weight!r}")
-        if self._dist_qps and np.array_equal(next(iter(self._dist_qps.values())).first_weight,
-                                             w):
+        old = next(iter(self._dist_backends.values()), None)
+        if old is not None and np.array_equal(old.qp.first_weight, w):
             return
-        s = self.cfg
-        self._dist_qps, self._dist_backends = {}, {}
-        for k in range(self.K, 0, -1):
-            qp = HorizonQP(self.T, k, s.weights, *self._box, a_pattern=self._pattern[0],
-                           b_pattern=self._pattern[1], first_weight=w)
-            self._dist_qps[k] = qp
-            self._dist_backends[k] = self._solver.build(qp, s)
+        self._dist_backends = {k: self._build(k, w) for k in range(self.K, 0, -1)}
 
     def warm_state(self) -> tuple:
         """What the next receding-horizon step starts from (previous plan, its primal / dual
@@ -176,13 +168,17 @@ class SMPCPlanner:
     def _qp_for(self, k_obs: int) -> HorizonQP:
         """The QP with ``k_obs`` obstacle slots (one per count, built with the planner):
         inactive observation slots cost no rows, which keeps the OSQP factorisation small."""
-        if k_obs not in self._qps:
-            s = self.cfg
-            qp = HorizonQP(self.T, k_obs, s.weights, *self._box, a_pattern=self._pattern[0],
-                           b_pattern=self._pattern[1])
-            self._qps[k_obs] = qp
-            self._backends[k_obs] = self._solver.build(qp, s)
-        return self._qps[k_obs]
+        if k_obs not in self._backends:
+            self._backends[k_obs] = self._build(k_obs)
+        return self._backends[k_obs].qp
+
+    def _build(self, k_obs: int, first_weight: np.ndarray | None = None) -> QPBackend:
+        """A QP with ``k_obs`` obstacle slots (u_0 weighted by ``first_weight`` when given) and
+        the configured solver's backend on it."""
+        s = self.cfg
+        qp = HorizonQP(self.T, k_obs, s.weights, *self._box, a_pattern=self._pattern[0],
+                       b_pattern=self._pattern[1], first_weight=first_weight)
+        return self._solver.build(qp, s)
 
     def backend_for(self, k_obs: int) -> QPBackend:
         """The backend of the planner's QP with ``k_obs`` obstacle slots (1..n_obstacles)."""
@@ -242,10 +238,9 @@ class SMPCPlanner:
         """One linearise-solve iteration: the compiled stage pass fills the QP in place."""
         T, K, cfg = self.T, self.K, self.cfg
         order = self._order(inp)
-        if self._dist_on:
-            qp, backend = self._dist_qps[order.size], self._dist_backends[order.size]
-        else:
-            qp, backend = self._qp_for(order.size), self._backends[order.size]
+        backend = (self._dist_backends[order.size] if self._dist_on
+                   else self.backend_for(order.size))
+        qp = backend.qp
         L = qp.layout
         if warm is not None and warm.size != L.n_vars:  # obstacle count changed: keep x, u
             warm = np.concatenate([warm[:L.obstacle_slack],

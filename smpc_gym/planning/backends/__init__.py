@@ -16,12 +16,11 @@ planner's :class:`~smpc_gym.planning.PlannerSettings`).
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
-from ...entry_points import resolve_entry_point
+from ...entry_points import REGISTERED_NAME, resolve_entry_point
 from .base import QPBackend, QPResult, QPStatus, usable
 from .compose import CheckedExact, RefinedADMM
 from .osqp import OSQPBackend
@@ -96,7 +95,6 @@ class Solver:
 
 _SOLVERS: dict[str, Solver] = {}
 _BUILTIN: dict[str, Solver] = {}
-_NAME = re.compile(r"[a-z][a-z0-9_.-]*")
 
 
 def register_solver(name: str, factory: str | Callable[..., Any]) -> Solver:
@@ -104,7 +102,7 @@ def register_solver(name: str, factory: str | Callable[..., Any]) -> Solver:
     ``"module:attr"``), the backend following :class:`QPBackend`. Afterwards
     ``PlannerSettings(solver=name)`` is accepted. Returns the entry. Refuses a malformed or
     taken solver name; nothing is imported here."""
-    if not isinstance(name, str) or not _NAME.fullmatch(name):
+    if not isinstance(name, str) or not REGISTERED_NAME.fullmatch(name):
         raise ValueError(f"solver name {name!r} must be lower case letters, digits, '_', '.' "
                          "or '-', starting with a letter")
     if name in _SOLVERS:
