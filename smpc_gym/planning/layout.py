@@ -23,6 +23,7 @@ condensing (:mod:`.condense`) read them from it; nothing re-derives them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -141,6 +142,15 @@ class QPLayout:
     def block(self, name: str) -> slice:
         """The rows of block ``name`` (one of :data:`ROW_BLOCKS`) or the columns of a
         variable block (one of :data:`COLUMN_BLOCKS`), as a slice."""
+        try:
+            return self._blocks[name]
+        except KeyError:
+            raise ValueError(f"unknown QP block {name!r}; rows: {list(ROW_BLOCKS)}, "
+                             f"columns: {list(COLUMN_BLOCKS)}") from None
+
+    @cached_property
+    def _blocks(self) -> dict[str, slice]:
+        """Every block's slice, computed once per layout (backends ask per solve)."""
         bounds = {"initial": (self.initial, self.dynamics),
                   "dynamics": (self.dynamics, self.input_box),
                   "input_box": (self.input_box, self.input_rate),
@@ -150,10 +160,7 @@ class QPLayout:
                   "states": (0, self.inputs), "inputs": (self.inputs, self.road_slack),
                   "road_slack": (self.road_slack, self.obstacle_slack),
                   "obstacle_slack": (self.obstacle_slack, self.n_vars)}
-        if name not in bounds:
-            raise ValueError(f"unknown QP block {name!r}; rows: {list(ROW_BLOCKS)}, "
-                             f"columns: {list(COLUMN_BLOCKS)}")
-        return slice(*bounds[name])
+        return {k: slice(*v) for k, v in bounds.items()}
 
     def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(states (T+1, NX), inputs (T, NU), road slack (T,), obstacle slack (K, T)) of a
