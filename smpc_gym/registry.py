@@ -144,7 +144,9 @@ class AgentKind:
 
 _ALGORITHMS: dict[str, Algorithm] = {}
 _AGENTS: dict[str, AgentKind] = {}
-_BUILDERS: dict[str, Callable[[dict[str, Any], Any, str], Any]] = {}
+_BUILDERS: dict[str, str] = {}
+"""The structural kinds' builders ``builder(spec, env, scenario) -> agent``, as
+``"module:attr"``."""
 _BUILTIN: dict[str, Algorithm | AgentKind] = {}
 
 
@@ -321,7 +323,8 @@ def build_agent(spec: Mapping[str, Any], env: Any, scenario: str) -> Any:
     naming the known kinds for any other."""
     kind = spec.get("kind")
     if kind in _BUILDERS:
-        return _BUILDERS[kind](dict(spec), env, scenario)
+        build = resolve_entry_point(_BUILDERS[kind], f"structural kind {kind!r}")
+        return build(dict(spec), env, scenario)
     if not is_agent(kind):
         raise ValueError(f"unknown agent kind {kind!r}; registered: {list(_AGENTS)}, and the "
                          f"structural kinds {list(STRUCTURAL_KINDS)}")
@@ -329,39 +332,8 @@ def build_agent(spec: Mapping[str, Any], env: Any, scenario: str) -> Any:
 
 
 # --- the built-ins ----------------------------------------------------------------------
-def _smpc(env: Any, scenario: str, config: dict[str, Any]) -> Any:
-    from .agents import SMPCAgent
-
-    return SMPCAgent(env, **config)
-
-
-def _check_smpc(config: dict[str, Any]) -> None:
-    from .agents.smpc_agent import settings_from
-
-    settings_from(config)
-
-
-def _lane_keeping(env: Any, scenario: str, config: dict[str, Any]) -> Any:
-    from .agents import LaneKeepingAgent
-
-    return LaneKeepingAgent(env)
-
-
-def _rl(spec: dict[str, Any], env: Any, scenario: str) -> Any:
-    from .agents.rl import load_rl_agent
-
-    return load_rl_agent(spec["checkpoints"][scenario],
-                         env_id=env.spec.id if env.spec else None, env=env)
-
-
-def _factory(spec: dict[str, Any], env: Any, scenario: str) -> Any:
-    return resolve_entry_point(spec["factory"], "agent factory")(env)
-
-
-def _filter(spec: dict[str, Any], env: Any, scenario: str) -> Any:
-    from .agents import SafetyFilterAgent
-
-    return SafetyFilterAgent(build_agent(spec["inner"], env, scenario), env, **spec["config"])
+_BUILTINS = "smpc_gym.agents.builtins"
+"""The module holding the built-in kinds' entry points (imported when one is first used)."""
 
 
 def _register_builtins() -> None:
@@ -372,9 +344,10 @@ def _register_builtins() -> None:
                        search_space="smpc_gym.agents.tuning:sample_sac")
     # PPO-Lagrangian: PPO on a penalised reward (agents/lagrangian.py)
     register_algorithm("ppo_lag", "stable_baselines3:PPO", base="ppo", lagrangian=True)
-    register_agent("smpc", _smpc, {}, check=_check_smpc)
-    register_agent("lane_keeping", _lane_keeping)
-    _BUILDERS.update(rl=_rl, factory=_factory, filter=_filter)
+    register_agent("smpc", f"{_BUILTINS}:smpc", {}, check=f"{_BUILTINS}:check_smpc")
+    register_agent("lane_keeping", f"{_BUILTINS}:lane_keeping")
+    _BUILDERS.update(rl=f"{_BUILTINS}:rl", factory=f"{_BUILTINS}:factory",
+                     filter=f"{_BUILTINS}:safety_filter")
     _BUILTIN.update(_ALGORITHMS)
     _BUILTIN.update(_AGENTS)
 

@@ -169,3 +169,18 @@ def test_extending_snippet_runs(i, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     exec(compile(BLOCKS[i], f"docs/extending.md python block {i + 1}", "exec"),
          {"__name__": "extending"})
+
+
+def test_the_registry_imports_no_agent_and_the_built_ins_resolve():
+    # dependencies flow one way: the agents import the registry, never the reverse (not even
+    # inside a function); the built-ins are "module:attr" strings resolved on first use
+    import ast
+
+    tree = ast.parse(Path(registry.__file__).read_text())
+    imported = [(n.level, n.module or "") for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+    imported += [(0, a.name) for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+    assert not [m for lvl, m in imported
+                if m.startswith(("agents", "benchmark", "smpc_gym.agents", "smpc_gym.benchmark"))]
+    for name in registry.agent_names():
+        assert callable(registry.resolve_entry_point(registry.agent_kind(name).entry_point,
+                                                     name))
