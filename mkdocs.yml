@@ -18,6 +18,7 @@ nav:
   - RL plateau test: rl/plateau.md
   - Studies: studies.md
   - Risk scenes: risk.md
+  - Fallback below p: fallback.md
   - Traffic scenes: traffic.md
   - Extending: extending.md
   - Performance: performance.md
