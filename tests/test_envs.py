@@ -431,3 +431,23 @@ def test_config_of_reads_envs_vector_envs_and_configs_and_names_anything_else():
     for bad in (gym.make("CartPole-v1"), make_vec_env("CartPole-v1", n_envs=1), None):
         with pytest.raises(ValueError, match="smpc_gym env, a VecEnv of them or a ScenarioConfig"):
             config_of(bad)
+
+
+def test_the_env_constants_are_named_fields_of_the_config():
+    from smpc_gym.envs import core
+    from smpc_gym.envs.road_env import constants
+    from smpc_gym.wind import WindState
+
+    cfg = SCENARIOS["Crosswind"].replace(vehicle="bus")
+    c = constants(cfg, WindState(spec=cfg.wind, dt=cfg.dt))
+    assert c.dtype == core.CONSTANTS and c.shape == (1,)
+    p = cfg.params
+    expected = {"dt": cfg.dt, "n_substeps": cfg.n_substeps, "delta_max": p.delta_max,
+                "a_min": p.a_min, "a_max": p.a_max, "half_length": 0.5 * p.length,
+                "half_width": 0.5 * p.width, "lane_width": cfg.road.lane_width,
+                "wind_mean": cfg.wind.mean, "turbulence_std": cfg.wind.turbulence_std,
+                "jitter_std_ey": cfg.detection.jitter_std_ey,
+                "detection_std_s": cfg.detection.std[0], "w_ey": cfg.reward.w_ey,
+                "crash_penalty": cfg.reward.crash_penalty}
+    for name, value in expected.items():
+        assert c[name][0] == value, name

@@ -168,7 +168,8 @@ def render_stored(folder: str | Path, scenario: str, agent: str, seed: int | Non
                                     half=half[j] if half is not None else np.ones_like(pos[j]))
         # the plan made at state k (it starts at the ego)
         plan = plans[k].astype(float) if plans is not None and k < len(plans) else None
-        frames.append(renderer.draw(st, frame, np.zeros(core.N_CFG), cfg.wind.table(), plan))
+        no_wind = np.zeros(1, core.CONSTANTS)
+        frames.append(renderer.draw(st, frame, no_wind, cfg.wind.table(), plan))
     renderer.close()
     out = Path(out) if out else folder / VIDEO_DIR / f"{video_name(scenario, agent, seed)}.mp4"
     return write_frames(frames, out, fps or 1.0 / cfg.dt)

@@ -41,12 +41,30 @@ S_VX, S_VY, S_R, S_EPSI, S_EY, S_S = VX, VY, R, EPSI, EY, S
 S_DELTA, S_AX, S_AY, S_T, S_TURB, S_STEP = range(NX, NX + 6)
 N_STATE = NX + 6
 
-# --- per-env constants ------------------------------------------------------------------
-(C_DT, C_NSUB, C_DMAX, C_DRATE, C_AMIN, C_AMAX, C_ARATE, C_VREF, C_EREF, C_HL, C_HW,
- C_BLO, C_BHI, C_EDGE_LO, C_EDGE_HI, C_WBASE, C_WX, C_WSIGN, C_WBIAS, C_WSHIFT, C_PHI, C_SIGU,
- C_BIAS_STD, C_GROWTH, C_W_EY, C_W_LAT, C_W_JERK, C_W_STEER, C_CRASH, C_LANE_W, C_JIT_S,
- C_JIT_EY, C_SIG_S, C_SIG_EY, C_WTREND, C_WLOC) = range(36)
-N_CFG = 36
+# --- per-env constants: one record of this dtype per env (the compiled kernels read fields) ---
+CONSTANTS = np.dtype([
+    ("dt", np.float64), ("n_substeps", np.float64),             # control step (s), RK4 sub-steps
+    ("delta_max", np.float64), ("delta_rate_max", np.float64),  # rad, rad/s
+    ("a_min", np.float64), ("a_max", np.float64), ("a_rate_max", np.float64),  # m/s^2, m/s^3
+    ("v_ref", np.float64), ("e_ref", np.float64),               # reference speed (m/s), e_y (m)
+    ("half_length", np.float64), ("half_width", np.float64),    # the ego's body (m)
+    ("ey_min", np.float64), ("ey_max", np.float64),             # CoG bounds, eq. 3.8 (m)
+    ("right_edge", np.float64), ("left_edge", np.float64),      # road edges (m)
+    ("wind_mean", np.float64), ("wind_longitudinal", np.float64),  # m/s
+    ("wind_sign", np.float64), ("wind_bias", np.float64), ("wind_shift", np.float64),  # draws
+    ("turbulence_phi", np.float64), ("turbulence_std", np.float64),  # AR(1) per step, m/s
+    ("forecast_bias_std", np.float64), ("forecast_error_growth", np.float64),
+    ("w_ey", np.float64), ("w_lat", np.float64), ("w_jerk", np.float64),  # reward weights
+    ("w_steer", np.float64), ("crash_penalty", np.float64),
+    ("lane_width", np.float64),                                 # m
+    ("jitter_std_s", np.float64), ("jitter_std_ey", np.float64),  # per-step detection error (m)
+    ("detection_std_s", np.float64), ("detection_std_ey", np.float64),  # its total std (m)
+    ("wind_trend", np.float64), ("forecast_location_std", np.float64),  # episode draw, m
+])
+"""The constants of one env as the compiled step reads them: every kernel takes ``cfg``, a (1,)
+array of this dtype (the vector env passes its row ``cfg[e:e + 1]``), and reads ``cfg[0].dt``,
+``cfg[0].wind_sign``, ...; built by :func:`smpc_gym.envs.road_env.constants`, the wind fields
+holding the episode's draws."""
 
 # --- per-step outputs -------------------------------------------------------------------
 (R_REWARD, R_COST, R_COLLISION, R_OFFROAD, R_CLEARANCE, R_WIND, R_DELTA, R_AX, R_REASON,
@@ -79,7 +97,8 @@ def hash_normal(key, step, channel):
 @njit(cache=True)
 def true_lateral_wind(st, cfg, wtab):
     """True lateral wind at the ego now (m/s)."""
-    return cfg[C_WSIGN] * mean_profile(st[S_S], cfg[C_WBASE], wtab, 0.0) + st[S_TURB]
+    c = cfg[0]  # the env's CONSTANTS record
+    return c.wind_sign * mean_profile(st[S_S], c.wind_mean, wtab, 0.0) + st[S_TURB]
 
 
 @njit(cache=True)
@@ -88,8 +107,9 @@ def body_clearance(st, cfg, o_pos, o_head, o_half, o_active, rtab):
     oriented rectangles in the world (the road frame placed by ``rtab``, road.world_table);
     negative = penetration depth, inf without obstacles. The ego's rectangle is centred at its
     CoG with heading e_psi relative to the road."""
+    c = cfg[0]  # the env's CONSTANTS record
     xe, ye, he = road_to_world(st[S_S], st[S_EY], st[S_EPSI], rtab, WORLD_DS)
-    le, we = 2.0 * cfg[C_HL], 2.0 * cfg[C_HW]
+    le, we = 2.0 * c.half_length, 2.0 * c.half_width
     clearance = np.inf
     for i in range(o_pos.shape[0]):
         if o_active[i]:
@@ -120,10 +140,11 @@ def edges_at(s, etab):
 def bounds_at(s, cfg, etab):
     """(e_y bound low, high, road edge right, left) at s (m). A one-row ``etab`` (constant
     edges) gives the constants themselves, bit for bit."""
+    c = cfg[0]  # the env's CONSTANTS record
     if etab.shape[0] == 1:
-        return cfg[C_BLO], cfg[C_BHI], cfg[C_EDGE_LO], cfg[C_EDGE_HI]
+        return c.ey_min, c.ey_max, c.right_edge, c.left_edge
     right, left = edges_at(s, etab)
-    return (right + (cfg[C_BLO] - cfg[C_EDGE_LO]), left - (cfg[C_EDGE_HI] - cfg[C_BHI]),
+    return (right + (c.ey_min - c.right_edge), left - (c.left_edge - c.ey_max),
             right, left)
 
 
@@ -134,6 +155,7 @@ def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rat
     obstacle frame; returns the true clearance (m) between the bodies (:func:`body_clearance`).
     The e_y bounds are those of the road edges (``etab``, road.edge_table): at the ego's s in
     v0, along the road-ahead grid in v1."""
+    c = cfg[0]  # the env's CONSTANTS record
     for i in range(obs.shape[0]):
         obs[i] = 0.0
     s, ey = st[S_S], st[S_EY]
@@ -147,9 +169,10 @@ def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rat
     for i in range(m):
         if not o_active[i]:
             continue
-        det[i, 0] = o_pos[i, 0] + det_off[i, 0] + cfg[C_JIT_S] * hash_normal(key, step, 2 + 2 * i)
-        det[i, 1] = o_pos[i, 1] + det_off[i, 1] + cfg[C_JIT_EY] * hash_normal(key, step,
-                                                                              3 + 2 * i)
+        jit_s = c.jitter_std_s * hash_normal(key, step, 2 + 2 * i)
+        jit_ey = c.jitter_std_ey * hash_normal(key, step, 3 + 2 * i)
+        det[i, 0] = o_pos[i, 0] + det_off[i, 0] + jit_s
+        det[i, 1] = o_pos[i, 1] + det_off[i, 1] + jit_ey
         ds = det[i, 0] - s
         if -SENSOR_RANGE_BEHIND <= ds <= SENSOR_RANGE_AHEAD:
             dist[i] = sqrt(ds * ds + (det[i, 1] - ey) ** 2)
@@ -163,24 +186,26 @@ def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rat
         obs[j + 1] = det[i, 0] - s
         obs[j + 2] = det[i, 1] - ey
         obs[j + 3], obs[j + 4] = o_vel[i, 0], o_vel[i, 1]
-        obs[j + 5] = o_half[i, 0] + cfg[C_HL]
-        obs[j + 6] = o_half[i, 1] + cfg[C_HW]
-        obs[j + 7], obs[j + 8], obs[j + 9] = cfg[C_SIG_S], cfg[C_SIG_EY], o_rate[i]
+        obs[j + 5] = o_half[i, 0] + c.half_length
+        obs[j + 6] = o_half[i, 1] + c.half_width
+        obs[j + 7], obs[j + 8], obs[j + 9] = c.detection_std_s, c.detection_std_ey, o_rate[i]
     if lay == LAYOUT_V0:
         forecast_along(obs[WIND0:WIND0 + H_FORECAST], obs[WIND0 + H_FORECAST:ROAD0], s,
-                       st[S_VX], cfg[C_DT], cfg[C_WBASE], wtab, cfg[C_WSIGN], cfg[C_WBIAS],
-                       cfg[C_WSHIFT], st[S_TURB], cfg[C_PHI], cfg[C_SIGU], cfg[C_BIAS_STD],
-                       cfg[C_GROWTH], cfg[C_WTREND], cfg[C_WLOC])
+                       st[S_VX], c.dt, c.wind_mean, wtab, c.wind_sign, c.wind_bias,
+                       c.wind_shift, st[S_TURB], c.turbulence_phi, c.turbulence_std,
+                       c.forecast_bias_std, c.forecast_error_growth, c.wind_trend,
+                       c.forecast_location_std)
         obs[ROAD0], obs[ROAD0 + 1], _, _ = bounds_at(s, cfg, etab)
-        obs[ROAD0 + 2], obs[ROAD0 + 3] = cfg[C_EREF], cfg[C_VREF]
+        obs[ROAD0 + 2], obs[ROAD0 + 3] = c.e_ref, c.v_ref
         for j in range(R_ROAD):
             obs[ROAD0 + 4 + j] = interp1(s + j * DS_ROAD, ks, kv)
     else:
         forecast_ahead(obs[WIND0:WIND0 + N_AHEAD], obs[WIND0 + N_AHEAD:V1_ROAD0], s,
-                       st[S_VX], DS_AHEAD, cfg[C_DT], cfg[C_WBASE], wtab, cfg[C_WSIGN],
-                       cfg[C_WBIAS], cfg[C_WSHIFT], st[S_TURB], cfg[C_PHI], cfg[C_SIGU],
-                       cfg[C_BIAS_STD], cfg[C_GROWTH], cfg[C_WTREND], cfg[C_WLOC])
-        obs[V1_ROAD0], obs[V1_ROAD0 + 1] = cfg[C_EREF], cfg[C_VREF]
+                       st[S_VX], DS_AHEAD, c.dt, c.wind_mean, wtab, c.wind_sign,
+                       c.wind_bias, c.wind_shift, st[S_TURB], c.turbulence_phi,
+                       c.turbulence_std, c.forecast_bias_std, c.forecast_error_growth,
+                       c.wind_trend, c.forecast_location_std)
+        obs[V1_ROAD0], obs[V1_ROAD0 + 1] = c.e_ref, c.v_ref
         r_lo, r_hi, r_k = V1_ROAD0 + 2, V1_ROAD0 + 2 + N_AHEAD, V1_ROAD0 + 2 + 2 * N_AHEAD
         for j in range(N_AHEAD):
             sj = s + j * DS_AHEAD
@@ -196,27 +221,28 @@ def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_a
              det_off, key, obs, lo, hi, out, rtab, etab, lay):
     """One control step in place: ``st`` advances, ``obs`` and ``out`` (R_* fields) are filled.
     ``o_*`` is the true obstacle frame at the END of the step."""
-    dt = cfg[C_DT]
+    c = cfg[0]  # the env's CONSTANTS record
+    dt = c.dt
     # Actuators: normalised action -> physical command, then rate limits (thesis eq. 3.9).
     a0 = min(max(action[0], -1.0), 1.0)
     a1 = min(max(action[1], -1.0), 1.0)
-    d_cmd = a0 * cfg[C_DMAX]
-    ax_cmd = a1 * cfg[C_AMAX] if a1 >= 0 else -a1 * cfg[C_AMIN]
-    dd = min(max(d_cmd - st[S_DELTA], -cfg[C_DRATE] * dt), cfg[C_DRATE] * dt)
-    da = min(max(ax_cmd - st[S_AX], -cfg[C_ARATE] * dt), cfg[C_ARATE] * dt)
+    d_cmd = a0 * c.delta_max
+    ax_cmd = a1 * c.a_max if a1 >= 0 else -a1 * c.a_min
+    dd = min(max(d_cmd - st[S_DELTA], -c.delta_rate_max * dt), c.delta_rate_max * dt)
+    da = min(max(ax_cmd - st[S_AX], -c.a_rate_max * dt), c.a_rate_max * dt)
     u = np.empty(2)
     u[0], u[1] = st[S_DELTA] + dd, st[S_AX] + da
     # Plant with the true wind, held over the step.
     w_y = true_lateral_wind(st, cfg, wtab)
     x = st[0:6].copy()
-    xn = rk4_step(x, u, dt, int(cfg[C_NSUB]), ks, kv, cfg[C_WX], w_y, p)
+    xn = rk4_step(x, u, dt, int(c.n_substeps), ks, kv, c.wind_longitudinal, w_y, p)
     ay = (xn[1] - x[1]) / dt + 0.5 * (x[0] + xn[0]) * 0.5 * (x[2] + xn[2])
     jerk = (ay - st[S_AY]) / dt if st[S_STEP] > 0 else 0.0
     for i in range(6):
         st[i] = xn[i]
     st[S_DELTA], st[S_AX], st[S_AY] = u[0], u[1], ay
-    phi = cfg[C_PHI]
-    st[S_TURB] = phi * st[S_TURB] + cfg[C_SIGU] * sqrt(1.0 - phi * phi) * hash_normal(
+    phi = c.turbulence_phi
+    st[S_TURB] = phi * st[S_TURB] + c.turbulence_std * sqrt(1.0 - phi * phi) * hash_normal(
         key, np.int64(st[S_STEP]), 1)
     st[S_T] += dt
     st[S_STEP] += 1.0
@@ -226,7 +252,7 @@ def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_a
     ey = st[S_EY]
     collision = clearance < 0.0
     b_lo, b_hi, right, left = bounds_at(st[S_S], cfg, etab)
-    offroad = (ey - cfg[C_HW] < right) or (ey + cfg[C_HW] > left)
+    offroad = (ey - c.half_width < right) or (ey + c.half_width > left)
     bound = (ey < b_lo) or (ey > b_hi)
     reason = 0
     finite = True
@@ -242,16 +268,16 @@ def env_step(st, action, cfg, p, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_a
         reason = 3
     elif st[S_VX] < STALL_SPEED:
         reason = 4
-    progress = (xn[5] - x[5]) / (cfg[C_VREF] * dt)
+    progress = (xn[5] - x[5]) / (c.v_ref * dt)
     drate = dd / dt
-    ey_n = (ey - cfg[C_EREF]) / cfg[C_LANE_W]
-    reward = (min(progress, 1.0) - cfg[C_W_EY] * ey_n * ey_n
-              - cfg[C_W_LAT] * (ay / 3.0) ** 2 - cfg[C_W_JERK] * (jerk / 10.0) ** 2
-              - cfg[C_W_STEER] * (drate / 0.5) ** 2)
+    ey_n = (ey - c.e_ref) / c.lane_width
+    reward = (min(progress, 1.0) - c.w_ey * ey_n * ey_n
+              - c.w_lat * (ay / 3.0) ** 2 - c.w_jerk * (jerk / 10.0) ** 2
+              - c.w_steer * (drate / 0.5) ** 2)
     if reason != 0:
-        reward -= cfg[C_CRASH]
+        reward -= c.crash_penalty
         if not isfinite(reward):
-            reward = -cfg[C_CRASH]
+            reward = -c.crash_penalty
     out[R_REWARD] = reward
     out[R_COST] = 1.0 if (collision or offroad or bound) else 0.0
     out[R_COLLISION] = 1.0 if collision else 0.0

@@ -54,7 +54,7 @@ class TopDownRenderer:
         from ..wind import mean_profile
 
         for xs in np.linspace(x0 + 5, x1 - 5, 8):
-            w = cfgv[core.C_WSIGN] * mean_profile(xs, cfgv[core.C_WBASE], wtab, 0.0)
+            w = cfgv[0]["wind_sign"] * mean_profile(xs, cfgv[0]["wind_mean"], wtab, 0.0)
             if abs(w) > 0.2:
                 y = road.right_edge if w > 0 else road.left_edge
                 ax.annotate("", (xs, y + 0.15 * w), (xs, y),

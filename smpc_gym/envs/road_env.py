@@ -19,28 +19,29 @@ from .layout import CURRENT_LAYOUT, ObservationLayout, layout_named
 
 
 def constants(cfg: ScenarioConfig, wind: WindState) -> np.ndarray:
-    """The per-env constant vector of the compiled step (core.C_* order)."""
+    """The per-env constants of the compiled step: a (1,) array of dtype core.CONSTANTS (the
+    env hands its record, ``[0]``, to the kernels)."""
     p, road, det, rw = cfg.params, cfg.road, cfg.detection, cfg.reward
-    c = np.zeros(core.N_CFG)
+    c = np.zeros(1, core.CONSTANTS)
     lo, hi = road.bounds(0.5 * p.width)
-    c[core.C_DT], c[core.C_NSUB] = cfg.dt, cfg.n_substeps
-    c[core.C_DMAX], c[core.C_DRATE] = p.delta_max, p.delta_rate_max
-    c[core.C_AMIN], c[core.C_AMAX], c[core.C_ARATE] = p.a_min, p.a_max, p.a_rate_max
-    c[core.C_VREF], c[core.C_EREF] = cfg.v_ref, cfg.e_ref
-    c[core.C_HL], c[core.C_HW] = 0.5 * p.length, 0.5 * p.width
-    c[core.C_BLO], c[core.C_BHI] = lo, hi
-    c[core.C_EDGE_LO], c[core.C_EDGE_HI] = road.right_edge, road.left_edge
-    c[core.C_WBASE], c[core.C_WX] = cfg.wind.mean, cfg.wind.longitudinal
-    c[core.C_WSIGN], c[core.C_WBIAS], c[core.C_WSHIFT] = wind.sign, wind.bias, wind.shift
-    c[core.C_PHI], c[core.C_SIGU] = wind.phi, cfg.wind.turbulence_std
-    c[core.C_BIAS_STD], c[core.C_GROWTH] = cfg.wind.forecast_bias_std, \
+    c["dt"], c["n_substeps"] = cfg.dt, cfg.n_substeps
+    c["delta_max"], c["delta_rate_max"] = p.delta_max, p.delta_rate_max
+    c["a_min"], c["a_max"], c["a_rate_max"] = p.a_min, p.a_max, p.a_rate_max
+    c["v_ref"], c["e_ref"] = cfg.v_ref, cfg.e_ref
+    c["half_length"], c["half_width"] = 0.5 * p.length, 0.5 * p.width
+    c["ey_min"], c["ey_max"] = lo, hi
+    c["right_edge"], c["left_edge"] = road.right_edge, road.left_edge
+    c["wind_mean"], c["wind_longitudinal"] = cfg.wind.mean, cfg.wind.longitudinal
+    c["wind_sign"], c["wind_bias"], c["wind_shift"] = wind.sign, wind.bias, wind.shift
+    c["turbulence_phi"], c["turbulence_std"] = wind.phi, cfg.wind.turbulence_std
+    c["forecast_bias_std"], c["forecast_error_growth"] = cfg.wind.forecast_bias_std, \
         cfg.wind.forecast_error_growth
-    c[core.C_W_EY], c[core.C_W_LAT], c[core.C_W_JERK] = rw.w_ey, rw.w_lat, rw.w_jerk
-    c[core.C_W_STEER], c[core.C_CRASH] = rw.w_steer, rw.crash_penalty
-    c[core.C_LANE_W] = road.lane_width
-    c[core.C_JIT_S], c[core.C_JIT_EY] = det.jitter_std_s, det.jitter_std_ey
-    c[core.C_SIG_S], c[core.C_SIG_EY] = det.std
-    c[core.C_WTREND], c[core.C_WLOC] = wind.trend, cfg.wind.forecast_location_std
+    c["w_ey"], c["w_lat"], c["w_jerk"] = rw.w_ey, rw.w_lat, rw.w_jerk
+    c["w_steer"], c["crash_penalty"] = rw.w_steer, rw.crash_penalty
+    c["lane_width"] = road.lane_width
+    c["jitter_std_s"], c["jitter_std_ey"] = det.jitter_std_s, det.jitter_std_ey
+    c["detection_std_s"], c["detection_std_ey"] = det.std
+    c["wind_trend"], c["forecast_location_std"] = wind.trend, cfg.wind.forecast_location_std
     return c
 
 
@@ -141,7 +142,7 @@ class RoadEnv(gym.Env):
         self._st = initial_state(cfg, np.random.default_rng(0))
         self._key = 0
         self._det_off = np.zeros((self.stream.max_obstacles, 2))
-        self._cfg = np.zeros(core.N_CFG)
+        self._cfg = np.zeros(1, core.CONSTANTS)
         self._wind: WindState | None = None
         self._plan: np.ndarray | None = None
         self._renderer = None
@@ -201,8 +202,8 @@ class RoadEnv(gym.Env):
         start = self.stream.episode_start()
         if start is not None:  # the ego replaces a recorded vehicle: its place, speed, lane
             self._st[core.S_S], self._st[core.S_EY], self._st[core.S_VX] = start[:3]
-            self._cfg[core.C_VREF] = start[3]
-            self._cfg[core.C_EREF] = cfg.road.lane_center(cfg.road.lane_of(start[1]))
+            self._cfg["v_ref"] = start[3]
+            self._cfg["e_ref"] = cfg.road.lane_center(cfg.road.lane_of(start[1]))
         self._st[core.S_TURB] = self._wind.turbulence
         self.stream.advance(0.0, self._st[:6])
         self._plan = None
@@ -311,7 +312,7 @@ class RoadEnv(gym.Env):
     def e_ref(self) -> float:
         """e_y of this episode's reference lane centre (m): the scenario's, or that of the lane
         the ego starts in where the stream sets the start (a replaced recorded vehicle)."""
-        return float(self._cfg[core.C_EREF]) if self._wind is not None else self.config.e_ref
+        return float(self._cfg["e_ref"][0]) if self._wind is not None else self.config.e_ref
 
     @property
     def obstacle_frame(self):

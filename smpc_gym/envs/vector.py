@@ -81,7 +81,7 @@ class RoadVectorEnv(VectorEnv):
         self._base_cfg = constants(cfg, WindState(spec=cfg.wind, dt=cfg.dt))
         fr0 = self._stream.frame(0.0)
         self._live = vector_core.Episodes(
-            state=np.zeros((n, core.N_STATE)), cfg=np.tile(self._base_cfg, (n, 1)),
+            state=np.zeros((n, core.N_STATE)), cfg=np.repeat(self._base_cfg, n),
             tables=np.zeros((n, m, w, 3)), n_wp=np.ones((n, m), dtype=np.int64),
             half=np.tile(fr0.half, (n, 1, 1)), active=np.tile(fr0.active, (n, 1)),
             det_off=np.zeros((n, m, 2)), keys=np.zeros(n, dtype=np.uint64),

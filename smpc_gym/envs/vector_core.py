@@ -49,7 +49,7 @@ class World(NamedTuple):
     layout: int
     """Observation layout code (``layout.LAYOUT_V0`` / ``LAYOUT_V1``)."""
     base_cfg: np.ndarray
-    """The constants vector (``core.C_*``) before an episode's wind draws."""
+    """(1,) record of ``core.CONSTANTS`` before an episode's wind draws."""
     max_steps: int
     """Truncation after this many steps; -1: none."""
     obstacle_rate: np.ndarray
@@ -62,7 +62,7 @@ class Episodes(NamedTuple):
     state: np.ndarray
     """(N, core.N_STATE) plant and bookkeeping state."""
     cfg: np.ndarray
-    """(N, core.N_CFG) constants, with this episode's wind draws."""
+    """(N,) records of ``core.CONSTANTS``, with this episode's wind draws."""
     tables: np.ndarray
     """(N, M, W, 3) obstacle waypoint tables."""
     n_wp: np.ndarray
@@ -129,11 +129,11 @@ def _start_episode(e, world, live, pending):
     # wind fields of the constant vector depend on the episode).
     live.state[e, :] = pending.state[e]
     cfg = live.cfg
-    cfg[e, :] = world.base_cfg
-    cfg[e, core.C_WSIGN] = pending.wind[e, W_SIGN]
-    cfg[e, core.C_WBIAS] = pending.wind[e, W_BIAS]
-    cfg[e, core.C_WSHIFT] = pending.wind[e, W_SHIFT]
-    cfg[e, core.C_WTREND] = pending.wind[e, W_TREND]
+    cfg[e] = world.base_cfg[0]
+    cfg[e].wind_sign = pending.wind[e, W_SIGN]
+    cfg[e].wind_bias = pending.wind[e, W_BIAS]
+    cfg[e].wind_shift = pending.wind[e, W_SHIFT]
+    cfg[e].wind_trend = pending.wind[e, W_TREND]
     live.tables[e, :, :, :] = pending.tables[e]
     live.n_wp[e, :] = pending.n_wp[e]
     live.det_off[e, :, :] = pending.det_off[e]
@@ -152,19 +152,20 @@ def _one(e, world, live, pending, frame, res, action, start):
         _frame(e, st[core.S_T], live, frame)
         o[:] = 0.0
         o[core.R_CLEARANCE] = core.observe(
-            st, live.cfg[e], w.knots_s, w.knots_kappa, w.wind_table, pos, vel, head,
+            st, live.cfg[e:e + 1], w.knots_s, w.knots_kappa, w.wind_table, pos, vel, head,
             live.half[e], live.active[e], w.obstacle_rate, live.det_off[e], live.keys[e],
             obs64, w.obs_low, w.obs_high, w.world_table, w.edge_table, w.layout)
-        o[core.R_WIND] = core.true_lateral_wind(st, live.cfg[e], w.wind_table)
+        o[core.R_WIND] = core.true_lateral_wind(st, live.cfg[e:e + 1], w.wind_table)
         o[core.R_DELTA], o[core.R_AX] = st[core.S_DELTA], st[core.S_AX]
         live.steps[e] = 0
         flags[e, F_TERMINATED] = False
         flags[e, F_TRUNCATED] = False
         flags[e, F_RESET] = True
     else:
-        _frame(e, st[core.S_T] + live.cfg[e, core.C_DT], live, frame)
-        reason = core.env_step(st, action[e], live.cfg[e], w.params, w.knots_s, w.knots_kappa,
-                               w.wind_table, pos, vel, head, live.half[e], live.active[e],
+        _frame(e, st[core.S_T] + live.cfg[e].dt, live, frame)
+        reason = core.env_step(st, action[e], live.cfg[e:e + 1], w.params, w.knots_s,
+                               w.knots_kappa, w.wind_table, pos, vel, head, live.half[e],
+                               live.active[e],
                                w.obstacle_rate, live.det_off[e], live.keys[e], obs64,
                                w.obs_low, w.obs_high, o, w.world_table, w.edge_table, w.layout)
         live.steps[e] += 1
