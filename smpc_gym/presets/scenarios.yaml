@@ -29,10 +29,24 @@ HighwayMerge:
   id: smpc_gym/HighwayMerge-v1
 HighwayMergeReplay:
   id: smpc_gym/HighwayMergeReplay-v1
+# the merge and lane-drop recordings split as HighwayReplay's: the first 40 scenes for RL
+# training, the last 10 held out
+HighwayMergeReplay_train:
+  id: smpc_gym/HighwayMergeReplay-v1
+  kwargs: {episodes: train}
+HighwayMergeReplay_heldout:
+  id: smpc_gym/HighwayMergeReplay-v1
+  kwargs: {episodes: heldout}
 HighwayLaneDrop:
   id: smpc_gym/HighwayLaneDrop-v1
 HighwayLaneDropReplay:
   id: smpc_gym/HighwayLaneDropReplay-v1
+HighwayLaneDropReplay_train:
+  id: smpc_gym/HighwayLaneDropReplay-v1
+  kwargs: {episodes: train}
+HighwayLaneDropReplay_heldout:
+  id: smpc_gym/HighwayLaneDropReplay-v1
+  kwargs: {episodes: heldout}
 # Scenes where p makes a difference (the deterministic MPC is hit or leaves its bounds in more
 # than a tenth of the episodes): a stopped car detected with a large lateral error (0.5 m
 # per-episode offset std), and the bus passing it in a strong gust of uncertain place and size.
