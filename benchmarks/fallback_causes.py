@@ -5,14 +5,15 @@
 The SMPC planner re-solves at a lower p (``lower_p``) when its plan at the requested p needs
 constraint slack. This script runs each scene twice per seed:
 
-1. the default agent, counting the episodes and steps planned below p;
+1. the default agent (its detections tracked, agents/tracking.py), counting the episodes and
+   steps planned below p; and the same with ``tracking=False`` (each detection as it comes);
 2. the same agent without the lower-p fallback (``fallback=("brake",)``): its soft plans at p
    are applied as they are, and each one is taken apart from the plan's public fields: which
    rows need slack (road bounds or obstacle half-planes, eq. 3.8 and 3.12 tightened), at which
    horizon steps k, and how much; and whether the episode stayed clear of the obstacles and
    inside the bounds without the fallback;
-3. the default agent again, with the detections' per-step jitter moved into their
-   per-episode offset (same total std): the control for the cause.
+3. the untracked agent on detections whose per-step jitter is moved into their per-episode
+   offset (same total std): the control for the cause.
 
 An obstacle row is violated by ``rhs - n . (s_k, e_y,k)`` (``Plan.rhs`` holds the tightened
 right-hand side), a road row by how far e_y,k lies outside ``road_bounds -/+ gamma_road``.
@@ -64,12 +65,13 @@ def jitter_free(scene: str) -> dict:
                           "jitter_std_ey": 0.0}}
 
 
-def run_default(scene: str, seeds, p: float, **overrides) -> tuple[int, int, int]:
-    """Episodes with a plan below p, their count, and steps below p / steps."""
+def run_default(scene: str, seeds, p: float, tracking: bool = True,
+                **overrides) -> tuple[int, int, int]:
+    """Episodes with a plan below p, steps below p, steps."""
     episodes, below_steps, steps = 0, 0, 0
     for sd in seeds:
         env = smpc_gym.make(scene, **overrides)
-        agent = SMPCAgent(env, p=p)
+        agent = SMPCAgent(env, p=p, tracking=tracking)
         obs, _ = env.reset(seed=sd)
         done, below = False, False
         while not done:
@@ -86,13 +88,14 @@ def run_default(scene: str, seeds, p: float, **overrides) -> tuple[int, int, int
 
 
 def run_without_lower_p(scene: str, seeds, p: float) -> dict:
-    """Soft plans at p, taken apart; the episodes' outcomes without the lower-p fallback."""
+    """Soft plans at p, taken apart; the episodes' outcomes without the lower-p fallback (the
+    detections tracked)."""
     kinds: Counter = Counter()
     first_k, last_k, depth = [], [], []
     soft_episodes, contacts, off_road, steps, soft = 0, 0, 0, 0, 0
     for sd in seeds:
         env = smpc_gym.make(scene)
-        agent = SMPCAgent(env, p=p, fallback=("brake",))
+        agent = SMPCAgent(env, p=p, fallback=("brake",))  # tracked, as the default
         obs, _ = env.reset(seed=sd)
         done, any_soft, contact, outside = False, False, False, False
         while not done:
@@ -153,7 +156,8 @@ def page(args, results) -> list[str]:
            "every tightened constraint; by default it then re-solves at the levels of "
            "`PlannerSettings.fallback_ps` (0.8, 0.6, 0.5) and applies the first plan that "
            "needs none (`lower_p`). The first table counts those episodes with the default "
-           "agent. The second runs the same seeds without the lower-p step "
+           "agent, whose detections are tracked (`smpc_gym.agents.tracking`), and takes apart "
+           "its soft plans: the same seeds without the lower-p step "
            "(`fallback=(\"brake\",)`: the soft plan at p is applied) and takes every soft "
            "plan apart: which rows need slack, at which horizon steps k (1 = the first "
            "predicted state, which the inputs barely move), and how far they are broken.", "",
@@ -161,7 +165,7 @@ def page(args, results) -> list[str]:
            "rows needing slack | first k (median, max) | last k (median, max) | "
            "largest violation (median, max, m) | contact / off road without lower_p |",
            "|---|---|---|---|---|---|---|---|---|"]
-    for scene, (d, r, _) in results.items():
+    for scene, (d, r, _, _) in results.items():
         ep, bs, st = d
         kinds = ", ".join(f"{k} {v}" for k, v in sorted(r["kinds"].items())) or "-"
         fk, lk, dp = r["first_k"], r["last_k"], r["depth"]
@@ -172,16 +176,19 @@ def page(args, results) -> list[str]:
     out += ["", "Reading: a row that needs slack at k = 1 is broken by the state the ego is "
             "already in, whatever the inputs; lowering p for the whole horizon removes it "
             "only by shrinking every row's tightening.", "",
-            "## The control: detections without per-step jitter", "",
+            "## The cause: the detections' per-step jitter", "",
             "The detected obstacle position carries a per-episode offset and a white per-step "
-            "jitter (`DetectionNoise`). The jitter moves the estimate between two steps by "
-            "about sqrt(2) times its std; alongside the obstacle the near rows cannot follow. "
-            "The same default agent, on the same seeds, with the jitter moved into the offset "
-            "(the same total std per axis, so the same tightening):", "",
-            "| scene | episodes below p, default detection | episodes below p, jitter-free |",
-            "|---|---|---|"]
-    for scene, (d, _, c) in results.items():
-        out.append(f"| {scene} | {_rate(d[0], n)} | {_rate(c[0], n)} |")
+            "jitter (`DetectionNoise`). Planned on as it comes, the estimate moves between two "
+            "steps by about sqrt(2) times the jitter's std; alongside the obstacle the near "
+            "rows cannot follow. The same seeds: the agent without tracking, with tracking "
+            "(the default), and without tracking on detections whose jitter is moved into "
+            "the offset (the same total std per axis, so the same tightening; the control):",
+            "",
+            "| scene | episodes below p, untracked | tracked (default) | untracked, "
+            "jitter-free detections |",
+            "|---|---|---|---|"]
+    for scene, (d, _, c, u) in results.items():
+        out.append(f"| {scene} | {_rate(u[0], n)} | {_rate(d[0], n)} | {_rate(c[0], n)} |")
     out.append("")
     return out
 
@@ -198,7 +205,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--seeds must be >= 1, got {args.seeds}")
     seeds = range(args.start, args.start + args.seeds)
     results = {s: (run_default(s, seeds, args.p), run_without_lower_p(s, seeds, args.p),
-                   run_default(s, seeds, args.p, **jitter_free(s)))
+                   run_default(s, seeds, args.p, tracking=False, **jitter_free(s)),
+                   run_default(s, seeds, args.p, tracking=False))
                for s in args.scenes}
     text = "\n".join(page(args, results))
     if args.out:

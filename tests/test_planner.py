@@ -285,12 +285,15 @@ def test_refinement_keeps_the_margin_of_an_accurately_solved_smpc():
     an avoidance, and the closed loop loses much of the SMPC's margin; refining the plans to
     1 cm recovers part of it (measured on the bodies: realtime 0.46 m, refined 0.51 m,
     converged 0.64 m on this seed); the exact hybrid path (OSQP, then PIQP where a row is
-    off by more than 1 cm) keeps the converged margin with every plan within 1 cm."""
+    off by more than 1 cm) keeps the converged margin with every plan within 1 cm. On the
+    detections as they come (``tracking=False``): their per-step jitter moves the obstacle
+    rows at every step, which is what OSQP's eps-1e-3 error shows on; tracked, the plans
+    lose far less (docs/studies/accuracy.md)."""
     from smpc_gym.envs.rollout import rollout
 
     def run(**kw):
         env = gym.make("smpc_gym/Crosswind-v0")
-        ag = SMPCAgent(env, p=0.9, **kw)
+        ag = SMPCAgent(env, p=0.9, tracking=False, **kw)
         ep = rollout(env, ag, 10003, info_keys=("clearance",), record_plans=True)
         return float(ep.infos["clearance"].min()), ep.plans, ag.solver_counts
 

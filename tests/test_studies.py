@@ -72,7 +72,8 @@ def test_unknown_study_or_option_is_refused():
 
 
 def test_accuracy_refinement_recovers_the_reference_margin(out):
-    res = run_study("accuracy", out, quick=True)
+    # on raw detections (no tracking), whose per-step jitter exposes OSQP's eps-1e-3 error
+    res = run_study("accuracy", out, quick=True, config={"tracking": False})
     _files_written(out, "accuracy")
     by = {r["planner"]: r for r in res.rows}
     rt, ref = by["eps 1e-3, no refinement"], by["reference, eps 1e-5"]

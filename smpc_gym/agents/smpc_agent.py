@@ -28,6 +28,7 @@ from ..options import refuse_unknown
 from ..planning import Plan, PlannerInput, PlannerSettings, QPWeights, SMPCPlanner
 from ..vehicle.params import VehicleParams, vehicle_preset
 from .lane_choice import LaneChoiceSettings, LaneChooser
+from .tracking import DetectionTracker, TrackingSettings
 
 
 def decode_observation(obs: np.ndarray) -> PlannerInput:
@@ -75,8 +76,13 @@ class SMPCAgent:
 
     ``SMPCAgent(env, p=0.9, horizon=80, form="linear", ...)``: keyword arguments are the fields
     of :class:`~smpc_gym.planning.PlannerSettings`, plus ``vehicle`` (the planner's own model:
-    a preset name or VehicleParams; default the env's) and ``algorithm`` ("receding" or
-    "single": plan once per episode with the single-horizon algorithm and follow that plan).
+    a preset name or VehicleParams; default the env's), ``algorithm`` ("receding" or
+    "single": plan once per episode with the single-horizon algorithm and follow that plan)
+    and ``tracking``: the detected obstacles are tracked over time, their per-step jitter
+    averaged out and their std reduced to what is left (:mod:`smpc_gym.agents.tracking`,
+    with the env's published detection error model); True (default), a dict or
+    :class:`~smpc_gym.agents.tracking.TrackingSettings`, or False to plan on each detection
+    as it comes. Without an env there is no error model and no tracking.
 
     ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``
     accepts one observation (379,) in layout v1 or (161,) in v0, or a batch (n, 379) / (n, 161),
@@ -91,7 +97,8 @@ class SMPCAgent:
 
     def __init__(self, env=None, vehicle: str | VehicleParams | None = None,
                  algorithm: str = "receding", dt: float | None = None,
-                 lane_choice: LaneChoiceSettings | dict | None = None, **config: Any):
+                 lane_choice: LaneChoiceSettings | dict | None = None,
+                 tracking: TrackingSettings | dict | bool | None = True, **config: Any):
         scenario = config_of(env) if env is not None else None
         params = scenario.params if scenario is not None else None
         env_dt = scenario.dt if scenario is not None else None
@@ -126,9 +133,26 @@ class SMPCAgent:
             home = road.reference_lane if scenario.target_lane is None else scenario.target_lane
             self._lanes = (np.array([road.lane_center(i) for i in range(road.n_lanes)]), home,
                            road.lane_width, lc, 0.5 * scenario.params.width + road.margin)
+        self._tracking = None
+        if tracking is not False and tracking is not None and scenario is not None:
+            ts = tracking if isinstance(tracking, TrackingSettings) else None
+            if isinstance(tracking, dict):
+                refuse_unknown(TrackingSettings, tracking, "tracking option")
+                ts = TrackingSettings(**tracking)
+            elif tracking is not True and ts is None:
+                raise ValueError(f"tracking must be True, False, a dict or TrackingSettings, "
+                                 f"got {tracking!r}")
+            det = scenario.detection
+            self._tracking = ((det.offset_std_s, det.offset_std_ey),
+                              (det.jitter_std_s, det.jitter_std_ey), ts)
         self.choosers: list[LaneChooser] = []
+        self.trackers: list[DetectionTracker] = []
+        """One per batch row: the detections fused over time (agents/tracking.py); empty
+        with ``tracking=False`` or without an env."""
         self.planners: list[SMPCPlanner] = []
         self.plans: list[Plan | None] = []
+        self.inputs: list[PlannerInput | None] = []
+        """The latest planner input of each batch row (what the plan was made from)."""
         self._step_in_plan: list[int] = []
 
     def _settings(self, config: dict[str, Any]) -> PlannerSettings:
@@ -141,7 +165,11 @@ class SMPCAgent:
                 centres, home, width, lc, offset = self._lanes
                 self.choosers.append(LaneChooser(centres, home, width, self.dt, lc,
                                                  edge_offset=offset))
+            if self._tracking is not None:
+                offset_std, jitter_std, ts = self._tracking
+                self.trackers.append(DetectionTracker(offset_std, jitter_std, self.dt, ts))
             self.plans.append(None)
+            self.inputs.append(None)
             self._step_in_plan.append(0)
         return self.planners[i]
 
@@ -183,7 +211,10 @@ class SMPCAgent:
             pl.reset()
         for ch in self.choosers:
             ch.reset()
+        for tr in self.trackers:
+            tr.reset()
         self.plans = [None] * len(self.planners)
+        self.inputs = [None] * len(self.planners)
         self._step_in_plan = [0] * len(self.planners)
         self._episode_seen = getattr(self._env_base, "episode_count", None)
 
@@ -192,14 +223,19 @@ class SMPCAgent:
             self.planners[i].reset()
             if self.choosers:
                 self.choosers[i].reset()
+            if self.trackers:
+                self.trackers[i].reset()
             self.plans[i] = None
             self._step_in_plan[i] = 0
 
     def _planner_input(self, i: int, obs: np.ndarray) -> PlannerInput:
-        """Row ``i``'s planner input: the decoded observation, the forecast's error model and
-        (with traffic rules) the lane chosen for it."""
+        """Row ``i``'s planner input: the decoded observation with its detections tracked,
+        the forecast's error model and (with traffic rules) the lane chosen for it."""
         inp = decode_observation(obs)
         inp.forecast_error = self.forecast_error
+        if self.trackers:
+            inp.obstacles = self.trackers[i](inp.obstacles, inp.x0, float(inp.curvature[0]))
+        self.inputs[i] = inp
         if self.choosers:
             lane = self.choosers[i](inp.obstacles, inp.x0[4], inp.x0[0], inp.v_ref,
                                     inp.ey_min_ahead, inp.ey_max_ahead, inp.road_ds)

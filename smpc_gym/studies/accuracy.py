@@ -28,6 +28,9 @@ class AccuracyConfig:
     """Exact QP paths run beside OSQP (PlannerSettings.solver), each with its defaults."""
     seeds: tuple[int, ...] = tuple(EVAL_SEEDS[:5])
     p: float = 0.9
+    tracking: bool = True
+    """Whether the agents track the detections (SMPCAgent's default) or plan on each one as it
+    comes (False: the estimate jumps with the per-step jitter)."""
 
 
 def closed_loop_margin(scenario: str, seeds, **config) -> dict:
@@ -61,14 +64,16 @@ def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
         for budget in cfg.refine_budgets:
             label = "eps 1e-3, no refinement" if budget == 0 else f"refined, budget {budget}"
             margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, solver="osqp",
-                                        refine_max_iter=budget)
+                                        refine_max_iter=budget, tracking=cfg.tracking)
             rows.append({"scenario": scenario, "planner": label, "refine_max_iter": budget,
                          **margin})
         for solver in cfg.solvers:
-            margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, solver=solver)
+            margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, solver=solver,
+                                        tracking=cfg.tracking)
             rows.append({"scenario": scenario, "planner": f"solver {solver}",
                          "refine_max_iter": "", **margin})
-        margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, **REFERENCE)
+        margin = closed_loop_margin(scenario, cfg.seeds, p=cfg.p, tracking=cfg.tracking,
+                                    **REFERENCE)
         rows.append({"scenario": scenario, "planner": "reference, eps 1e-5",
                      "refine_max_iter": "", **margin})
     fig, ax = plt.subplots(figsize=(7, 4.5))

@@ -2,9 +2,10 @@
 
 (a) Open loop. At the first control step of a closed-loop SMPC episode where an obstacle
     constraint is active (its planned slack below 1 cm), N worlds are drawn from the env's own
-    generative model conditioned on what the agent saw: the true obstacle is the detection
-    minus an error of the env's detection model (per-episode offset and per-step jitter, as
-    the observation reports their std); the true wind is the forecast plus an error path of
+    generative model conditioned on what the agent saw: the true obstacle is the planner's
+    estimate (the tracked detection, agents/tracking.py) minus an error with the std the
+    planner was given (the per-episode offset and what tracking left of the per-step
+    jitter); the true wind is the forecast plus an error path of
     the env's forecast-error process (bias, trend, AR(1) turbulence from zero, the gust
     location error evaluated where the sampled vehicle really is). The real plant (RK4
     sub-steps) is rolled with the plan's inputs and its feedback law u = h + K (x - z). Per
@@ -28,7 +29,7 @@ from numba import njit
 
 from ..agents.smpc_agent import SMPCAgent
 from ..benchmark.metrics import wilson_ci
-from ..envs.layout import EGO, obstacle_slots, road_info, wind_forecast
+from ..envs.layout import EGO, road_info, wind_forecast
 from ..envs.rollout import rollout
 from ..obstacles.geometry import rectangles_signed_distance
 from ..vehicle.dynamics import rk4_step_batch
@@ -71,7 +72,8 @@ def _contacts(X, centers, head_o, half_o, ego_len, ego_wid):
 
 def _active_step(agent, env, seed, max_steps=400):
     """Run the SMPC until its plan has an active obstacle constraint; returns (obs, plan,
-    slot, k, s_abs) or None."""
+    slot, k, s_abs, slots) or None; ``slots`` are the obstacle slots the plan was made from
+    (the tracked detections, agents/tracking.py)."""
     obs, _ = env.reset(seed=seed)
     agent.reset()
     for _ in range(max_steps):
@@ -86,7 +88,7 @@ def _active_step(agent, env, seed, max_steps=400):
                 k = int(np.argmin(slack))
                 if (slack[k] < ACTIVE_SLACK and plan.gamma_obstacles[j, k] > 1e-3
                         and 2 <= k < MAX_ACTIVE_STEP):
-                    return obs, plan, int(j), k, float(s_abs)
+                    return obs, plan, int(j), k, float(s_abs), agent.inputs[0].obstacles
         obs, _, term, trunc, _ = env.step(action)
         if term or trunc:
             return None
@@ -103,14 +105,14 @@ def open_loop(scenario: str, vehicle: str, p: float, seed: int, n: int) -> dict 
     found = _active_step(agent, env, seed)
     if found is None:
         return None
-    obs, plan, j, k_act, s_abs = found
+    obs, plan, j, k_act, s_abs, slots = found
     cfg = env.unwrapped.config
     wind = env.unwrapped.wind_state
     planner = agent.planners[0]
     rng = np.random.default_rng(seed)
     T, dt = plan.inputs.shape[0], cfg.dt
-    slot = obstacle_slots(obs.astype(float))[j]
-    # the true obstacle: detection minus an error of the detection model
+    slot = slots[j]
+    # the true obstacle: the planner's estimate minus an error of the std it was given
     e = rng.standard_normal((n, 2)) * slot[7:9]
     centers = plan.obstacle_centers[j][None] - e[:, None, :]  # (n, T, 2), planner frame
     # the true wind: forecast + an error path of the env's forecast-error process

@@ -13,8 +13,8 @@ env's own error model, conditioned on what the agent saw:
   tau_i(t)`` with ``z_i``, ``b_i``, ``g_i`` drawn from the published location, bias and trend
   std and ``tau_i`` an AR(1) path of the turbulence from tau_0, evaluated where the sampled
   vehicle really is and when it gets there;
-* each detected obstacle: the detection minus a draw of the detection error (the std the
-  observation reports).
+* each detected obstacle: the planner's estimate (the tracked detection,
+  agents/tracking.py) minus a draw of its error, with the std the planner was given.
 
 The real plant (RK4 sub-steps of the env) is rolled out with the plan's inputs and its feedback
 ``u = h + K (x - z)``. For every active constraint the violation fraction of the untightened
@@ -35,7 +35,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..agents.smpc_agent import SMPCAgent
-from ..envs.layout import EGO, obstacle_slots
+from ..envs.layout import EGO
 from ..vehicle.dynamics import rk4_step_batch
 from ..wind import mean_profile
 from .common import StudyResult, figure, save_figure
@@ -83,7 +83,8 @@ def _active(plan) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
 
 def _first_active_plans(agent, env, seed: int, max_steps: int) -> dict[str, tuple]:
     """Run the SMPC; the first plan with an active road row and the first with an active
-    obstacle row: {kind: (obs, plan, rows, s_abs, turbulence now)} (either may be missing)."""
+    obstacle row: {kind: (obs, plan, rows, s_abs, turbulence now, the obstacle slots the plan
+    was made from)} (either may be missing)."""
     obs, _ = env.reset(seed=seed)
     agent.reset()
     found: dict[str, tuple] = {}
@@ -94,7 +95,8 @@ def _first_active_plans(agent, env, seed: int, max_steps: int) -> dict[str, tupl
         plan = agent.last_plan
         for kind, rows in zip(("road", "obstacle"), _active(plan), strict=True):
             if rows and kind not in found:
-                found[kind] = (obs.copy(), plan, rows, s_abs, turb)  # a new Plan each step
+                found[kind] = (obs.copy(), plan, rows, s_abs, turb,  # a new Plan each step
+                               agent.inputs[0].obstacles)
         if len(found) == 2:
             break
         obs, _, term, trunc, _ = env.step(action)
@@ -145,7 +147,7 @@ def plan_check(scenario: str, vehicle: str, p: float, seed: int, n: int,
     below = agent.below_p_share["total"]
     env.close()
     rows = []
-    for kind, (obs, plan, active, s_abs, turb0) in sorted(found.items()):
+    for kind, (obs, plan, active, s_abs, turb0, slots) in sorted(found.items()):
         rng = np.random.default_rng([seed, int(round(1000 * p)), kind == "road"])
         X = _worlds(plan, obs, s_abs, turb0, cfg, wind, planner, rng, n)
         T, dt = plan.inputs.shape[0], cfg.dt
@@ -161,7 +163,7 @@ def plan_check(scenario: str, vehicle: str, p: float, seed: int, n: int,
                        planned_std_m=float(np.sqrt(max(plan.sigma[k + 1, 4, 4], 0.0))))
         else:  # the most tightened active obstacle row
             j, k = max(active, key=lambda r: plan.gamma_obstacles[r[0], r[1]])
-            slot = obstacle_slots(obs.astype(float))[j]
+            slot = slots[j]
             e = rng.standard_normal((n, 2)) * slot[7:9]
             nrm = plan.normals[j, k]
             r0 = plan.rhs[j, k] - plan.gamma_obstacles[j, k]
