@@ -7,7 +7,8 @@ from .baseline import LaneKeepingAgent
 from .rl import RLAgent, load_rl_agent
 from .safety_filter import SafetyFilterAgent
 from .smpc_agent import MPCAgent, SMPCAgent, decode_observation, load_agent_presets
+from .tracking import DetectionTracker, TrackingSettings
 
-__all__ = ["Episode", "LaneKeepingAgent", "MPCAgent", "RLAgent", "SafetyFilterAgent", "SMPCAgent",
-           "decode_observation", "load_agent_presets", "load_rl_agent", "physical_to_action",
-           "rollout"]
+__all__ = ["DetectionTracker", "Episode", "LaneKeepingAgent", "MPCAgent", "RLAgent",
+           "SafetyFilterAgent", "SMPCAgent", "TrackingSettings", "decode_observation",
+           "load_agent_presets", "load_rl_agent", "physical_to_action", "rollout"]

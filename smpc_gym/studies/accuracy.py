@@ -119,18 +119,27 @@ def run(cfg: AccuracyConfig, out: Path) -> StudyResult:
                                f"{r['step_p99_ms']:.1f} ms, plans off by up to "
                                f"{r['max_violation_m']:.3f} m)"
                                for v, r in zip(cfg.solvers, exact, strict=True)))
-    text = ("Receding-horizon SMPC (p = {p}, T = 80) over {n} evaluation seeds per scenario. "
-            "Mean minimum clearance in closed loop: {parts}. OSQP's tolerance at eps 1e-3 is "
-            "relative to the largest row of the QP (positions of up to 100 m), so the plans it "
-            "returns can break the tightened obstacle constraints by centimetres exactly when "
-            "they matter, during an avoidance; the closed loop then keeps only part of the "
-            "margin the chance constraints were designed for. Iterating ADMM on until every "
-            "constraint holds to 1 cm (solver osqp, `refine_tolerance`) recovers part of it, "
-            "its budget trading the margin against the step time's tail; the exact paths "
-            "(PIQP's interior point alone, the default hybrid: PIQP only where OSQP's "
-            "answer is off by more than 1 cm, or DAQP's active set on the condensed QP) "
-            "keep the reference's margin with every plan within 1 cm. The medians hardly "
-            "move except PIQP's (no warm start): the extra work is needed only near "
-            "obstacles.").format(
-                p=cfg.p, n=len(cfg.seeds), parts="; ".join(parts))
+    def gap(s: str) -> float:
+        return (get(s, "reference, eps 1e-5")["mean_min_clearance_m"]
+                - get(s, "eps 1e-3, no refinement")["mean_min_clearance_m"])
+
+    gaps = ", ".join(f"{s}: {gap(s):.2f} m" for s in cfg.scenarios)
+    detections = ("tracked (the agent's default, `smpc_gym.agents.tracking`)" if cfg.tracking
+                  else "as they come (`tracking=False`: the estimate jumps with the per-step "
+                  "jitter)")
+    text = ("Receding-horizon SMPC (p = {p}, T = 80) over {n} evaluation seeds per scenario, "
+            "detections {detections}. Mean minimum clearance in closed loop: {parts}. "
+            "OSQP's tolerance at eps 1e-3 is relative to the largest row of the QP (positions "
+            "of up to 100 m), so the plans it returns can break the tightened obstacle "
+            "constraints by centimetres during an avoidance; the unrefined planner keeps "
+            "less margin than the reference by {gaps}. Iterating ADMM on until every "
+            "constraint holds to 1 cm (solver osqp, `refine_tolerance`) closes part of that "
+            "gap, its budget trading the margin against the step time's tail; the exact paths "
+            "(PIQP's interior point alone, the default hybrid: PIQP only where OSQP's answer "
+            "is off by more than 1 cm, or DAQP's active set on the condensed QP) keep every "
+            "plan within 1 cm. The gap is large on raw detections, whose jitter moves the "
+            "obstacle rows at every step, and small on tracked ones (run the study with "
+            "`tracking: false` in its config for the other case).").format(
+                p=cfg.p, n=len(cfg.seeds), parts="; ".join(parts), gaps=gaps,
+                detections=detections)
     return StudyResult("accuracy", rows, [path], text, claims)
