@@ -155,7 +155,9 @@ def test_evaluate_policy_runs_ppo_sac_and_smpc_alike():
 
 @pytest.mark.parametrize("name", ["ppo_Crosswind", "sac_Crosswind", "ppo_StaticObstacle",
                                   "sac_StaticObstacle", "ppo_HighwayReplay_train",
-                                  "sac_HighwayReplay_train", "ppo_lag_HighwayReplay_train"])
+                                  "sac_HighwayReplay_train", "ppo_lag_HighwayReplay_train",
+                                  "ppo_HighwayMergeReplay_train",
+                                  "ppo_HighwayLaneDropReplay_train"])
 def test_shipped_checkpoints_load_and_run(name):
     if not (CHECKPOINT_DIR / f"{name}.json").is_file():
         pytest.fail(f"shipped checkpoint {name} missing from {CHECKPOINT_DIR}")
@@ -164,7 +166,7 @@ def test_shipped_checkpoints_load_and_run(name):
     algo = next(a for a in ("ppo_lag", "ppo", "sac") if name.startswith(a + "_"))
     scenario = name[len(algo) + 1:]  # e.g. HighwayReplay_train
     assert agent.meta["algo"] == algo
-    assert env_id.endswith(scenario.split("_")[0] + "-v0")
+    assert env_id.split("/")[-1].rsplit("-", 1)[0] == scenario.split("_")[0]
     if scenario.endswith("_train"):  # trained on the training scenes only
         assert kwargs == {"episodes": "train"}
     env = gym.make(env_id, **kwargs)

@@ -1,24 +1,33 @@
 # Every traffic scene, live and replayed, 50 evaluation seeds per cell: the planners, the lane
-# keeper, and the RL baselines where a checkpoint exists (trained on the recording's 40
-# training scenes; HighwayReplay_heldout holds the other 10). No RL agent is trained on the
-# merge, lane-drop, live-highway or NGSIM scenes: there the RL agents and their filtered
-# versions are skipped. `smpc-gym bench benchmarks/suites/traffic.yaml --workers 2`
+# keeper, and the RL baselines where a checkpoint exists. The replayed highway, merge and
+# lane-drop recordings hold 50 scenes each; RL trained on the first 40 (the `_train` presets)
+# and is evaluated on the other 10 (`_heldout`). No RL agent is trained on the live highway,
+# merge and lane-drop scenes nor on NGSIM: there the RL agents and their filtered versions are
+# skipped. `smpc-gym bench benchmarks/suites/traffic.yaml --workers 2`
 name: traffic
-scenarios: [HighwayMerge, HighwayMergeReplay, HighwayLaneDrop, HighwayLaneDropReplay,
-            HighwayReplay_heldout, HighwayTraffic, NGSIM, NGSIM_US101]
+scenarios: [HighwayMerge, HighwayMergeReplay, HighwayMergeReplay_heldout, HighwayLaneDrop,
+            HighwayLaneDropReplay, HighwayLaneDropReplay_heldout, HighwayReplay_heldout,
+            HighwayTraffic, NGSIM, NGSIM_US101]
 agents: [smpc_p0.9, mpc, lane_keeping, ppo, sac, ppo_lag, ppo+filter, sac+filter]
 seeds: {start: 10000, count: 50}
 checkpoints:
   ppo: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
-        HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
-        HighwayReplay_heldout: ppo_HighwayReplay_train}
+             HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
+             HighwayReplay_heldout: ppo_HighwayReplay_train,
+             HighwayMergeReplay_heldout: ppo_HighwayMergeReplay_train,
+             HighwayLaneDropReplay_heldout: ppo_HighwayLaneDropReplay_train}
   sac: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
-        HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
-        HighwayReplay_heldout: sac_HighwayReplay_train}
+             HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
+             HighwayMergeReplay_heldout: skip, HighwayLaneDropReplay_heldout: skip,
+             HighwayReplay_heldout: sac_HighwayReplay_train}
   ppo_lag: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
             HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
+            HighwayMergeReplay_heldout: skip, HighwayLaneDropReplay_heldout: skip,
             HighwayReplay_heldout: ppo_lag_HighwayReplay_train}
-  ppo+filter: &filter_skip {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
-                            HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip,
-                            NGSIM_US101: skip}
-  sac+filter: *filter_skip
+  ppo+filter: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
+               HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip,
+               NGSIM_US101: skip}
+  sac+filter: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
+               HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip,
+               NGSIM_US101: skip, HighwayMergeReplay_heldout: skip,
+               HighwayLaneDropReplay_heldout: skip}
