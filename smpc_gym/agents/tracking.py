@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..envs.layout import OBSTACLE_FIELDS
 
@@ -81,10 +82,8 @@ class DetectionTracker:
         """Forget every track (a new episode)."""
         self._odometer = 0.0  # the ego's s (m) since the episode began, integrated
         self._s_dot: float | None = None
-        self._pos = np.zeros((0, 2))  # tracks: (s, e_y) in the odometer's frame
-        self._vel = np.zeros((0, 2))
-        self._var = np.zeros((0, 2))  # variance of what is left of the jitter
-        self._n = np.zeros(0, dtype=int)
+        self._tracks = np.zeros((0, 7))  # per track: s, e_y (odometer frame), v_s, v_ey,
+        # variance left of the jitter (s, e_y), detections fused
 
     def __call__(self, slots: np.ndarray, x0: np.ndarray, curvature: float) -> np.ndarray:
         """Fused copy of ``slots`` ((K, 10), layout.py) given the ego's measured state
@@ -97,42 +96,67 @@ class DetectionTracker:
         if self._s_dot is not None:
             self._odometer += 0.5 * (self._s_dot + s_dot) * self.dt
         self._s_dot = s_dot
-        present = np.flatnonzero(slots[:, PRESENT] > 0.5)
-        z = np.column_stack([slots[present, DS] + self._odometer, slots[present, DEY] + ey])
-        v = slots[present][:, [VS, VEY]]
-        pred = self._pos + self._vel * self.dt
-        match = self._associate(pred, z)
-        pos = z.copy()
-        var = np.tile(self.jitter_var, (len(present), 1))
-        n = np.ones(len(present), dtype=int)
-        q = self.settings.model_std ** 2
-        for i, t in enumerate(match):
-            if t < 0:
-                continue
-            n[i] = self._n[t] + 1
-            a = max(1.0 / n[i], self.settings.alpha_min)
-            pos[i] = pred[t] + a * (z[i] - pred[t])
-            var[i] = (1.0 - a) ** 2 * (self._var[t] + q) + a * a * self.jitter_var
-        self._pos, self._vel, self._var, self._n = pos, v, var, n
-        slots[present, DS] = pos[:, 0] - self._odometer
-        slots[present, DEY] = pos[:, 1] - ey
-        std = np.sqrt(self.offset_var + var)
-        slots[present, SIG_S], slots[present, SIG_EY] = std[:, 0], std[:, 1]
+        st = self.settings
+        self._tracks = _fuse(slots, self._tracks, self._odometer, ey, self.dt,
+                             self.jitter_var, self.offset_var, st.alpha_min, st.gate,
+                             st.model_std ** 2)
         return slots
 
-    def _associate(self, pred: np.ndarray, z: np.ndarray) -> list[int]:
-        """For each detection the index of its track (-1: a new one): nearest pairs first,
-        within the gate, each track used once."""
-        match = [-1] * len(z)
-        if len(pred) == 0 or len(z) == 0:
-            return match
-        d = np.hypot(z[:, None, 0] - pred[None, :, 0], z[:, None, 1] - pred[None, :, 1])
-        used = set()
-        for flat in np.argsort(d, axis=None):
-            i, t = divmod(int(flat), len(pred))
-            if d[i, t] > self.settings.gate:
-                break
-            if match[i] < 0 and t not in used:
-                match[i] = t
-                used.add(t)
-        return match
+
+@njit(cache=True)
+def _fuse(slots, tracks, odometer, ey, dt, jitter_var, offset_var, alpha_min, gate, q):
+    """One step of the tracker (module docstring), ``slots`` rewritten in place; returns the
+    new tracks. Association: nearest (detection, predicted track) pair first, within
+    ``gate``, each track used once."""
+    m = 0
+    idx = np.empty(slots.shape[0], dtype=np.int64)
+    for k in range(slots.shape[0]):
+        if slots[k, PRESENT] > 0.5:
+            idx[m] = k
+            m += 1
+    nt = tracks.shape[0]
+    z = np.empty((m, 2))
+    for i in range(m):
+        z[i, 0] = slots[idx[i], DS] + odometer
+        z[i, 1] = slots[idx[i], DEY] + ey
+    pred = np.empty((nt, 2))
+    for t in range(nt):
+        pred[t, 0] = tracks[t, 0] + tracks[t, 2] * dt
+        pred[t, 1] = tracks[t, 1] + tracks[t, 3] * dt
+    match = np.full(m, -1)
+    used = np.zeros(nt, dtype=np.bool_)
+    for _ in range(min(m, nt)):
+        best, bi, bt = gate, -1, -1
+        for i in range(m):
+            if match[i] >= 0:
+                continue
+            for t in range(nt):
+                if used[t]:
+                    continue
+                d = np.hypot(z[i, 0] - pred[t, 0], z[i, 1] - pred[t, 1])
+                if d <= best:
+                    best, bi, bt = d, i, t
+        if bi < 0:
+            break
+        match[bi] = bt
+        used[bt] = True
+    out = np.empty((m, 7))
+    for i in range(m):
+        k = idx[i]
+        t = match[i]
+        if t < 0:
+            out[i, 0], out[i, 1] = z[i, 0], z[i, 1]
+            out[i, 4], out[i, 5], out[i, 6] = jitter_var[0], jitter_var[1], 1.0
+        else:
+            n = tracks[t, 6] + 1.0
+            a = max(1.0 / n, alpha_min)
+            for j in range(2):
+                out[i, j] = pred[t, j] + a * (z[i, j] - pred[t, j])
+                out[i, 4 + j] = (1.0 - a) ** 2 * (tracks[t, 4 + j] + q) + a * a * jitter_var[j]
+            out[i, 6] = n
+        out[i, 2], out[i, 3] = slots[k, VS], slots[k, VEY]
+        slots[k, DS] = out[i, 0] - odometer
+        slots[k, DEY] = out[i, 1] - ey
+        slots[k, SIG_S] = np.sqrt(offset_var[0] + out[i, 4])
+        slots[k, SIG_EY] = np.sqrt(offset_var[1] + out[i, 5])
+    return out
