@@ -157,11 +157,12 @@ def test_agent_below_p_share_follows_the_plan_statuses():
 
 @pytest.mark.slow
 def test_lower_p_falls_to_the_highest_level_that_needs_no_slack():
-    # beside the stopped car (seed 96000, step 93) a new detection makes the p = 0.9 problem
-    # need slack within the steering-rate limit; p = 0.8 needs none
+    # beside the stopped car (seed 96000, step 93) a new raw detection (untracked: its
+    # jitter moves the obstacle) makes the p = 0.9 problem need slack within the
+    # steering-rate limit; p = 0.8 needs none
     def plan_at(levels):
         env = gym.make("smpc_gym/StaticObstacle-v1")
-        agent = SMPCAgent(env, p=0.9, fallback_ps=levels)
+        agent = SMPCAgent(env, p=0.9, fallback_ps=levels, tracking=False)
         obs, _ = env.reset(seed=96000)
         for _ in range(93):
             obs, *_ = env.step(agent.predict(obs)[0])
