@@ -133,18 +133,15 @@ class SMPCAgent:
             home = road.reference_lane if scenario.target_lane is None else scenario.target_lane
             self._lanes = (np.array([road.lane_center(i) for i in range(road.n_lanes)]), home,
                            road.lane_width, lc, 0.5 * scenario.params.width + road.margin)
-        self._tracking = None
-        if tracking is not False and tracking is not None and scenario is not None:
-            ts = tracking if isinstance(tracking, TrackingSettings) else None
-            if isinstance(tracking, dict):
-                refuse_unknown(TrackingSettings, tracking, "tracking option")
-                ts = TrackingSettings(**tracking)
-            elif tracking is not True and ts is None:
-                raise ValueError(f"tracking must be True, False, a dict or TrackingSettings, "
-                                 f"got {tracking!r}")
-            det = scenario.detection
-            self._tracking = ((det.offset_std_s, det.offset_std_ey),
-                              (det.jitter_std_s, det.jitter_std_ey), ts)
+        if isinstance(tracking, dict):
+            refuse_unknown(TrackingSettings, tracking, "tracking option")
+            tracking = TrackingSettings(**tracking)
+        elif not (isinstance(tracking, TrackingSettings) or tracking in (True, False, None)):
+            raise ValueError(f"tracking must be True, False, a dict or TrackingSettings, "
+                             f"got {tracking!r}")
+        self._tracking = None  # (the scenario's detection error model, TrackingSettings)
+        if tracking not in (False, None) and scenario is not None:
+            self._tracking = (scenario.detection, None if tracking is True else tracking)
         self.choosers: list[LaneChooser] = []
         self.trackers: list[DetectionTracker] = []
         """One per batch row: the detections fused over time (agents/tracking.py); empty
@@ -166,8 +163,10 @@ class SMPCAgent:
                 self.choosers.append(LaneChooser(centres, home, width, self.dt, lc,
                                                  edge_offset=offset))
             if self._tracking is not None:
-                offset_std, jitter_std, ts = self._tracking
-                self.trackers.append(DetectionTracker(offset_std, jitter_std, self.dt, ts))
+                det, ts = self._tracking
+                self.trackers.append(DetectionTracker((det.offset_std_s, det.offset_std_ey),
+                                                      (det.jitter_std_s, det.jitter_std_ey),
+                                                      self.dt, ts))
             self.plans.append(None)
             self.inputs.append(None)
             self._step_in_plan.append(0)
