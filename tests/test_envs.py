@@ -451,3 +451,20 @@ def test_the_env_constants_are_named_fields_of_the_config():
                 "crash_penalty": cfg.reward.crash_penalty}
     for name, value in expected.items():
         assert c[name][0] == value, name
+
+
+def test_wind_state_reports_the_turbulence_the_forecast_decays_from():
+    """``wind_state.turbulence`` is the present step's (the core advances it): the forecast's
+    first value is the mean profile at the ego plus the bias plus that turbulence."""
+    from smpc_gym.wind import mean_profile
+
+    env = gym.make("smpc_gym/Crosswind-v1", wind={"forecast_location_std": 0.0})
+    obs, _ = env.reset(seed=3)
+    for _ in range(60):
+        obs, *_ = env.step(np.zeros(2, np.float32))
+    w = env.unwrapped.wind_state
+    s = float(env.unwrapped.state[5])
+    expected = w.sign * mean_profile(s, env.unwrapped.config.wind.mean, w.table, w.shift) \
+        + w.bias + w.turbulence
+    assert abs(float(obs[WIND0]) - expected) < 1e-4
+    assert w.turbulence != 0.0

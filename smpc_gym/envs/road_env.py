@@ -323,7 +323,10 @@ class RoadEnv(gym.Env):
     @property
     def wind_state(self) -> WindState | None:
         """This episode's wind draw (sign, forecast errors, turbulence now): for analysis and
-        the calibration study's generative model, not for agents."""
+        the calibration study's generative model, not for agents). Its ``turbulence`` is the
+        present step's, the value the plant applies next and the forecast decays from."""
+        if self._wind is not None and self._st is not None:
+            self._wind.turbulence = float(self._st[core.S_TURB])  # the core advances it
         return self._wind
 
     @property
