@@ -7,7 +7,10 @@ x: the at-fault collision rate (the scene's collision rate where nothing is attr
 its Wilson 95 % interval; y: the mean return with its bootstrap 95 % interval. Agents on the
 front (no other agent has at least their return at no more risk, and strictly better on one
 axis) are drawn filled. One figure per scenario, ``pareto_<scenario>.png``, and a table on
-stdout. A later folder's cell (scenario, agent) replaces an earlier folder's.
+stdout; its last two columns set each agent against ``--reference`` (default the SMPC,
+``smpc_p0.9``) on each axis: "higher" / "lower" where the two 95 % intervals do not overlap,
+"=" where they do (the two cannot be told apart on these seeds). A later folder's cell
+(scenario, agent) replaces an earlier folder's.
 """
 
 from __future__ import annotations
@@ -48,10 +51,22 @@ def front(points: dict[str, tuple[float, float]]) -> set[str]:
     return keep
 
 
+def versus(a: tuple[float, float, float], b: tuple[float, float, float]) -> str:
+    """"higher" / "lower" when interval ``a`` = (value, lo, hi) lies wholly above / below
+    ``b``, "=" when they overlap."""
+    if a[1] > b[2]:
+        return "higher"
+    if a[2] < b[1]:
+        return "lower"
+    return "="
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("folders", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, default=Path("out/pareto"))
+    ap.add_argument("--reference", default="smpc_p0.9",
+                    help="the agent every other is set against (default smpc_p0.9)")
     args = ap.parse_args()
     import matplotlib
 
@@ -59,8 +74,10 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     args.out.mkdir(parents=True, exist_ok=True)
-    print("| scenario | agent | n | at-fault rate [95 %] | return [95 %] | on the front |")
-    print("|---|---|---|---|---|---|")
+    ref = args.reference
+    print(f"| scenario | agent | n | at-fault rate [95 %] | return [95 %] | on the front | "
+          f"at-fault vs {ref} | return vs {ref} |")
+    print("|---|---|---|---|---|---|---|---|")
     for scen, agents in read_cells(args.folders).items():
         stats = {a: (aggregate(rows, "collision_at_fault"), aggregate(rows, "return"))
                  for a, rows in agents.items()}
@@ -70,8 +87,13 @@ def main() -> None:
             c = agent_color(a)
             ax.errorbar([r], [g], xerr=[[r - rlo], [rhi - r]], yerr=[[g - glo], [ghi - g]],
                         fmt="o", color=c, mfc=c if a in best else "white", capsize=3, label=a)
+            ax.annotate(a, (r, g), textcoords="offset points", xytext=(6, 4), fontsize=7,
+                        color=c)
+            vs = ((versus((r, rlo, rhi), stats[ref][0]), versus((g, glo, ghi), stats[ref][1]))
+                  if ref in stats and a != ref else ("", ""))
             print(f"| {scen} | {a} | {len(agents[a])} | {r:.2f} [{rlo:.2f}, {rhi:.2f}] | "
-                  f"{g:.0f} [{glo:.0f}, {ghi:.0f}] | {'yes' if a in best else ''} |")
+                  f"{g:.0f} [{glo:.0f}, {ghi:.0f}] | {'yes' if a in best else ''} | "
+                  f"{vs[0]} | {vs[1]} |")
         ax.set_xlabel("at-fault collision rate (Wilson 95 %)")
         ax.set_ylabel("return (bootstrap 95 %)")
         ax.set_title(f"{scen}: filled = on the front")
