@@ -118,3 +118,16 @@ def test_horizon_bus_road_bound_keeps_the_promise_after_the_wind_edge(out):
     n = sum(r["samples"] for r in road)
     rate = sum(r["violation"] * r["samples"] for r in road) / n
     assert rate <= 0.12, rate
+
+
+def test_bus_planned_spread_follows_the_plant_across_the_side_force_saturation():
+    """Crosswind puts the bus's relative wind angle at C_y's saturation (22 deg); a plan's e_y
+    spread along the horizon against the Monte Carlo of the RK4 plant with re-drawn forecast
+    errors stays within 0.8-1.3 (with the exact slope at the forecast mean, 1.15-1.62 on this
+    seed)."""
+    from smpc_gym.studies.horizon import plan_check
+
+    rows = plan_check("Crosswind", "bus", 0.9, 98015, 400)["rows"]
+    assert rows
+    for r in rows:
+        assert 0.8 <= r["spread_ratio_min"] and r["spread_ratio_max"] <= 1.3, r

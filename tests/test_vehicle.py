@@ -111,6 +111,26 @@ def test_aero_force_small_angle_formula_and_sign():
     assert aero_side_force(U, 0.0, 0.0, 0.0, -w, p) == pytest.approx(-y)
 
 
+def test_expected_side_force_slope_is_the_best_linear_fit_over_the_winds_spread():
+    """Across the saturation of C_y (relative wind angle 22 deg at 25 m/s: w_y = 10.1 m/s) the
+    exact slope jumps about 4x; the expected slope equals Cov(Y_w, w) / var(w) of a sampled
+    wind (Stein's lemma), and the exact slope at zero spread."""
+    from smpc_gym.vehicle.dynamics import expected_side_force_slope, side_force_slope
+
+    p = VEHICLE_PRESETS["bus"].as_array()
+    lo, hi = side_force_slope(25.0, 0, 0, 0, 9.5, p), side_force_slope(25.0, 0, 0, 0, 10.7, p)
+    assert lo > 3 * hi > 0
+    w = 10.0 + 1.2 * np.random.default_rng(0).standard_normal(200_000)
+    y = np.array([aero_side_force(25.0, 0.0, 0.0, 0.0, wi, p) for wi in w])
+    fit = np.cov(y, w)[0, 1] / np.var(w)
+    assert expected_side_force_slope(25.0, 0, 0, 0, 10.0, 1.2, p) == pytest.approx(fit, rel=0.05)
+    assert expected_side_force_slope(25.0, 0, 0, 0, 10.0, 0.0, p) == \
+        side_force_slope(25.0, 0, 0, 0, 10.0, p)
+    J, _, Jw = continuous_jacobian(np.array([25.0, 0, 0, 0, 0, 0]), np.zeros(2), 0, 0, 0,
+                                   10.0, p)
+    assert Jw[1] == pytest.approx(side_force_slope(25.0, 0, 0, 0, 10.0, p) / p[0])
+
+
 def _yaw_response(prm, x_cp):
     p = prm.replace(x_cp=x_cp).as_array()
     x = np.array([25.0, 0, 0, 0, 0, 0.0])

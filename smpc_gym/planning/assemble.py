@@ -268,7 +268,10 @@ def _stage_values(model, scene, Xg, Ug, Kfb, zq, sides, order, index, values, ou
         if curv.shape[0] > 1:
             dkap[k] = interp1(xs[k, S], s_grid, dcurv)
     if ltv:
-        A, B, c, Ew = ltv_matrices(xs, Ug, kappa, dkap, np.zeros(T), w_mean, dt, p, exact)
+        # Ew: the side force's slope averaged over the wind's spread (zero spread: the exact
+        # slope), so the covariance follows the plant across the saturation of C_y
+        A, B, c, Ew = ltv_matrices(xs, Ug, kappa, dkap, np.zeros(T), w_mean, dt, p, exact,
+                                   w_std)
         if rollout:  # the affine term that makes the model exact along the rollout
             for k in range(T):
                 for i in range(6):

@@ -158,6 +158,47 @@ def wind_force_gain(vx, p):
     return 0.5 * p[P_RHO] * p[P_AREA] * p[P_CYB] * max(vx, p[P_VMIN])
 
 
+# 5-point Gauss-Hermite rule of the standard normal (weights normalised to sum 1)
+_z, _w = np.polynomial.hermite_e.hermegauss(5)
+_GH_Z, _GH_W = tuple(float(v) for v in _z), tuple(float(v) for v in _w / _w.sum())
+
+
+@njit(cache=True)
+def side_force_slope(vx, vy, e_psi, w_x, w_y, p):
+    """dY_w/dw_y (N per m/s) of :func:`aero_side_force`: the wind column of the exact
+    Jacobian. It jumps where the relative wind angle reaches ``beta_sat`` (C_y saturates)."""
+    ux, uy = relative_wind(vx, vy, e_psi, w_x, w_y)
+    if ux * ux + uy * uy <= 1e-12:
+        return 0.0
+    beta = atan2(uy, ux)
+    bs = p[P_BSAT]
+    if abs(beta) < bs:
+        sat, dsat = beta, 1.0
+    else:
+        sat, dsat = (bs if beta > 0 else -bs), 0.0
+    k_aero = 0.5 * p[P_RHO] * p[P_AREA] * p[P_CYB]
+    dy_dux = k_aero * (-dsat * uy + 2 * sat * ux)
+    dy_duy = k_aero * (dsat * ux + 2 * sat * uy)
+    return -dy_dux * sin(e_psi) + dy_duy * cos(e_psi)
+
+
+@njit(cache=True)
+def expected_side_force_slope(vx, vy, e_psi, w_x, w_y, w_std, p):
+    """E[dY_w/dw_y] over a lateral wind ``w ~ N(w_y, w_std^2)``: the slope of the best linear
+    fit of Y_w(w) over the wind's spread (statistical linearisation), computed by Stein's
+    lemma as ``E[Y_w(w_y + w_std z) z] / w_std`` with the 5-point Gauss-Hermite rule (Y_w is
+    continuous where its slope jumps, so the rule stays accurate there). Across the
+    saturation of C_y it is what carries the wind's variance into the state (docs/model.md,
+    section Covariance propagation)."""
+    if w_std <= 0.0:
+        return side_force_slope(vx, vy, e_psi, w_x, w_y, p)
+    ce, se = cos(e_psi), sin(e_psi)
+    g = 0.0
+    for i in range(5):
+        g += _GH_W[i] * _GH_Z[i] * _aero(vx, vy, ce, se, w_x, w_y + w_std * _GH_Z[i], p)
+    return g / w_std
+
+
 @njit(cache=True)
 def lpv_continuous(v, kappa, p):
     """Continuous LPV model of thesis eq. 3.5-3.6 at speed ``v`` (>= vx_min) and curvature
@@ -307,14 +348,17 @@ def continuous_jacobian(x, u, kappa, dkappa_ds, w_x, w_y, p):
 
 
 @njit(cache=True)
-def ltv_matrices(xs, us, kappa, dkappa, w_x, w_y, dt, p, exact=False):
+def ltv_matrices(xs, us, kappa, dkappa, w_x, w_y, dt, p, exact=False, w_std=None):
     """Discretised exact linearisation along a trajectory (LTV model).
 
     ``xs`` (T, 6), ``us`` (T, 2), per-step ``kappa``, ``dkappa``, ``w_x``, ``w_y`` (T,).
     Returns ``A`` (T,6,6), ``B`` (T,6,2), affine ``c`` (T,6) and ``Ew`` (T,6) such that
     ``x_{k+1} ~ A_k x_k + B_k u_k + c_k + Ew_k (w_y - w_y,k)``. ``exact=False``: forward
     Euler of the Jacobian (as eq. 3.7); ``True``: exact zero-order hold of the linearisation
-    ``x' = J x + J_u u + d + J_w (w - w_k)``, ``d = f - J x_k - J_u u_k``.
+    ``x' = J x + J_u u + d + J_w (w - w_k)``, ``d = f - J x_k - J_u u_k``. With ``w_std``
+    (T,), the std of the wind at each step (m/s), ``Ew`` takes the side force's expected
+    slope over that spread (:func:`expected_side_force_slope`) instead of its slope at
+    ``w_y,k``; ``A``, ``B`` and ``c`` are unchanged.
     """
     T = xs.shape[0]
     A = np.zeros((T, 6, 6))
@@ -327,6 +371,10 @@ def ltv_matrices(xs, us, kappa, dkappa, w_x, w_y, dt, p, exact=False):
     work, gwork = zoh_work(4)
     for k in range(T):
         J, Ju, Jw = continuous_jacobian(xs[k], us[k], kappa[k], dkappa[k], w_x[k], w_y[k], p)
+        if w_std is not None:
+            g = expected_side_force_slope(xs[k, 0], xs[k, 1], xs[k, 3], w_x[k], w_y[k],
+                                          w_std[k], p)
+            Jw[1], Jw[2] = g / p[P_M], p[P_XCP] * g / p[P_IZ]
         f = vehicle_rhs(xs[k], us[k], kappa[k], w_x[k], w_y[k], p)
         for i in range(6):
             acc = f[i]
