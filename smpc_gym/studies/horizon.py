@@ -288,8 +288,13 @@ def _write_up(rows, cfg):
                      f"{_mean(sel, 'spread_ratio_max'):.2f} | "
                      f"{_mean(sel, 'offset_std_max_abs'):.2f} | "
                      f"{_mean(sel, 'episode_below_p_share'):.1%} |")
-    offset_ok = all(not _mean(sel, "offset_std_max_abs") >= 1.0 for sel in _cells(rows).values())
+    cells = _cells(rows).values()
+    offset_ok = all(not _mean(sel, "offset_std_max_abs") >= 1.0 for sel in cells)
+    spread = [(_mean(sel, "spread_ratio_min"), _mean(sel, "spread_ratio_max")) for sel in cells]
+    spread_ok = all(lo >= 0.8 and hi <= 1.25 for lo, hi in spread if np.isfinite(lo))
     claims = {"every cell's violation within [0.5 (1 - p), (1 - p) + 3 SE] (cells with a planned "
               "std of at least 5 mm)": bool(band_ok),
-              "mean offset below one planned std at every k (mean over plans)": bool(offset_ok)}
+              "mean offset below one planned std at every k (mean over plans)": bool(offset_ok),
+              "e_y spread ratio within 0.8-1.25 at every k (mean over plans of its minimum and "
+              "maximum)": bool(spread_ok)}
     return claims, "\n".join(lines)
