@@ -33,7 +33,7 @@ import numpy as np
 
 import smpc_gym
 from smpc_gym.agents.smpc_agent import SMPCAgent
-from smpc_gym.benchmark.metrics import wilson_ci
+from smpc_gym.benchmark.metrics import format_rate
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ("StaticObstacle", "Crosswind", "Crosswind_bus")
@@ -137,8 +137,7 @@ def _commit() -> str:
 
 
 def _rate(k: int, n: int) -> str:
-    r, lo, hi = wilson_ci(k, n)
-    return f"{k}/{n} = {r:.0%} [{lo:.0%}, {hi:.0%}]"
+    return format_rate(k, n, decimals=0)
 
 
 def _median_max(a: np.ndarray, fmt: str) -> str:

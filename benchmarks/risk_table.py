@@ -20,7 +20,7 @@ from collections import defaultdict
 from datetime import date
 from pathlib import Path
 
-from smpc_gym.benchmark.metrics import wilson_ci
+from smpc_gym.benchmark.metrics import format_rate
 
 ROOT = Path(__file__).resolve().parents[1]
 P_OF = {"mpc": 0.5, "smpc_p0.6": 0.6, "smpc_p0.8": 0.8, "smpc_p0.9": 0.9, "smpc_p0.95": 0.95,
@@ -28,8 +28,7 @@ P_OF = {"mpc": 0.5, "smpc_p0.6": 0.6, "smpc_p0.8": 0.8, "smpc_p0.9": 0.9, "smpc_
 
 
 def _cell(k: int, n: int) -> str:
-    rate, lo, hi = wilson_ci(k, n)
-    return f"{k}/{n} = {rate:.1%} [{lo:.1%}, {hi:.1%}]"
+    return format_rate(k, n)
 
 
 def table(folder: Path) -> list[str]:

@@ -145,6 +145,12 @@ def bootstrap_ci(x: np.ndarray, level: float = 0.95, n_resamples: int = BOOTSTRA
     return m, float(min(lo, m)), float(max(hi, m))
 
 
+def format_rate(k: int, n: int, decimals: int = 1) -> str:
+    """``"k/n = rate [lo, hi]"`` in percent with its Wilson 95% interval (:func:`wilson_ci`)."""
+    r, lo, hi = wilson_ci(k, n)
+    return f"{k}/{n} = {r:.{decimals}%} [{lo:.{decimals}%}, {hi:.{decimals}%}]"
+
+
 def wilson_ci(k: float, n: int, z: float = 1.96) -> tuple[float, float, float]:
     """Rate k/n with the Wilson score 95% interval; the bounds are clipped to [0, 1] and
     always contain the rate (exactly 0 / 1 at k = 0 / k = n, where rounding fell short)."""
