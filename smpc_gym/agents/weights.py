@@ -151,16 +151,15 @@ def _optimizers(algo: str, model) -> dict[str, Any]:
 
 
 def save_state(folder: Path, algo: str, model) -> None:
-    """Optimisers, counters and (SAC) the replay buffer, weights-only, into ``folder``."""
+    """Optimisers, the step count and (SAC) the replay buffer, weights-only, into ``folder``."""
     import torch
 
     state: dict[str, Any] = {k: o.state_dict() for k, o in _optimizers(algo, model).items()}
     if getattr(model, "log_ent_coef", None) is not None:
         state["log_ent_coef"] = model.log_ent_coef.detach().clone()
     torch.save(state, folder / "state.pt")
-    counters = {"num_timesteps": int(model.num_timesteps),
-                "n_updates": int(getattr(model, "_n_updates", 0)),
-                "episode_num": int(getattr(model, "_episode_num", 0))}
+    # SB3's update and episode counters are private (they only feed its logger): not kept
+    counters = {"num_timesteps": int(model.num_timesteps)}
     (folder / "state.json").write_text(json.dumps(counters))
     buf = getattr(model, "replay_buffer", None)
     if buf is not None:
@@ -183,8 +182,6 @@ def load_state(folder: Path, algo: str, model) -> None:
             model.log_ent_coef.copy_(state["log_ent_coef"])
     counters = json.loads((folder / "state.json").read_text())
     model.num_timesteps = int(counters["num_timesteps"])
-    model._n_updates = int(counters["n_updates"])
-    model._episode_num = int(counters["episode_num"])
     buf = getattr(model, "replay_buffer", None)
     path = folder / "replay_buffer.npz"
     if buf is not None and path.is_file():
