@@ -1,11 +1,12 @@
 """The closed-loop rate against p on the risk scenes: docs/risk.md from a bench folder.
 
     smpc-gym bench benchmarks/suites/risk.yaml --workers 2 --out out/risk
-    python benchmarks/risk_table.py out/risk [--out docs/risk.md]
+    python benchmarks/risk_table.py out/risk [out/risk_rerun ...] [--out docs/risk.md]
 
 Per scene and agent: the share of episodes with a body contact, with the CoG outside its
 eq. 3.8 bounds, and with either (Wilson 95% intervals), against the promise 1 - p, and the
 share of episodes with at least one plan run below the requested p (``lower_p``/``brake``).
+A later folder's cell (scenario, agent) replaces an earlier folder's.
 """
 
 from __future__ import annotations
@@ -31,12 +32,15 @@ def _cell(k: int, n: int) -> str:
     return format_rate(k, n)
 
 
-def table(folder: Path) -> list[str]:
-    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
-    with (folder / "episodes.csv").open() as f:
-        for r in csv.DictReader(f):
-            if r["status"] == "ok":
-                groups[(r["scenario"], r["agent"])].append(r)
+def table(folders: list[Path]) -> list[str]:
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for folder in folders:
+        here: dict[tuple[str, str], list[dict]] = defaultdict(list)
+        with (folder / "episodes.csv").open() as f:
+            for r in csv.DictReader(f):
+                if r["status"] == "ok":
+                    here[(r["scenario"], r["agent"])].append(r)
+        groups.update(here)
     lines = []
     for scen in sorted({s for s, _ in groups}):
         lines += [f"### {scen}", "",
@@ -60,11 +64,17 @@ def table(folder: Path) -> list[str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("folder", type=Path)
+    ap.add_argument("folders", type=Path, nargs="+")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "risk.md")
     args = ap.parse_args()
-    if not (args.folder / "episodes.csv").is_file():
-        sys.exit(f"{args.folder} holds no episodes.csv (run the risk suite into it first)")
+    runs = []
+    for folder in args.folders:
+        if not (folder / "episodes.csv").is_file():
+            sys.exit(f"{folder} holds no episodes.csv (run the risk suite into it first)")
+        manifest = folder / "manifest.json"
+        started = (json.loads(manifest.read_text()).get("started", "?")[:10]
+                   if manifest.is_file() else "?")
+        runs.append(f"`{folder.name}` (run {started})")
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
                             capture_output=True, text=True).stdout.strip() or "unknown"
     text = ["# Scenes where p makes a difference", "",
@@ -76,7 +86,9 @@ def main() -> None:
             "std per episode) and `StaticObstacle_bus_gust` (the bus passing it in an 8 m/s "
             "gust whose place, size and sign the forecast gets wrong). The chance constraints "
             "hold per constraint and step of a plan; an episode counts once if any of its "
-            "steps touched the obstacle or left the bounds.", "", *table(args.folder)]
+            "steps touched the obstacle or left the bounds.", "",
+            "Results folders, a later one's cells replacing an earlier one's: "
+            + ", ".join(runs) + ".", "", *table(args.folders)]
     args.out.write_text("\n".join(text) + "\n")
     print(f"-> {args.out}")
 
