@@ -157,7 +157,8 @@ def test_evaluate_policy_runs_ppo_sac_and_smpc_alike():
                                   "sac_StaticObstacle", "ppo_HighwayReplay_train",
                                   "sac_HighwayReplay_train", "ppo_lag_HighwayReplay_train",
                                   "ppo_HighwayMergeReplay_train",
-                                  "ppo_HighwayLaneDropReplay_train"])
+                                  "ppo_HighwayLaneDropReplay_train",
+                                  "sac_HighwayMergeReplay_train"])
 def test_shipped_checkpoints_load_and_run(name):
     if not (CHECKPOINT_DIR / f"{name}.json").is_file():
         pytest.fail(f"shipped checkpoint {name} missing from {CHECKPOINT_DIR}")
