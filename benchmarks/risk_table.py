@@ -55,7 +55,7 @@ def table(folders: list[Path]) -> list[str]:
             either = sum(float(r["any_violation"]) > 0 for r in rs)
             below = sum(1 for r in rs if r["plan_status"] and sum(
                 json.loads(r["plan_status"]).get(k, 0) for k in ("lower_p", "brake")) > 0)
-            promise = "-" if agent == "mpc" else f"{1 - P_OF.get(agent, float('nan')):.2f}"
+            promise = f"{1 - P_OF[agent]:.2f}" if agent in P_OF and agent != "mpc" else "-"
             lines.append(f"| {agent} | {promise} | {_cell(contact, n)} | {_cell(bound, n)} | "
                          f"{_cell(either, n)} | {below / n:.0%} |")
         lines.append("")

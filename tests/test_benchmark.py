@@ -180,11 +180,14 @@ def test_shipped_suites_validate():
         suite = load_suite(f)
         assert suite.tasks(), f
     default = load_suite()
-    # 3 scenarios with RL checkpoints x 8 agents, 5 without (NGSIM, merge and lane-drop
-    # replays, the two risk scenes) x 6 non-RL agents, 5 seeds each
-    assert len(default.tasks()) == (3 * 8 + 5 * 6) * 5
-    for scene in ("NGSIM", "StaticObstacle_noisy", "StaticObstacle_bus_gust"):
+    # 3 scenarios with PPO and SAC checkpoints x 8 agents, the two risk scenes with PPO only
+    # x 7, 3 without RL (NGSIM, merge and lane-drop replays) x 6 non-RL agents, 5 seeds each
+    assert len(default.tasks()) == (3 * 8 + 2 * 7 + 3 * 6) * 5
+    for scene in ("NGSIM", "HighwayMergeReplay"):
         assert not [t for t in default.tasks() if t["scenario"] == scene and t["agent"] == "ppo"]
+    for scene in ("StaticObstacle_noisy", "StaticObstacle_bus_gust"):
+        assert [t for t in default.tasks() if t["scenario"] == scene and t["agent"] == "ppo"]
+        assert not [t for t in default.tasks() if t["scenario"] == scene and t["agent"] == "sac"]
 
 
 def test_skip_leaves_an_rl_agent_out_on_that_scenario(tmp_path):

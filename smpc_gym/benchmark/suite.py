@@ -66,12 +66,12 @@ DEFAULT_SUITE: dict[str, Any] = {
                "ppo", "sac"],
     "seeds": list(EVAL_SEEDS[:5]),
     # RL on HighwayReplay: the checkpoints trained on the recording's 40 training scenes (the
-    # 5 default seeds play scenes 0-4 of them)
+    # 5 default seeds play scenes 0-4 of them); PPO on the risk scenes: its own checkpoints
     "checkpoints": {algo: {s: SKIP for s in ("NGSIM", "HighwayMergeReplay",
-                                             "HighwayLaneDropReplay", "StaticObstacle_noisy",
-                                             "StaticObstacle_bus_gust")}
+                                             "HighwayLaneDropReplay") + risk}
                     | {"HighwayReplay": f"{algo}_HighwayReplay_train"}
-                    for algo in ("ppo", "sac")},
+                    for algo, risk in (("ppo", ()), ("sac", ("StaticObstacle_noisy",
+                                                             "StaticObstacle_bus_gust")))},
 }
 """What ``smpc-gym bench`` (and ``make demo``) runs without a suite file: a few minutes here."""
 
