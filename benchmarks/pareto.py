@@ -16,27 +16,18 @@ stdout; its last two columns set each agent against ``--reference`` (default the
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 from smpc_gym.benchmark.figures import agent_color
 from smpc_gym.benchmark.metrics import aggregate
+from smpc_gym.benchmark.report import cells_of
 
 
 def read_cells(folders: list[Path]) -> dict[str, dict[str, list[dict]]]:
     """{scenario: {agent: [episode rows]}} of the finished episodes (status ``ok``)."""
     cells: dict[str, dict[str, list[dict]]] = {}
-    for folder in folders:
-        path = folder / "episodes.csv"
-        if not path.is_file():
-            raise FileNotFoundError(f"{path} not found: give `smpc-gym bench --out` folders")
-        here: dict[tuple[str, str], list[dict]] = {}
-        with path.open() as f:
-            for row in csv.DictReader(f):
-                if row.get("status") == "ok":
-                    here.setdefault((row["scenario"], row["agent"]), []).append(row)
-        for (scen, agent), rows in here.items():
-            cells.setdefault(scen, {})[agent] = rows
+    for (scen, agent), rows in cells_of(folders).items():
+        cells.setdefault(scen, {})[agent] = rows
     return cells
 
 

@@ -12,16 +12,15 @@ A later folder's cell (scenario, agent) replaces an earlier folder's.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import platform
 import subprocess
 import sys
-from collections import defaultdict
 from datetime import date
 from pathlib import Path
 
 from smpc_gym.benchmark.metrics import format_rate
+from smpc_gym.benchmark.report import cells_of
 
 ROOT = Path(__file__).resolve().parents[1]
 P_OF = {"mpc": 0.5, "smpc_p0.6": 0.6, "smpc_p0.8": 0.8, "smpc_p0.9": 0.9, "smpc_p0.95": 0.95,
@@ -33,14 +32,7 @@ def _cell(k: int, n: int) -> str:
 
 
 def table(folders: list[Path]) -> list[str]:
-    groups: dict[tuple[str, str], list[dict]] = {}
-    for folder in folders:
-        here: dict[tuple[str, str], list[dict]] = defaultdict(list)
-        with (folder / "episodes.csv").open() as f:
-            for r in csv.DictReader(f):
-                if r["status"] == "ok":
-                    here[(r["scenario"], r["agent"])].append(r)
-        groups.update(here)
+    groups = cells_of(folders)
     lines = []
     for scen in sorted({s for s, _ in groups}):
         lines += [f"### {scen}", "",

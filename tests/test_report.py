@@ -145,3 +145,21 @@ def test_agents_are_ranked_on_at_fault_collisions(tmp_path):
     order = [text.index(f"| {a} |") for a in ("clean", "rear_ended", "causes_one")]
     assert order == sorted(order)
     assert "collision_at_fault (Wilson)" in text
+
+
+def test_cells_of_several_folders_lets_a_later_cell_replace_an_earlier_one(tmp_path):
+    from smpc_gym.benchmark.report import cells_of
+
+    head = "scenario,agent,seed,status,return\n"
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    (a / "episodes.csv").write_text(head + "S,x,0,ok,1\nS,x,1,failed,\nS,y,0,ok,2\n")
+    (b / "episodes.csv").write_text(head + "S,x,0,ok,5\nS,x,1,ok,6\n")
+    cells = cells_of([a, b])
+    assert sorted(cells) == [("S", "x"), ("S", "y")]
+    assert [r["return"] for r in cells[("S", "x")]] == ["5", "6"]
+    assert [r["return"] for r in cells[("S", "y")]] == ["2"]
+    assert [r["return"] for r in cells_of([a])[("S", "x")]] == ["1"]  # the failed row dropped
+    with pytest.raises(FileNotFoundError, match="episodes.csv not found"):
+        cells_of([tmp_path])

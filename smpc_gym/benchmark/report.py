@@ -49,6 +49,22 @@ def _groups(rows: list[dict[str, Any]]) -> dict[str, dict[str, list[dict[str, An
     return out
 
 
+def cells_of(folders: list[Path]) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """The finished episodes (status ``ok``) of several results folders by (scenario,
+    agent); a later folder's cell replaces an earlier folder's (a re-run of some agents)."""
+    cells: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for folder in folders:
+        path = Path(folder) / "episodes.csv"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} not found: give `smpc-gym bench --out` folders")
+        here: dict[tuple[str, str], list[dict[str, Any]]] = {}
+        for r in read_rows(path):
+            if r.get("status") == "ok":
+                here.setdefault((r["scenario"], r["agent"]), []).append(r)
+        cells.update(here)
+    return cells
+
+
 def results_table(rows: list[dict[str, Any]], metrics=TABLE_METRICS) -> str:
     """Markdown: one table per scenario, agents as rows ranked by their at-fault collision
     rate (then the total collision rate), mean [95% interval] per metric; each header names
