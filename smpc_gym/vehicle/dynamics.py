@@ -164,12 +164,11 @@ _GH_Z, _GH_W = tuple(float(v) for v in _z), tuple(float(v) for v in _w / _w.sum(
 
 
 @njit(cache=True)
-def side_force_slope(vx, vy, e_psi, w_x, w_y, p):
-    """dY_w/dw_y (N per m/s) of :func:`aero_side_force`: the wind column of the exact
-    Jacobian. It jumps where the relative wind angle reaches ``beta_sat`` (C_y saturates)."""
+def _side_force_partials(vx, vy, e_psi, w_x, w_y, p):
+    # dY_w / du_x and dY_w / du_y of the body-frame relative wind (u_x, u_y); 0 at rest air
     ux, uy = relative_wind(vx, vy, e_psi, w_x, w_y)
     if ux * ux + uy * uy <= 1e-12:
-        return 0.0
+        return 0.0, 0.0
     beta = atan2(uy, ux)
     bs = p[P_BSAT]
     if abs(beta) < bs:
@@ -177,8 +176,14 @@ def side_force_slope(vx, vy, e_psi, w_x, w_y, p):
     else:
         sat, dsat = (bs if beta > 0 else -bs), 0.0
     k_aero = 0.5 * p[P_RHO] * p[P_AREA] * p[P_CYB]
-    dy_dux = k_aero * (-dsat * uy + 2 * sat * ux)
-    dy_duy = k_aero * (dsat * ux + 2 * sat * uy)
+    return k_aero * (-dsat * uy + 2 * sat * ux), k_aero * (dsat * ux + 2 * sat * uy)
+
+
+@njit(cache=True)
+def side_force_slope(vx, vy, e_psi, w_x, w_y, p):
+    """dY_w/dw_y (N per m/s) of :func:`aero_side_force`: the wind column of the exact
+    Jacobian. It jumps where the relative wind angle reaches ``beta_sat`` (C_y saturates)."""
+    dy_dux, dy_duy = _side_force_partials(vx, vy, e_psi, w_x, w_y, p)
     return -dy_dux * sin(e_psi) + dy_duy * cos(e_psi)
 
 
@@ -283,21 +288,7 @@ def continuous_jacobian(x, u, kappa, dkappa_ds, w_x, w_y, p):
     dar = (-qr / vxe * gr * dv, gr / vxe, -b * gr / vxe)
     cd, sd = cos(delta), sin(delta)
     # aerodynamics
-    ux, uy = relative_wind(vx, vy, ep, w_x, w_y)
-    v2 = ux * ux + uy * uy
-    beta = atan2(uy, ux)
-    bs = p[P_BSAT]
-    k_aero = 0.5 * p[P_RHO] * p[P_AREA] * p[P_CYB]
-    if abs(beta) < bs:
-        sat, dsat = beta, 1.0
-    else:
-        sat, dsat = (bs if beta > 0 else -bs), 0.0
-    if v2 > 1e-12:
-        dy_dux = k_aero * (-dsat * uy + 2 * sat * ux)
-        dy_duy = k_aero * (dsat * ux + 2 * sat * uy)
-    else:
-        dy_dux = 0.0
-        dy_duy = 0.0
+    dy_dux, dy_duy = _side_force_partials(vx, vy, ep, w_x, w_y, p)
     ce, se = cos(ep), sin(ep)
     dux_dep = w_x * se - w_y * ce
     duy_dep = -w_x * ce - w_y * se
