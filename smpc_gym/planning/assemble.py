@@ -269,9 +269,13 @@ def _stage_values(model, scene, Xg, Ug, Kfb, zq, sides, order, index, values, ou
             dkap[k] = interp1(xs[k, S], s_grid, dcurv)
     if ltv:
         # Ew: the side force's slope averaged over the wind's spread (zero spread: the exact
-        # slope), so the covariance follows the plant across the saturation of C_y
-        A, B, c, Ew = ltv_matrices(xs, Ug, kappa, dkap, np.zeros(T), w_mean, dt, p, exact,
-                                   w_std)
+        # slope), so the covariance follows the plant across the saturation of C_y; only the
+        # covariance reads Ew, so without one (zq <= 0, the MPC) the exact slope is kept
+        if zq > 0:
+            A, B, c, Ew = ltv_matrices(xs, Ug, kappa, dkap, np.zeros(T), w_mean, dt, p, exact,
+                                       w_std)
+        else:
+            A, B, c, Ew = ltv_matrices(xs, Ug, kappa, dkap, np.zeros(T), w_mean, dt, p, exact)
         if rollout:  # the affine term that makes the model exact along the rollout
             for k in range(T):
                 for i in range(6):
