@@ -12,7 +12,7 @@ from test_planner import _drive  # one episode-driving helper for both files
 import smpc_gym  # noqa: F401
 from smpc_gym.agents import SMPCAgent, decode_observation
 from smpc_gym.planning import PlannerSettings, SMPCPlanner
-from smpc_gym.planning.backends import QPBackend, QPStatus
+from smpc_gym.planning.backends import CheckedExact, QPBackend, QPResult, QPStatus
 from smpc_gym.planning.backends.daqp import DAQPBackend
 from smpc_gym.planning.backends.piqp import PIQPBackend
 from smpc_gym.planning.qp import BIG
@@ -139,6 +139,52 @@ def test_fallback_chain_with_each_solver(solver):
     plan = pl.step(decode_observation(obs))
     assert plan.status in ("soft", "lower_p", "brake")
     assert np.all(np.isfinite(plan.inputs)) and sum(pl.counts.values()) == 1
+
+
+class _Scripted:
+    """A backend whose solves succeed or fall short of 1 cm as a script says (True: a
+    violation of 1 mm), counting its pushes and solves."""
+
+    def __init__(self, script=None):
+        self.qp, self.script, self.solves, self.pushes = None, script, 0, 0
+
+    def push(self):
+        self.pushes += 1
+
+    def reset(self):
+        pass
+
+    def solve(self, warm_x=None, warm_y=None, budget=None, eps=None):
+        good = True if self.script is None else self.script(self.solves)
+        self.solves += 1
+        return QPResult(x=np.zeros(3), y=np.zeros(2), status=QPStatus.SOLVED, iter=40,
+                        prim_res=1e-3 if good else 0.5)
+
+
+def test_the_hybrid_stops_asking_a_first_order_solver_that_keeps_falling_short():
+    """OSQP's stand-in falls short on its first five solves and meets the tolerance after: after two
+    misses the hybrid goes to the exact solver alone for 4, 8, 16, 32, 32 ... solves, asks the
+    first-order one once between windows, returns to it for good at its first success, and
+    forgets the streak at reset. Every solve's answer is the exact one while the first falls
+    short, and the values reach the first-order solver only when it is asked."""
+    first, exact = _Scripted(lambda k: k >= 5), _Scripted()
+    be = CheckedExact(first, exact, refine_tolerance=0.01, slack_tolerance=0.05, skip_after=2)
+    asked = []
+    for _ in range(80):
+        be.push()
+        n = first.solves
+        res = be.solve(budget=40)
+        asked.append(first.solves > n)
+        assert res.prim_res <= 0.01
+        assert ("skipped_first" in res.events) == (not asked[-1])
+    # misses at steps 0, 1; window 4 (2-5); probe 6 misses; window 8 (7-14); probe 15 ...
+    probes = [i for i, a in enumerate(asked) if a]
+    assert probes[:6] == [0, 1, 6, 15, 32, 65]
+    assert first.pushes == first.solves  # pushed only when asked
+    assert exact.solves == 65  # every solve up to the first success: windows and misses
+    assert all(asked[65:])  # the first-order solver's sixth solve met it: back for good
+    be.reset()
+    assert be._skip == be._misses == 0
 
 
 @pytest.mark.parametrize("solver", ("piqp", "hybrid"))

@@ -5,7 +5,8 @@ registry of solvers (:func:`register_solver`, re-exported by :mod:`smpc_gym.regi
 Built-in solvers (``PlannerSettings.solver``):
 
 * ``"hybrid"``: OSQP within its ADMM budget, then PIQP only on solves where a constraint is
-  off by more than ``refine_tolerance`` (:class:`CheckedExact`).
+  off by more than ``refine_tolerance``; PIQP alone for a while where OSQP keeps falling short
+  (:class:`CheckedExact`).
 * ``"osqp"``: OSQP refined by more ADMM iterations (:class:`RefinedADMM`).
 * ``"piqp"``: PIQP alone (:class:`PIQPBackend`).
 * ``"daqp"``: DAQP on the condensed QP, PIQP where a slack is needed (:class:`DAQPBackend`).
