@@ -18,7 +18,12 @@ chance-constrained planner whether the SMPC problem stays feasible with that fir
 
 The two trial solves (1, 2) are solved at the planner's p only (``SMPCPlanner.step(...,
 fallback=())``): only a plan without slack is used from them, so the lower-p re-solves are
-left to the planner's own plan (3).
+left to the planner's own plan (3). When the closest-input plan (2) needs slack, the problem
+at p is taken to need it too (the two differ only in u_0's cost): the planner's own plan
+starts its lower-p chain below p and solves the problem at p only if no lower level is
+free of slack (``SMPCPlanner.step(..., soft_at_p=True)``), which spares the fallback step
+one QP solve. Where the distance term alone made plan 2 soft, the applied plan is the
+highest lower level free of slack instead of the plan at p.
 
 The QP's P is fixed between steps: the pinned problem moves only the bounds of u_0's box rows,
 and the filtered problem is solved on QPs of its own (one per obstacle count, set up with the
@@ -168,7 +173,7 @@ class SafetyFilterAgent(SMPCAgent):
             if plan.status != "optimal":
                 pl.restore_warm_state(start)
                 pl.set_first_input()
-                plan = pl.step(inp)
+                plan = pl.step(inp, soft_at_p=plan.status == "soft")
                 kind = "fallback"
         finally:
             pl.set_first_input()

@@ -363,28 +363,24 @@ class SMPCPlanner:
         return plan, res.x, res.y
 
     def _with_fallback(self, inp, Xg, Ug, sides, warm, max_iter, tol, t0,
-                       warm_y: np.ndarray | None = None, admm_iter: int | None = None) -> Plan:
+                       warm_y: np.ndarray | None = None, admm_iter: int | None = None,
+                       soft_at_p: bool = False) -> Plan:
         cfg = self.cfg
-        plan, z, y = self._run(inp, Xg, Ug, cfg.p, sides, warm, max_iter, tol, t0, warm_y,
-                               admm_iter)
-        if plan.status == "soft" and "lower_p" in self._fallback and cfg.p > 0.5:
-            # warm-started from the soft solution: only the tightening changes. The first
-            # level that needs no slack wins; else the least slack, and only if less than the
-            # soft plan's: a deliberate fallback toward the deterministic MPC (accepting soft
-            # p = 0.9 plans, or comparing slack minus tightening, drove erratic plans off the
-            # road in live traffic)
-            best = None
-            for level in sorted({q for q in cfg.fallback_ps if q < cfg.p}, reverse=True):
-                alt, z2, y2 = self._run(inp, Xg, Ug, level, sides,
-                                        z if z is not None else warm, max_iter, tol, t0,
-                                        admm_iter=admm_iter)
-                if alt.status == "failed":
-                    continue
-                if best is None or alt.max_slack < best[0].max_slack:
-                    best = (alt, z2, y2)
-                if alt.max_slack <= cfg.slack_tolerance:
-                    break
-            if best is not None and best[0].max_slack < plan.max_slack:
+        lower = "lower_p" in self._fallback and cfg.p > 0.5
+        best = None
+        if soft_at_p and lower:  # the levels below p first; p itself only if none is clean
+            best = self._lower_p(inp, Xg, Ug, sides, warm, max_iter, tol, t0, admm_iter)
+        if best is not None and best[0].max_slack <= cfg.slack_tolerance:
+            best[0].status = "lower_p"
+            plan, z, y = best
+        else:
+            plan, z, y = self._run(inp, Xg, Ug, cfg.p, sides, warm, max_iter, tol, t0,
+                                   warm_y, admm_iter)
+            if plan.status == "soft" and lower and not soft_at_p:
+                best = self._lower_p(inp, Xg, Ug, sides, z if z is not None else warm,
+                                     max_iter, tol, t0, admm_iter)
+            if plan.status == "soft" and best is not None and (
+                    best[0].max_slack < plan.max_slack):
                 best[0].status = "lower_p"
                 plan, z, y = best
         if plan.status == "failed" and "brake" in self._fallback:
@@ -393,6 +389,25 @@ class SMPCPlanner:
         self.counts[plan.status] += 1
         self._remember(plan, z, y, inp)
         return plan
+
+    def _lower_p(self, inp, Xg, Ug, sides, warm, max_iter, tol, t0, admm_iter):
+        """The fallback levels below p, highest first, warm-started from ``warm`` (only the
+        tightening changes): the first level that needs no slack, else the one that needs
+        least (the caller keeps it only if it needs less than the plan at p: a deliberate
+        fallback toward the deterministic MPC; accepting soft p = 0.9 plans, or comparing
+        slack minus tightening, drove erratic plans off the road in live traffic). ``None``
+        when every level failed."""
+        best = None
+        for level in sorted({q for q in self.cfg.fallback_ps if q < self.cfg.p}, reverse=True):
+            alt, z2, y2 = self._run(inp, Xg, Ug, level, sides, warm, max_iter, tol, t0,
+                                    admm_iter=admm_iter)
+            if alt.status == "failed":
+                continue
+            if best is None or alt.max_slack < best[0].max_slack:
+                best = (alt, z2, y2)
+            if alt.max_slack <= self.cfg.slack_tolerance:
+                break
+        return best
 
     def _remember(self, plan: Plan, z: np.ndarray | None, y: np.ndarray | None,
                   inp: PlannerInput) -> None:
@@ -458,19 +473,22 @@ class SMPCPlanner:
         plan.iterations += nominal.iterations
         return plan
 
-    def step(self, inp: PlannerInput, fallback: tuple[str, ...] | None = None) -> Plan:
+    def step(self, inp: PlannerInput, fallback: tuple[str, ...] | None = None,
+             soft_at_p: bool = False) -> Plan:
         """Receding horizon (thesis 3.2): shift the previous plan as the guess, run
         ``iterations`` linearise-solve iterations, return the plan (apply its first input).
         The first call of an episode runs the single-horizon algorithm instead. ``fallback``:
         this step's fallback chain in place of the settings' (``()``: none, for a trial
-        whose plan is used only if it is "optimal")."""
+        whose plan is used only if it is "optimal"). ``soft_at_p``: the caller has seen this
+        step's problem at p need slack (a trial with another first-input cost): the lower-p
+        levels are solved first, and the problem at p only if none of them needs no slack."""
         if fallback is not None:
             if not set(fallback) <= {"lower_p", "brake"}:
                 raise ValueError(f"fallback must hold 'lower_p' and / or 'brake', got "
                                  f"{fallback!r}")
             kept, self._fallback = self._fallback, tuple(fallback)
             try:
-                return self.step(inp)
+                return self.step(inp, soft_at_p=soft_at_p)
             finally:
                 self._fallback = kept
         if self._prev_z is None:  # a new episode, or the last plan braked / failed
@@ -493,4 +511,4 @@ class SMPCPlanner:
                 y, k_prev, np.array_equal(order, order_prev))
         sides = self._assign_sides(inp, ds)
         return self._with_fallback(inp, Xg, Ug, sides, warm, self.cfg.iterations, None, t0,
-                                   warm_y, self.cfg.receding_max_iter)
+                                   warm_y, self.cfg.receding_max_iter, soft_at_p)
