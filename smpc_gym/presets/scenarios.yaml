@@ -25,6 +25,14 @@ NGSIM:
 # within 0.7 s of a recorded vehicle ahead
 NGSIM_US101:
   id: smpc_gym/NGSIM_US101-v1
+# its 43 episodes split as the highway recordings': the first 35 for RL training, the last 8
+# held out
+NGSIM_US101_train:
+  id: smpc_gym/NGSIM_US101-v1
+  kwargs: {episodes: train}
+NGSIM_US101_heldout:
+  id: smpc_gym/NGSIM_US101-v1
+  kwargs: {episodes: heldout}
 HighwayMerge:
   id: smpc_gym/HighwayMerge-v1
 HighwayMergeReplay:
