@@ -161,30 +161,37 @@ class _Scripted:
                         prim_res=1e-3 if good else 0.5)
 
 
-def test_the_hybrid_stops_asking_a_first_order_solver_that_keeps_falling_short():
-    """OSQP's stand-in falls short on its first five solves and meets the tolerance after: after two
-    misses the hybrid goes to the exact solver alone for 4, 8, 16, 32, 32 ... solves, asks the
-    first-order one once between windows, returns to it for good at its first success, and
-    forgets the streak at reset. Every solve's answer is the exact one while the first falls
-    short, and the values reach the first-order solver only when it is asked."""
-    first, exact = _Scripted(lambda k: k >= 5), _Scripted()
-    be = CheckedExact(first, exact, refine_tolerance=0.01, slack_tolerance=0.05, skip_after=2)
+def _asked(be, first, n):
+    """Run ``n`` solves; whether ``first`` was asked on each (and every answer usable)."""
     asked = []
-    for _ in range(80):
+    for _ in range(n):
         be.push()
-        n = first.solves
+        k = first.solves
         res = be.solve(budget=40)
-        asked.append(first.solves > n)
+        asked.append(first.solves > k)
         assert res.prim_res <= 0.01
         assert ("skipped_first" in res.events) == (not asked[-1])
-    # misses at steps 0, 1; window 4 (2-5); probe 6 misses; window 8 (7-14); probe 15 ...
+    return asked
+
+
+def test_the_hybrid_stops_asking_a_first_order_solver_that_keeps_falling_short():
+    """OSQP's stand-in falls short on its first ten solves, then meets the tolerance: after
+    eight misses the average of its success is below 0.2 and the exact solver answers alone,
+    the first-order one asked on every 8th solve; its first success lifts the average above
+    0.2 and it is asked on every solve again. The values reach it only when it is asked; a
+    burst of five misses never stops it being asked; reset forgets the average."""
+    first, exact = _Scripted(lambda k: k >= 10), _Scripted()
+    be = CheckedExact(first, exact, refine_tolerance=0.01, slack_tolerance=0.05)
+    asked = _asked(be, first, 60)
     probes = [i for i, a in enumerate(asked) if a]
-    assert probes[:6] == [0, 1, 6, 15, 32, 65]
+    assert probes[:12] == [*range(8), 15, 23, 31, 32]
+    assert all(asked[31:])
     assert first.pushes == first.solves  # pushed only when asked
-    assert exact.solves == 65  # every solve up to the first success: windows and misses
-    assert all(asked[65:])  # the first-order solver's sixth solve met it: back for good
+    assert exact.solves == 31  # every solve before the first success
     be.reset()
-    assert be._skip == be._misses == 0
+    assert be.success_rate == 1.0
+    burst = _Scripted(lambda k: not 10 <= k < 15)
+    assert all(_asked(CheckedExact(burst, _Scripted(), 0.01, 0.05), burst, 40))
 
 
 @pytest.mark.parametrize("solver", ("piqp", "hybrid"))

@@ -82,8 +82,8 @@ class PlannerSettings:
     solver: str = "hybrid"
     """QP solver: "hybrid" (OSQP within its ADMM budget ``receding_max_iter``, then PIQP only
     on solves where a constraint is off by more than ``refine_tolerance``: every plan within
-    ``refine_tolerance``; after four such misses in a row PIQP alone, OSQP asked again after
-    windows of 4, 8, ... 32 solves), "osqp" (ADMM at ``eps``, refined by more ADMM iterations,
+    ``refine_tolerance``; PIQP alone, OSQP asked on every 8th solve, while an average of
+    OSQP's recent successes is below 0.2), "osqp" (ADMM at ``eps``, refined by more ADMM iterations,
     ``refine_max_iter``), "piqp" (PIQP's sparse interior point alone on the same QP, exact to
     ``exact_eps``; PIQP has no warm start) or "daqp" (DAQP's dual active set on the condensed
     QP, states eliminated, warm-started from the shifted active set; exact; PIQP on the full

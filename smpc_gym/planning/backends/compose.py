@@ -59,28 +59,28 @@ class CheckedExact:
     ``exact``'s solve of the same values; ``first``'s when ``exact`` fails and ``first``'s is
     usable at ``slack_tolerance``.
 
-    Where ``first`` keeps falling short (dense traffic: many active obstacle rows, which ADMM
-    does not settle within its budget), its solve is wasted work: after ``skip_after``
-    consecutive misses the next solves go to ``exact`` alone (event "skipped_first"), for a
-    window that starts at ``SKIP_WINDOW`` solves and doubles, up to ``MAX_SKIP_WINDOW``, each
-    time the solve after a window misses again; one solve ``first`` meets ends the streak.
-    An ``exact`` solve that fails in a window is followed by ``first``'s as usual. The streak
-    is the backend's state: :meth:`reset` clears it, so an episode's solves depend only on the
-    episode."""
+    Where ``first`` falls short on most solves (dense traffic: many active obstacle rows,
+    which ADMM does not settle within its budget), its solve is wasted work. The backend keeps
+    an exponential average of ``first``'s success (weight ``RATE_WEIGHT`` on the latest
+    solve, 1 after :meth:`reset`); while it is below ``skip_below``, ``exact`` answers alone
+    (event "skipped_first") and ``first`` is asked on every ``PROBE_EVERY``-th solve only,
+    which updates the average. A burst of misses (a few hard steps among easy ones) leaves
+    the average above ``skip_below``: from 1, eight misses in a row are needed. The average
+    is the backend's state, cleared by :meth:`reset`, so an episode's solves depend only on
+    the episode."""
 
-    SKIP_WINDOW = 4
-    MAX_SKIP_WINDOW = 32
+    RATE_WEIGHT = 0.2
+    PROBE_EVERY = 8
 
     def __init__(self, first: QPBackend, exact: QPBackend, refine_tolerance: float,
-                 slack_tolerance: float, skip_after: int = 4):
-        if skip_after < 1:
-            raise ValueError(f"skip_after must be an integer >= 1, got {skip_after!r}")
+                 slack_tolerance: float, skip_below: float = 0.2):
+        if not 0.0 <= skip_below < 1.0:
+            raise ValueError(f"skip_below must be in [0, 1), got {skip_below!r}")
         self.first, self.exact, self.qp = first, exact, first.qp
         self.refine_tolerance, self.slack_tolerance = refine_tolerance, slack_tolerance
-        self.skip_after = int(skip_after)
-        self._misses = 0  # consecutive solves on which ``first`` fell short
-        self._window = 0  # the length of the last window of ``exact``-only solves
-        self._skip = 0  # solves left in the present window
+        self.skip_below = float(skip_below)
+        self.success_rate = 1.0  # exponential average of ``first`` meeting the tolerance
+        self._skipped = 0  # solves answered by ``exact`` alone since ``first`` was last asked
         self._unpushed = False  # ``first`` has not been handed the present values yet
 
     def push(self) -> None:
@@ -92,7 +92,7 @@ class CheckedExact:
     def reset(self) -> None:
         self.first.reset()
         self.exact.reset()
-        self._misses = self._window = self._skip = 0
+        self.success_rate, self._skipped = 1.0, 0
 
     def _first_solve(self, *args) -> QPResult:
         if self._unpushed:
@@ -100,17 +100,20 @@ class CheckedExact:
             self._unpushed = False
         return self.first.solve(*args)
 
-    def _missed(self) -> None:
-        self._misses += 1
-        if self._misses >= self.skip_after:
-            self._window = min(max(2 * self._window, self.SKIP_WINDOW), self.MAX_SKIP_WINDOW)
-            self._skip = self._window
+    def _skipping(self) -> bool:
+        if self.success_rate >= self.skip_below or self._skipped + 1 >= self.PROBE_EVERY:
+            return False
+        self._skipped += 1
+        return True
+
+    def _count(self, met: bool) -> None:
+        self.success_rate += self.RATE_WEIGHT * (float(met) - self.success_rate)
+        self._skipped = 0
 
     def solve(self, warm_x: np.ndarray | None = None, warm_y: np.ndarray | None = None,
               budget: int | None = None, eps: float | None = None) -> QPResult:
         ex, tried = None, ()
-        if self._skip > 0:
-            self._skip -= 1
+        if self._skipping():
             ex = self.exact.solve(warm_x, warm_y, budget, eps)
             if usable(ex, self.slack_tolerance):
                 ex.events = (*ex.events, "skipped_first", "exact")
@@ -118,11 +121,11 @@ class CheckedExact:
             tried = (*ex.events, "exact")  # failed: counted, and ``first`` is asked after all
         res = self._first_solve(warm_x, warm_y, budget, eps)
         ok = res.status.converged or (budget is not None and res.status is QPStatus.MAX_ITER)
-        if ok and res.prim_res <= self.refine_tolerance and np.isfinite(res.x).all():
-            self._misses = self._window = self._skip = 0
+        met = ok and res.prim_res <= self.refine_tolerance and np.isfinite(res.x).all()
+        self._count(met)
+        if met:
             res.events = (*res.events, *tried)
             return res
-        self._missed()
         if ex is None:
             ex = self.exact.solve(warm_x, warm_y, budget, eps)
             tried = (*ex.events, "exact")
