@@ -158,7 +158,8 @@ def test_evaluate_policy_runs_ppo_sac_and_smpc_alike():
                                   "sac_HighwayReplay_train", "ppo_lag_HighwayReplay_train",
                                   "ppo_HighwayMergeReplay_train",
                                   "ppo_HighwayLaneDropReplay_train",
-                                  "sac_HighwayMergeReplay_train", "ppo_StaticObstacle_noisy",
+                                  "sac_HighwayMergeReplay_train",
+                                  "sac_HighwayLaneDropReplay_train", "ppo_StaticObstacle_noisy",
                                   "ppo_StaticObstacle_bus_gust"])
 def test_shipped_checkpoints_load_and_run(name):
     if not (CHECKPOINT_DIR / f"{name}.json").is_file():

@@ -1,8 +1,8 @@
 # Every traffic scene, live and replayed, 50 evaluation seeds per cell: the planners, the lane
 # keeper, and the RL baselines where a checkpoint exists. The replayed highway, merge and
 # lane-drop recordings hold 50 scenes each; RL trained on the first 40 (the `_train` presets)
-# and is evaluated on the other 10 (`_heldout`): PPO on all three recordings, SAC on the highway
-# and merge recordings, PPO-Lagrangian on the highway recording. No RL agent is trained on the
+# and is evaluated on the other 10 (`_heldout`): PPO and SAC on all three recordings,
+# PPO-Lagrangian on the highway recording. No RL agent is trained on the
 # live highway, merge and lane-drop scenes nor on NGSIM: there the RL agents and their
 # filtered versions are skipped. `smpc-gym bench benchmarks/suites/traffic.yaml --workers 2`
 name: traffic
@@ -20,7 +20,7 @@ checkpoints:
   sac: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
              HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
              HighwayMergeReplay_heldout: sac_HighwayMergeReplay_train,
-             HighwayLaneDropReplay_heldout: skip,
+             HighwayLaneDropReplay_heldout: sac_HighwayLaneDropReplay_train,
              HighwayReplay_heldout: sac_HighwayReplay_train}
   ppo_lag: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
             HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
@@ -31,4 +31,4 @@ checkpoints:
                NGSIM_US101: skip}
   sac+filter: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
                HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip,
-               NGSIM_US101: skip, HighwayLaneDropReplay_heldout: skip}
+               NGSIM_US101: skip}
