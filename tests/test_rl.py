@@ -159,7 +159,8 @@ def test_evaluate_policy_runs_ppo_sac_and_smpc_alike():
                                   "ppo_HighwayMergeReplay_train",
                                   "ppo_HighwayLaneDropReplay_train",
                                   "sac_HighwayMergeReplay_train",
-                                  "sac_HighwayLaneDropReplay_train", "ppo_StaticObstacle_noisy",
+                                  "sac_HighwayLaneDropReplay_train", "ppo_NGSIM_US101_train",
+                                  "ppo_StaticObstacle_noisy",
                                   "ppo_StaticObstacle_bus_gust"])
 def test_shipped_checkpoints_load_and_run(name):
     if not (CHECKPOINT_DIR / f"{name}.json").is_file():

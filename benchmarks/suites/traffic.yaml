@@ -2,13 +2,14 @@
 # keeper, and the RL baselines where a checkpoint exists. The replayed highway, merge and
 # lane-drop recordings hold 50 scenes each; RL trained on the first 40 (the `_train` presets)
 # and is evaluated on the other 10 (`_heldout`): PPO and SAC on all three recordings,
-# PPO-Lagrangian on the highway recording. No RL agent is trained on the
-# live highway, merge and lane-drop scenes nor on NGSIM: there the RL agents and their
-# filtered versions are skipped. `smpc-gym bench benchmarks/suites/traffic.yaml --workers 2`
+# PPO-Lagrangian on the highway recording. PPO also trained on NGSIM_US101's first 35
+# episodes and is evaluated on its last 8 (NGSIM_US101_heldout). No RL agent is trained on
+# the live highway, merge and lane-drop scenes nor on the short NGSIM scene: there the RL
+# agents and their filtered versions are skipped. `smpc-gym bench benchmarks/suites/traffic.yaml --workers 2`
 name: traffic
 scenarios: [HighwayMerge, HighwayMergeReplay, HighwayMergeReplay_heldout, HighwayLaneDrop,
             HighwayLaneDropReplay, HighwayLaneDropReplay_heldout, HighwayReplay_heldout,
-            HighwayTraffic, NGSIM, NGSIM_US101]
+            HighwayTraffic, NGSIM, NGSIM_US101, NGSIM_US101_heldout]
 agents: [smpc_p0.9, mpc, lane_keeping, ppo, sac, ppo_lag, ppo+filter, sac+filter]
 seeds: {start: 10000, count: 50}
 checkpoints:
@@ -16,19 +17,20 @@ checkpoints:
              HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
              HighwayReplay_heldout: ppo_HighwayReplay_train,
              HighwayMergeReplay_heldout: ppo_HighwayMergeReplay_train,
-             HighwayLaneDropReplay_heldout: ppo_HighwayLaneDropReplay_train}
+             HighwayLaneDropReplay_heldout: ppo_HighwayLaneDropReplay_train,
+             NGSIM_US101_heldout: ppo_NGSIM_US101_train}
   sac: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
              HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
              HighwayMergeReplay_heldout: sac_HighwayMergeReplay_train,
              HighwayLaneDropReplay_heldout: sac_HighwayLaneDropReplay_train,
-             HighwayReplay_heldout: sac_HighwayReplay_train}
+             HighwayReplay_heldout: sac_HighwayReplay_train, NGSIM_US101_heldout: skip}
   ppo_lag: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
             HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
             HighwayMergeReplay_heldout: skip, HighwayLaneDropReplay_heldout: skip,
-            HighwayReplay_heldout: ppo_lag_HighwayReplay_train}
+            HighwayReplay_heldout: ppo_lag_HighwayReplay_train, NGSIM_US101_heldout: skip}
   ppo+filter: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
                HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip,
                NGSIM_US101: skip}
   sac+filter: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
                HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip,
-               NGSIM_US101: skip}
+               NGSIM_US101: skip, NGSIM_US101_heldout: skip}
