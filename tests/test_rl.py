@@ -19,6 +19,7 @@ from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
 from smpc_gym.agents import SMPCAgent  # noqa: E402
 from smpc_gym.agents.rl import CHECKPOINT_DIR, RLAgent, load_rl_agent  # noqa: E402
 from smpc_gym.agents.training import TrainingRun  # noqa: E402
+from smpc_gym.benchmark.suite import scenario_entry  # noqa: E402
 
 ENV = "smpc_gym/StaticObstacle-v0"
 #: a fast task where the untrained policy fails: steady 8 m/s crosswind, no obstacle, so
@@ -170,9 +171,10 @@ def test_shipped_checkpoints_load_and_run(name):
     algo = next(a for a in ("ppo_lag", "ppo", "sac") if name.startswith(a + "_"))
     scenario = name[len(algo) + 1:]  # e.g. HighwayReplay_train
     assert agent.meta["algo"] == algo
-    assert env_id.split("/")[-1].rsplit("-", 1)[0] == scenario.split("_")[0]
+    _, preset = scenario_entry(scenario)  # the scenario the name says, in any env version
+    assert env_id.rsplit("-", 1)[0] == preset["id"].rsplit("-", 1)[0]
     if scenario.endswith("_train"):  # trained on the training scenes only
-        assert kwargs == {"episodes": "train"}
+        assert kwargs == {"episodes": "train"} == preset["kwargs"]
     env = gym.make(env_id, **kwargs)
     obs, _ = env.reset(seed=0)
     for _ in range(50):
