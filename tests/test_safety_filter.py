@@ -283,14 +283,12 @@ def test_a_filtered_step_solves_the_reweighted_qp(modified_run):
     """Each solve of the re-weighted first input, captured in closed loop, has the optimum of
     the QP written as before: the planner's own P with u_0's diagonal moved by 2 (W - R) and
     q's u_0 entries -2 Rd u_prev - 2 W u_proposed (Clarabel on those matrices). PIQP's plans:
-    u_0 to 1e-4 (rad, m/s^2; the states to 1 mm, the cost to 1e-8), OSQP's to 2e-2 of the
-    normalised action (delta_f / delta_max, a_x / a_range; the cost to 1%)."""
+    u_0 to 1e-4 (rad, m/s^2; the states to 1 mm, the cost to 1e-8); OSQP's the cost to 1 %
+    with every constraint met to 1 cm."""
     sf, kinds, caps = modified_run["sf"], modified_run["kinds"], modified_run["caps"]
     pl, w = sf.planners[0], sf.settings.weights
     assert len(caps) >= kinds.count("filtered") + kinds.count("fallback")
     checked = {"piqp": 0, "osqp": 0}
-    prm = sf.params
-    scale = np.array([prm.delta_max, max(prm.a_max, -prm.a_min)])
     for K, A, lo, up, q, res, target in caps:
         own = pl.backend_for(K).qp
         iu, r_rate = own.layout.inputs, own.layout.input_rate
@@ -313,11 +311,10 @@ def test_a_filtered_step_solves_the_reweighted_qp(modified_run):
             np.testing.assert_allclose(res.x[iu:iu + 2], ref[iu:iu + 2], atol=1e-4)  # u_0
             np.testing.assert_allclose(res.x[:iu], ref[:iu], atol=1e-3)  # the states
             assert abs(gap) < 1e-8
-        else:  # OSQP's answer, used where it meets every constraint to 1 cm: ADMM's accuracy
-            # at eps 1e-3 (the formulation itself is checked to 1e-4 on the exact solves); u_0
-            # in the filter's normalised action units
-            np.testing.assert_allclose(res.x[iu:iu + 2] / scale, ref[iu:iu + 2] / scale,
-                                       atol=2e-2)
+        else:  # OSQP's answer, used where it meets every constraint to 1 cm: what ADMM at
+            # eps 1e-3 guarantees is the cost, not u_0 (the cost can be flat in delta_f to
+            # 5e-4 over 5 % of its range); the formulation is checked on the exact solves
+            assert res.prim_res <= pl.cfg.refine_tolerance
             assert abs(gap) < 1e-2
         checked["piqp" if exact else "osqp"] += 1
     assert checked["piqp"] >= 5
@@ -396,7 +393,7 @@ def test_a_step_known_soft_at_p_starts_below_p_with_the_plan_of_the_full_chain(m
     on the steps where the full chain went below p: the same level and first input (to 1e-3
     rad, m/s^2); one QP solve fewer where a level is free of slack, as many where none is
     (the problem at p is then solved to compare). Steps of the lane keeper driving into the
-    obstacle."""
+    obstacle, three episodes."""
     from smpc_gym.agents import decode_observation
     from smpc_gym.planning import PlannerSettings, SMPCPlanner
     from smpc_gym.vehicle import VEHICLE_PRESETS
@@ -408,26 +405,67 @@ def test_a_step_known_soft_at_p_starts_below_p_with_the_plan_of_the_full_chain(m
     env = gym.make("smpc_gym/StaticObstacle-v1")
     keeper = LaneKeepingAgent(env)
     pl = SMPCPlanner(VEHICLE_PRESETS["car"], 0.05, PlannerSettings(p=0.9))
-    obs, _ = env.reset(seed=10000)
     spared = []
-    for _ in range(110):
-        inp = decode_observation(obs)
-        start = pl.warm_state()
-        n0 = len(solves)
-        full = pl.step(inp)
-        n_full = len(solves) - n0
-        if full.status == "lower_p":
-            after = pl.warm_state()
-            pl.restore_warm_state(start)
+    for seed in (10000, 10001, 10002):
+        obs, _ = env.reset(seed=seed)
+        pl.reset()
+        for _ in range(110):
+            inp = decode_observation(obs)
+            start = pl.warm_state()
             n0 = len(solves)
-            short = pl.step(inp, soft_at_p=True)
-            assert short.p_used == full.p_used and short.status == "lower_p"
-            np.testing.assert_allclose(short.inputs[0], full.inputs[0], atol=1e-3)
-            clean = short.max_slack <= pl.cfg.slack_tolerance
-            assert len(solves) - n0 == n_full - clean
-            spared.append(clean)
-            pl.restore_warm_state(after)
-        obs, _, term, trunc, _ = env.step(keeper.predict(obs)[0])
+            full = pl.step(inp)
+            n_full = len(solves) - n0
+            if full.status == "lower_p":
+                after = pl.warm_state()
+                pl.restore_warm_state(start)
+                n0 = len(solves)
+                short = pl.step(inp, soft_at_p=True)
+                assert short.p_used == full.p_used and short.status == "lower_p"
+                np.testing.assert_allclose(short.inputs[0], full.inputs[0], atol=1e-3)
+                clean = short.max_slack <= pl.cfg.slack_tolerance
+                assert len(solves) - n0 == n_full - clean
+                spared.append(clean)
+                pl.restore_warm_state(after)
+            obs, _, term, trunc, _ = env.step(keeper.predict(obs)[0])
+            if term or trunc:
+                break
+    assert len(spared) >= 30 and sum(spared) >= 2
+
+
+def test_a_fallback_after_a_soft_trial_tells_the_planner_p_needs_slack(monkeypatch):
+    """Behind the filter, the planner's own plan of a fallback step is asked with
+    ``soft_at_p=True`` exactly when the closest-input trial before it was "soft", and no
+    other solve of a step is."""
+    from smpc_gym.planning import SMPCPlanner
+
+    calls, depth = [], [0]
+    step = SMPCPlanner.step
+
+    def spy(self, inp, fallback=None, soft_at_p=False):  # the filter's calls, not step's own
+        depth[0] += 1
+        try:
+            plan = step(self, inp, fallback=fallback, soft_at_p=soft_at_p)
+        finally:
+            depth[0] -= 1
+        if depth[0] == 0:
+            calls.append((fallback, soft_at_p, plan.status))
+        return plan
+
+    monkeypatch.setattr(SMPCPlanner, "step", spy)
+    env = gym.make("smpc_gym/StaticObstacle-v1")
+    sf = SafetyFilterAgent(LaneKeepingAgent(env), env)
+    obs, _ = env.reset(seed=10000)
+    told = 0
+    for _ in range(110):
+        n0, before = len(calls), sf.stats["fallback"]
+        obs, _, term, trunc, _ = env.step(sf.predict(obs)[0])
+        mine = calls[n0:]  # the step's attempts
+        if sf.stats["fallback"] > before:
+            (_, _, trial), (own_fallback, own_soft, _) = mine[-2], mine[-1]
+            assert own_fallback is None and own_soft == (trial == "soft")
+            told += own_soft
+            mine = mine[:-1]
+        assert not any(soft for _, soft, _ in mine)
         if term or trunc:
             break
-    assert len(spared) >= 10 and any(spared)
+    assert told >= 3

@@ -188,8 +188,11 @@ def test_the_hybrid_stops_asking_a_first_order_solver_that_keeps_falling_short()
     assert all(asked[31:])
     assert first.pushes == first.solves  # pushed only when asked
     assert exact.solves == 31  # every solve before the first success
+    stuck = _Scripted(lambda k: False)
+    be = CheckedExact(stuck, _Scripted(), 0.01, 0.05)
+    assert _asked(be, stuck, 10)[8:] == [False, False]  # skipping after eight misses
     be.reset()
-    assert be.success_rate == 1.0
+    assert be.success_rate == 1.0 and _asked(be, stuck, 1) == [True]  # asked again at once
     burst = _Scripted(lambda k: not 10 <= k < 15)
     assert all(_asked(CheckedExact(burst, _Scripted(), 0.01, 0.05), burst, 40))
 

@@ -21,9 +21,9 @@ fallback=())``): only a plan without slack is used from them, so the lower-p re-
 left to the planner's own plan (3). When the closest-input plan (2) needs slack, the problem
 at p is taken to need it too (the two differ only in u_0's cost): the planner's own plan
 starts its lower-p chain below p and solves the problem at p only if no lower level is
-free of slack (``SMPCPlanner.step(..., soft_at_p=True)``), which spares the fallback step
-one QP solve. Where the distance term alone made plan 2 soft, the applied plan is the
-highest lower level free of slack instead of the plan at p.
+free of slack (``SMPCPlanner.step(..., soft_at_p=True)``): a fallback step whose chain ends
+at a clean lower level spares the solve at p. Where the distance term alone made plan 2
+soft, the applied plan is the highest lower level free of slack instead of the plan at p.
 
 The QP's P is fixed between steps: the pinned problem moves only the bounds of u_0's box rows,
 and the filtered problem is solved on QPs of its own (one per obstacle count, set up with the

@@ -194,7 +194,8 @@ class SMPCAgent:
 
     @property
     def solver_counts(self) -> dict[str, int]:
-        """Solver events ("refined", "inexact", "pattern_miss"), over all rows."""
+        """Solver events ("refined", "exact", "skipped_first", "inexact", "pattern_miss"; see
+        :attr:`SMPCPlanner.solver_counts`), over all rows."""
         return self._total("solver_counts")
 
     def _total(self, name: str) -> dict[str, int]:

@@ -100,9 +100,10 @@ class SMPCPlanner:
         """Plan statuses ("optimal", "soft", "lower_p", "brake"), one per planning call."""
         self.solver_counts: Counter[str] = Counter()
         """Solver events: "refined" (a solve refined to refine_tolerance by ADMM), "exact" (a
-        PIQP solve after OSQP, solver "hybrid", or after DAQP, solver "daqp"), "inexact" (a
-        plan used with a violation above refine_tolerance), "pattern_miss" (a model entry
-        outside the pattern)."""
+        PIQP solve, solver "hybrid": after OSQP or in its place; solver "daqp": after DAQP),
+        "skipped_first" (solver "hybrid": PIQP in OSQP's place, OSQP having fallen short on
+        most recent solves), "inexact" (a plan used with a violation above refine_tolerance),
+        "pattern_miss" (a model entry outside the pattern)."""
         self.reset()
 
     def reset(self) -> None:
@@ -369,7 +370,8 @@ class SMPCPlanner:
         lower = "lower_p" in self._fallback and cfg.p > 0.5
         best = None
         if soft_at_p and lower:  # the levels below p first; p itself only if none is clean
-            best = self._lower_p(inp, Xg, Ug, sides, warm, max_iter, tol, t0, admm_iter)
+            best = self._lower_p(inp, Xg, Ug, sides, warm, max_iter, tol, t0, admm_iter,
+                                 warm_y)
         if best is not None and best[0].max_slack <= cfg.slack_tolerance:
             best[0].status = "lower_p"
             plan, z, y = best
@@ -386,21 +388,24 @@ class SMPCPlanner:
         if plan.status == "failed" and "brake" in self._fallback:
             plan = self._braking_plan(inp, plan, t0)
             z = None
+        plan.solve_time = time.perf_counter() - t0  # every solve of the call, chain included
         self.counts[plan.status] += 1
         self._remember(plan, z, y, inp)
         return plan
 
-    def _lower_p(self, inp, Xg, Ug, sides, warm, max_iter, tol, t0, admm_iter):
-        """The fallback levels below p, highest first, warm-started from ``warm`` (only the
-        tightening changes): the first level that needs no slack, else the one that needs
-        least (the caller keeps it only if it needs less than the plan at p: a deliberate
-        fallback toward the deterministic MPC; accepting soft p = 0.9 plans, or comparing
-        slack minus tightening, drove erratic plans off the road in live traffic). ``None``
-        when every level failed."""
+    def _lower_p(self, inp, Xg, Ug, sides, warm, max_iter, tol, t0, admm_iter,
+                 warm_y: np.ndarray | None = None):
+        """The fallback levels below p, highest first, from the primal warm start ``warm``
+        (the plan at p's solution: only the tightening changes; or the step's shifted plan
+        when p was not solved, the first level then also from ``warm_y``): the first level
+        that needs no slack, else the one that needs least (the caller keeps it only if it
+        needs less than the plan at p: a deliberate fallback toward the deterministic MPC;
+        accepting soft p = 0.9 plans, or comparing slack minus tightening, drove erratic plans
+        off the road in live traffic). ``None`` when every level failed."""
         best = None
         for level in sorted({q for q in self.cfg.fallback_ps if q < self.cfg.p}, reverse=True):
             alt, z2, y2 = self._run(inp, Xg, Ug, level, sides, warm, max_iter, tol, t0,
-                                    admm_iter=admm_iter)
+                                    warm_y if best is None else None, admm_iter)
             if alt.status == "failed":
                 continue
             if best is None or alt.max_slack < best[0].max_slack:
@@ -481,7 +486,10 @@ class SMPCPlanner:
         this step's fallback chain in place of the settings' (``()``: none, for a trial
         whose plan is used only if it is "optimal"). ``soft_at_p``: the caller has seen this
         step's problem at p need slack (a trial with another first-input cost): the lower-p
-        levels are solved first, and the problem at p only if none of them needs no slack."""
+        levels are solved first, and the problem at p only if none of them is free of slack.
+        A clean lower level is then used without solving p: status "lower_p" also where p
+        would have been "optimal" (the trial was soft for its own cost only) or would have
+        failed (where the full chain brakes)."""
         if fallback is not None:
             if not set(fallback) <= {"lower_p", "brake"}:
                 raise ValueError(f"fallback must hold 'lower_p' and / or 'brake', got "
