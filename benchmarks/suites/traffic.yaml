@@ -5,7 +5,8 @@
 # PPO-Lagrangian on the highway recording. PPO also trained on NGSIM_US101's first 35
 # episodes and is evaluated on its last 8 (NGSIM_US101_heldout). No RL agent is trained on
 # the live highway, merge and lane-drop scenes nor on the short NGSIM scene: there the RL
-# agents and their filtered versions are skipped. `smpc-gym bench benchmarks/suites/traffic.yaml --workers 2`
+# agents and their filtered versions are skipped.
+# `smpc-gym bench benchmarks/suites/traffic.yaml --workers 2`
 name: traffic
 scenarios: [HighwayMerge, HighwayMergeReplay, HighwayMergeReplay_heldout, HighwayLaneDrop,
             HighwayLaneDropReplay, HighwayLaneDropReplay_heldout, HighwayReplay_heldout,

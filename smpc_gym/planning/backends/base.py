@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 if TYPE_CHECKING:
+    from ..layout import QPLayout
     from ..qp import HorizonQP
 
 
@@ -69,6 +70,13 @@ class QPResult:
     events: tuple[str, ...] = ()
     """What a composed backend did on the way ("refined": more ADMM iterations to meet the
     refinement tolerance; "exact": an exact solve after a first-order or condensed one)."""
+
+    @classmethod
+    def unsolved(cls, layout: QPLayout, detail: str) -> QPResult:
+        """No solution: status UNSOLVED, a NaN primal of ``layout.n_vars`` entries, zero
+        multipliers of its ``n_rows`` rows; ``detail`` says why."""
+        return cls(x=np.full(layout.n_vars, np.nan), y=np.zeros(layout.n_rows),
+                   status=QPStatus.UNSOLVED, iter=0, prim_res=np.inf, detail=detail)
 
     @property
     def description(self) -> str:

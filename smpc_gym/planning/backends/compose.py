@@ -99,10 +99,8 @@ class CheckedExact:
             try:
                 self.first.push()
             except Exception as e:  # a control loop must not die of a solver failure
-                L = self.qp.layout
-                return QPResult(x=np.full(L.n_vars, np.nan), y=np.zeros(L.n_rows),
-                                status=QPStatus.UNSOLVED, iter=0, prim_res=np.inf,
-                                detail=f"push failed: {type(e).__name__}: {e}")
+                return QPResult.unsolved(self.qp.layout,
+                                         f"push failed: {type(e).__name__}: {e}")
             self._unpushed = False
         return self.first.solve(*args)
 

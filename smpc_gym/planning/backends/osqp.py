@@ -97,10 +97,8 @@ class OSQPBackend:
         """At most ``budget`` ADMM iterations (default ``max_iter``) to tolerance ``eps``
         (default the set-up's). Without a warm start OSQP goes on from its last iterate."""
         if self._scaling is None:  # nothing pushed since the set-up or reset()
-            L = self.qp.layout
-            return QPResult(x=np.full(L.n_vars, np.nan), y=np.zeros(L.n_rows),
-                            status=QPStatus.UNSOLVED, iter=0, prim_res=np.inf,
-                            detail="solve() before push(): no values to solve")
+            return QPResult.unsolved(self.qp.layout,
+                                     "solve() before push(): no values to solve")
         D, E, c = self._scaling
         settings = (self.max_iter if budget is None else int(budget),
                     self.eps if eps is None else float(eps))
