@@ -14,15 +14,10 @@ traffic rules and lane choice on). Prints medians / p95 / p99 over all rounds, a
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
-import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
-
-ROOT = Path(__file__).resolve().parents[1]
+from revision import ROOT, checkout, run_child
 
 CHILD = """
 import os, sys, time
@@ -59,10 +54,7 @@ print(" ".join(f"{x * 1e3:.5f}" for x in ts[5:]))
 
 
 def _times(tree: Path, stream: str) -> np.ndarray:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run([sys.executable, "-c", CHILD, stream], cwd=tree, env=env,
-                         capture_output=True, text=True, check=True).stdout
-    return np.array(out.split(), dtype=float)
+    return np.array(run_child(tree, CHILD, stream).split(), dtype=float)
 
 
 def main() -> None:
@@ -74,28 +66,20 @@ def main() -> None:
                     help="1 / 5: Crosswind with that many obstacles; merge, lane_drop, "
                          "highway: recorded traffic")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "ref"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base),
-                        args.ref], check=True, capture_output=True)
-        try:
-            for n in args.streams:
-                runs: dict[str, list[np.ndarray]] = {"ref": [], "this": []}
-                for _ in range(args.rounds):
-                    runs["ref"].append(_times(base, n))
-                    runs["this"].append(_times(ROOT, n))
-                ref, this = (np.percentile(np.concatenate(runs[k]), [50, 95, 99])
-                             for k in ("ref", "this"))
-                fmt = " / ".join
-                label = f"{n} obstacle(s), T = 40" if n in ("1", "5") else f"traffic {n}"
-                print(f"{label}: {args.ref} median / p95 / p99 "
-                      f"{fmt(f'{x:.2f}' for x in ref)} ms; this checkout "
-                      f"{fmt(f'{x:.2f}' for x in this)} ms; ratio "
-                      f"{fmt(f'{x:.1f}x' for x in ref / this)}", flush=True)
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)],
-                           check=False, capture_output=True)
-
+    with checkout(args.ref) as base:
+        for n in args.streams:
+            runs: dict[str, list[np.ndarray]] = {"ref": [], "this": []}
+            for _ in range(args.rounds):
+                runs["ref"].append(_times(base, n))
+                runs["this"].append(_times(ROOT, n))
+            ref, this = (np.percentile(np.concatenate(runs[k]), [50, 95, 99])
+                         for k in ("ref", "this"))
+            fmt = " / ".join
+            label = f"{n} obstacle(s), T = 40" if n in ("1", "5") else f"traffic {n}"
+            print(f"{label}: {args.ref} median / p95 / p99 "
+                  f"{fmt(f'{x:.2f}' for x in ref)} ms; this checkout "
+                  f"{fmt(f'{x:.2f}' for x in this)} ms; ratio "
+                  f"{fmt(f'{x:.1f}x' for x in ref / this)}", flush=True)
 
 if __name__ == "__main__":
     main()

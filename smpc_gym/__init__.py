@@ -9,7 +9,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from .envs import register_envs
+from .kernel_cache import refresh_kernel_cache
+
+refresh_kernel_cache()  # before any kernel is compiled or loaded
+
+from .envs import register_envs  # noqa: E402
 
 __version__ = "0.1.0"
 """The package version (also in ``pyproject.toml``; results folders record it)."""

@@ -25,7 +25,7 @@ sigma_u^2 (1 - phi^(2j)) + E_z[(profile(s_j + location_std z) - profile(s_j))^2]
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from math import cos, exp, pi, sqrt
+from math import cos, exp, pi, sin, sqrt
 
 import numpy as np
 from numba import njit
@@ -131,20 +131,24 @@ def _ramp(x):
 
 
 @njit(cache=True)
+def _feature(kind, s0, length, amp, ramp, s):
+    # one component's contribution to the mean profile at s (WindComponent's formulas)
+    if kind == 0:
+        if s0 <= s <= s0 + length:
+            return 0.5 * amp * (1.0 - cos(2.0 * pi * (s - s0) / length))
+        return 0.0
+    if kind == 1:
+        return amp * _ramp((s - s0) / length)
+    return amp * min(_ramp((s - s0) / ramp), _ramp((s0 + length - s) / ramp))
+
+
+@njit(cache=True)
 def mean_profile(s, base, table, shift):
     """Mean lateral wind at road position ``s`` (m/s); ``shift`` moves all features by that many
     metres (used for forecast location error)."""
     w = base
     for i in range(table.shape[0]):
-        kind, s0, length, amp, ramp = table[i, 0], table[i, 1] + shift, table[i, 2], table[i, 3], \
-            table[i, 4]
-        if kind == 0:
-            if s0 <= s <= s0 + length:
-                w += 0.5 * amp * (1.0 - cos(2.0 * pi * (s - s0) / length))
-        elif kind == 1:
-            w += amp * _ramp((s - s0) / length)
-        else:
-            w += amp * min(_ramp((s - s0) / ramp), _ramp((s0 + length - s) / ramp))
+        w += _feature(table[i, 0], table[i, 1] + shift, table[i, 2], table[i, 3], table[i, 4], s)
     return w
 
 
@@ -155,34 +159,62 @@ _GH_W = (0.011257411327720691, 0.2220759220056126, 0.5333333333333333, 0.2220759
 
 
 @njit(cache=True)
-def _varies_within(lo, hi, table, shift):
-    # False when [lo, hi] lies clear of every feature's span [s0 + shift, s0 + shift + length]
-    # (by a 1e-6 relative margin): the profile is then the same constant at all points of it,
-    # every quadrature difference is exactly 0 and the location term can be skipped.
-    for i in range(table.shape[0]):
-        a = table[i, 1] + shift
-        b = a + table[i, 2]
-        tol = 1e-6 * max(1.0, abs(a), abs(b))
-        if hi >= a - tol and lo <= b + tol:
-            return True
-    return False
+def _forecast_grid(out_mean, out_std, s, spacing, t_step, q_step, base, table, sign, bias,
+                   shift, turb, sigma_u, bias_std, growth, trend, location_std):
+    """Fill (mean, std) of the forecast at the N = len(out_mean) points s_j = s + j spacing
+    (m), reached t_j = j t_step ahead (s), where the present turbulence has decayed by
+    q_j = q_step^j (module docstring): mean_j = sign profile(s_j; features shifted) + bias +
+    trend t_j + q_j turbulence; std_j^2 = bias_std^2 + (growth t_j)^2 + sigma_u^2 (1 - q_j^2) +
+    E_z[(profile(s_j + location_std z) - profile(s_j))^2].
 
-
-@njit(cache=True)
-def _forecast_point(sj, t, q, base, table, sign, bias, shift, turb, sigma_u, bias_std, growth,
-                    trend, location_std):
-    """(mean, std) of the forecast for the wind met at ``sj`` (m), ``t`` s ahead, with the
-    present turbulence decayed by ``q`` = phi^(t / dt) (module docstring)."""
-    pf = sign * mean_profile(sj, base, table, shift)
-    mean = pf + bias + trend * t + q * turb
-    loc = 0.0
-    if location_std > 0.0 and _varies_within(sj + location_std * _GH_Z[0],
-                                             sj + location_std * _GH_Z[4], table, shift):
-        for i in range(5):
-            d = sign * mean_profile(sj + location_std * _GH_Z[i], base, table, shift) - pf
-            loc += _GH_W[i] * d * d
-    std = sqrt(bias_std * bias_std + (growth * t) ** 2 + sigma_u * sigma_u * (1.0 - q * q) + loc)
-    return mean, std
+    The expectation uses the 5-point rule. Only the components whose span [s0 + shift,
+    s0 + shift + length] meets the nodes' range (by a 1e-6 relative margin) differ between
+    nodes; the others add the same value at every node and drop out (the middle node, z = 0,
+    is s_j itself). A gust's cosine at the nodes comes from its cosine and sine at s_j and the
+    nodes' fixed phase offsets (angle addition: two trigonometric calls instead of five)."""
+    n_rows = table.shape[0]
+    off = np.zeros((n_rows, 5, 2))  # gust rows: (cos, sin) of node k's phase offset
+    for r in range(n_rows):
+        if table[r, 0] == 0:
+            for k in range(5):
+                phase = 2.0 * pi * location_std * _GH_Z[k] / table[r, 2]
+                off[r, k, 0], off[r, k, 1] = cos(phase), sin(phase)
+    vals = np.empty(5)
+    q = 1.0
+    for j in range(out_mean.shape[0]):
+        sj = s + j * spacing
+        t = j * t_step
+        pf = base
+        d0 = d1 = d3 = d4 = 0.0
+        for r in range(n_rows):
+            kind, a, length, amp, ramp = (table[r, 0], table[r, 1] + shift, table[r, 2],
+                                          table[r, 3], table[r, 4])
+            b = a + length
+            tol = 1e-6 * max(1.0, abs(a), abs(b))
+            if location_std <= 0.0 or (sj + location_std * _GH_Z[4] < a - tol
+                                       or sj + location_std * _GH_Z[0] > b + tol):
+                pf += _feature(kind, a, length, amp, ramp, sj)  # the same at every node
+                continue
+            if kind == 0:
+                th = 2.0 * pi * (sj - a) / length
+                c, sn = cos(th), sin(th)
+                for k in range(5):
+                    x = sj + location_std * _GH_Z[k]
+                    vals[k] = (0.5 * amp * (1.0 - (c * off[r, k, 0] - sn * off[r, k, 1]))
+                               if a <= x <= b else 0.0)
+            else:
+                for k in range(5):
+                    vals[k] = _feature(kind, a, length, amp, ramp, sj + location_std * _GH_Z[k])
+            pf += vals[2]
+            d0 += vals[0] - vals[2]
+            d1 += vals[1] - vals[2]
+            d3 += vals[3] - vals[2]
+            d4 += vals[4] - vals[2]
+        loc = _GH_W[0] * (d0 * d0 + d4 * d4) + _GH_W[1] * (d1 * d1 + d3 * d3)
+        out_mean[j] = sign * pf + bias + trend * t + q * turb
+        out_std[j] = sqrt(bias_std * bias_std + (growth * t) ** 2
+                          + sigma_u * sigma_u * (1.0 - q * q) + sign * sign * loc)
+        q *= q_step
 
 
 @njit(cache=True)
@@ -196,13 +228,8 @@ def forecast_along(out_mean, out_std, s, vx, dt, base, table, sign, bias, shift,
     std_j^2 = bias_std^2 + (growth t_j)^2 + sigma_u^2 (1 - phi^(2j)) + location term (module
     docstring). ``trend`` is the episode's drawn trend error (m/s per s), ``growth`` its std.
     """
-    q = 1.0
-    for j in range(out_mean.shape[0]):
-        t = j * dt
-        out_mean[j], out_std[j] = _forecast_point(s + vx * t, t, q, base, table, sign, bias,
-                                                  shift, turb, sigma_u, bias_std, growth,
-                                                  trend, location_std)
-        q *= phi
+    _forecast_grid(out_mean, out_std, s, vx * dt, dt, phi, base, table, sign, bias, shift,
+                   turb, sigma_u, bias_std, growth, trend, location_std)
 
 
 @njit(cache=True)
@@ -211,15 +238,12 @@ def forecast_ahead(out_mean, out_std, s, vx, ds, dt, base, table, sign, bias, sh
     """Fill the forecast of the lateral wind the ego meets at s + i ds, i = 0 .. N - 1
     (N = len(out_mean)), indexed by position (observation layout v1). The time-dependent
     parts (trend, turbulence decay, error growth) are taken at the arrival time
-    t_i = i ds / max(vx, 1 m/s); the profile, bias and location error depend on position only.
+    t_i = i ds / max(vx, 1 m/s), the decay phi^(t_i / dt); the profile, bias and location
+    error depend on position only.
     """
     v = max(vx, 1.0)
-    for i in range(out_mean.shape[0]):
-        t = i * ds / v
-        q = phi ** (t / dt)
-        out_mean[i], out_std[i] = _forecast_point(s + i * ds, t, q, base, table, sign, bias,
-                                                  shift, turb, sigma_u, bias_std, growth,
-                                                  trend, location_std)
+    _forecast_grid(out_mean, out_std, s, ds, ds / v, phi ** (ds / (v * dt)), base, table,
+                   sign, bias, shift, turb, sigma_u, bias_std, growth, trend, location_std)
 
 
 @dataclass
