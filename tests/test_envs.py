@@ -418,6 +418,66 @@ def test_forecast_std_covers_every_error_the_env_draws():
     assert np.mean(np.abs(z) > 3) < 0.02
 
 
+def _profile_numpy(x, base, table, shift):
+    # the mean profile of WindComponent's docstring, written again with numpy
+    w = np.full_like(x, base, dtype=float)
+    for kind, s0, length, amp, ramp in table:
+        s0 = s0 + shift
+        if kind == 0:
+            inside = (x >= s0) & (x <= s0 + length)
+            w += np.where(inside, 0.5 * amp * (1 - np.cos(2 * np.pi * (x - s0) / length)), 0.0)
+        elif kind == 1:
+            w += amp * np.clip((x - s0) / length, 0.0, 1.0)
+        else:
+            w += amp * np.minimum(np.clip((x - s0) / ramp, 0, 1),
+                                  np.clip((s0 + length - x) / ramp, 0, 1))
+    return w
+
+
+def test_forecast_along_and_ahead_equal_the_formula_evaluated_point_by_point():
+    """Both forecast layouts against the module docstring's formula evaluated with numpy at
+    every point: the profile at each Gauss-Hermite node (numpy's nodes), the decay
+    phi^(t / dt), every error term; random profiles of gusts, edges and zones."""
+    from smpc_gym.wind import forecast_ahead, forecast_along
+
+    z, wq = np.polynomial.hermite_e.hermegauss(5)
+    wq = wq / wq.sum()
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = int(rng.integers(0, 5))
+        table = np.array([[rng.integers(0, 3), rng.uniform(0, 300), rng.uniform(2, 60),
+                           rng.normal(0, 8), rng.uniform(1, 10)] for _ in range(n)],
+                         float).reshape(n, 5)
+        base, sign, bias, shift, turb = rng.normal(0, 2), rng.choice([-1.0, 1.0]), \
+            rng.normal(), rng.normal(0, 5), rng.normal()
+        phi, su, bstd, growth, trend = np.exp(-0.05 / rng.uniform(0.5, 5)), rng.uniform(0, 2), \
+            rng.uniform(0, 1), rng.uniform(0, 0.3), rng.normal(0, 0.3)
+        loc_std = float(rng.choice([0.0, rng.uniform(0.5, 10)]))
+        s, vx, dt, ds = rng.uniform(-20, 350), rng.uniform(0, 35), 0.05, 2.5
+        for layout in ("along", "ahead"):
+            if layout == "along":
+                t = np.arange(40) * dt
+                x = s + vx * t
+                mean, std = np.zeros(40), np.zeros(40)
+                forecast_along(mean, std, s, vx, dt, base, table, sign, bias, shift, turb, phi,
+                               su, bstd, growth, trend, loc_std)
+            else:
+                x = s + np.arange(64) * ds
+                t = np.arange(64) * ds / max(vx, 1.0)
+                mean, std = np.zeros(64), np.zeros(64)
+                forecast_ahead(mean, std, s, vx, ds, dt, base, table, sign, bias, shift, turb,
+                               phi, su, bstd, growth, trend, loc_std)
+            q = phi ** (t / dt)
+            pf = sign * _profile_numpy(x, base, table, shift)
+            nodes = np.stack([sign * _profile_numpy(x + loc_std * zi, base, table, shift)
+                              for zi in z])
+            loc = (wq[:, None] * (nodes - pf) ** 2).sum(axis=0)
+            np.testing.assert_allclose(mean, pf + bias + trend * t + q * turb, atol=1e-9)
+            np.testing.assert_allclose(
+                std, np.sqrt(bstd ** 2 + (growth * t) ** 2 + su ** 2 * (1 - q ** 2) + loc),
+                atol=1e-9)
+
+
 def test_config_of_reads_envs_vector_envs_and_configs_and_names_anything_else():
     make_vec_env = pytest.importorskip("stable_baselines3.common.env_util").make_vec_env
     from smpc_gym.envs.config import ScenarioConfig, config_of
