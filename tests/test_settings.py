@@ -63,6 +63,8 @@ BAD = [
     ("refine_tolerance", 0.0, "refine_tolerance must be in (0, slack_tolerance = 0.05] (m)"),
     ("refine_tolerance", 0.1, "refine_tolerance must be in (0, slack_tolerance = 0.05]"),
     ("refine_max_iter", -1, "refine_max_iter must be an integer >= 0"),
+    ("hybrid_skip_below", 1.0, "hybrid_skip_below must be a success rate in [0, 1), got 1.0"),
+    ("hybrid_skip_below", -0.1, "hybrid_skip_below must be a success rate in [0, 1)"),
     ("slack_tolerance", 0.0, "slack_tolerance must be a distance > 0 (m)"),
     ("fallback", ("lower_p", "stop"), "fallback must be a tuple of 'lower_p' / 'brake', got "
                                       "('lower_p', 'stop')"),
@@ -89,7 +91,8 @@ def test_the_defaults_and_edges_of_each_range_are_accepted():
     PlannerSettings(horizon=2, p=0.5, noise_scale=0.0, sigma_w=np.eye(6).tolist(),
                     theta_min_deg=89.9, ellipse_stretch=10.0, heading_margin=0.0,
                     refine_tolerance=0.05, refine_max_iter=0, fallback=(), fallback_ps=(0.5,),
-                    time_gap=0.0, eps=1e-9, weights=QPWeights(r=(0.0, 0.0)))
+                    time_gap=0.0, eps=1e-9, weights=QPWeights(r=(0.0, 0.0)),
+                    hybrid_skip_below=0.0)
 
 
 def test_yaml_lists_and_whole_floats_become_the_field_types():

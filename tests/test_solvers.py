@@ -238,6 +238,16 @@ def test_reset_determinism_per_solver(solver):
     np.testing.assert_array_equal(again, fresh)
 
 
+def test_the_hybrid_takes_its_skip_threshold_from_the_settings():
+    from smpc_gym.planning.backends import hybrid_solver
+
+    qp = _random_horizon_qp(np.random.default_rng(0))
+    assert hybrid_solver(qp, PlannerSettings()).skip_below == 0.2
+    assert hybrid_solver(qp, PlannerSettings(hybrid_skip_below=0.0)).skip_below == 0.0
+    stuck = _Scripted(lambda k: False)  # at 0, a solver that always misses is still asked
+    assert all(_asked(CheckedExact(stuck, _Scripted(), 0.01, 0.05, skip_below=0.0), stuck, 30))
+
+
 def test_bad_solver_name():
     with pytest.raises(ValueError, match="solver must be one of"):
         PlannerSettings(solver="gurobi")

@@ -80,14 +80,14 @@ class PlannerSettings:
     weights: QPWeights = field(default_factory=QPWeights)
     """QP cost weights."""
     solver: str = "hybrid"
-    """QP solver: "hybrid" (OSQP within its ADMM budget ``receding_max_iter``, then PIQP only
-    on solves where a constraint is off by more than ``refine_tolerance``: every plan within
-    ``refine_tolerance``; PIQP alone, OSQP asked on every 8th solve, while an average of
-    OSQP's recent successes is below 0.2), "osqp" (ADMM at ``eps``, refined by more ADMM iterations,
-    ``refine_max_iter``), "piqp" (PIQP's sparse interior point alone on the same QP, exact to
-    ``exact_eps``; PIQP has no warm start) or "daqp" (DAQP's dual active set on the condensed
-    QP, states eliminated, warm-started from the shifted active set; exact; PIQP on the full
-    QP where a slack is needed), or any solver registered with
+    """QP solver: "hybrid" (OSQP within its ADMM budget ``receding_max_iter``, then PIQP only on
+    solves where a constraint is off by more than ``refine_tolerance``: every plan within
+    ``refine_tolerance``; PIQP alone, OSQP asked on every 8th solve, while an average of OSQP's
+    recent successes is below ``hybrid_skip_below``), "osqp" (ADMM at ``eps``, refined by more ADMM
+    iterations, ``refine_max_iter``), "piqp" (PIQP's sparse interior point alone on the same QP,
+    exact to ``exact_eps``; PIQP has no warm start) or "daqp" (DAQP's dual active set on the
+    condensed QP, states eliminated, warm-started from the shifted active set; exact; PIQP on the
+    full QP where a slack is needed), or any solver registered with
     :func:`smpc_gym.registry.register_solver`. Every solver gives the same Plan, statuses and
     fallback chain (docs/performance.md: the step time per solver, and why "hybrid" is the
     default)."""
@@ -109,6 +109,11 @@ class PlannerSettings:
     "hybrid": one PIQP solve). OSQP's relative tolerance alone does not bound the violation
     of the tightened obstacle rows, and a violated row costs closed-loop margin
     (docs/performance.md, section Solver accuracy and the closed-loop margin)."""
+    hybrid_skip_below: float = 0.2
+    """Solver "hybrid": while an exponential average of OSQP's successes (meeting
+    ``refine_tolerance``; weight 0.2 on the latest solve, 1 at an episode's start) is below
+    this, PIQP answers alone and OSQP is asked on every 8th solve only. 0: OSQP is asked
+    first on every solve."""
     refine_max_iter: int = 500
     """Solver "osqp": ADMM iterations a solve may add to meet ``refine_tolerance``. 0: no
     refinement (the real-time preset ``smpc_realtime``): a converged solve is used as OSQP
@@ -182,6 +187,8 @@ class PlannerSettings:
                 and 0.0 < self.refine_tolerance <= self.slack_tolerance):
             _refuse("refine_tolerance", self.refine_tolerance,
                     f"in (0, slack_tolerance = {self.slack_tolerance}] (m)")
+        if not (_real(self.hybrid_skip_below) and 0.0 <= self.hybrid_skip_below < 1.0):
+            _refuse("hybrid_skip_below", self.hybrid_skip_below, "a success rate in [0, 1)")
         fallback = _sequence(self.fallback)
         if fallback is None or not all(isinstance(f, str) and f in FALLBACKS for f in fallback):
             _refuse("fallback", self.fallback, f"a tuple of {' / '.join(map(repr, FALLBACKS))}")

@@ -68,7 +68,8 @@ def piqp_solver(qp: HorizonQP, s: PlannerSettings):
 
 def hybrid_solver(qp: HorizonQP, s: PlannerSettings) -> CheckedExact:
     """Solver "hybrid": OSQP, checked, PIQP where it falls short of ``refine_tolerance``."""
-    return CheckedExact(_osqp(qp, s), _piqp(qp, s), s.refine_tolerance, s.slack_tolerance)
+    return CheckedExact(_osqp(qp, s), _piqp(qp, s), s.refine_tolerance, s.slack_tolerance,
+                        s.hybrid_skip_below)
 
 
 def daqp_solver(qp: HorizonQP, s: PlannerSettings):
