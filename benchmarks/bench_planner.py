@@ -7,12 +7,19 @@ identical matrix) and, as a lower bound, from precomputed triplets.
 
     python benchmarks/bench_planner.py [--rounds 3] [--steps 200] [--configs osqp,piqp,...]
         [--no-margin]
+    python benchmarks/bench_planner.py --profile [--configs hybrid] [--steps 400]
 
 Every configuration runs the same closed-loop stream once per round, rounds interleaved
 (this shared host drifts by up to 2x within minutes); tables pool all rounds. A fixed OSQP
 workload is timed per round as a host reference. Step times are wall clock and, beside
 them, the thread's CPU time (``time.thread_time``: what the step costs when the planner is
 not waiting for a core other processes hold).
+
+``--profile`` instead runs the first configuration's T = 40 streams (1 and 5 obstacles) under
+cProfile and prints where a step's time goes: per function, its own time per step (ms) and
+share, largest first. cProfile's cost per Python call inflates the Python bookkeeping
+against the compiled passes and the solvers' C code, so the shares are an upper bound for
+the Python parts.
 """
 
 from __future__ import annotations
@@ -156,6 +163,44 @@ def run(T: int, obstacles, steps: int = 200, rebuild: bool = False, **config):
             {**ag.status_counts, **ag.solver_counts})
 
 
+def _stream(T: int, obstacles, steps: int, **config) -> None:
+    # run()'s closed loop without its timers and checks (for the profile)
+    env = gym.make("smpc_gym/Crosswind-v0", obstacles=obstacles)
+    ag = SMPCAgent(env, p=0.9, horizon=T, **config)
+    obs, _ = env.reset(seed=0)
+    for k in range(steps):
+        a, _ = ag.predict(obs)
+        obs, _, te, tr, _ = env.step(a)
+        if te or tr:
+            obs, _ = env.reset(seed=k)
+            ag.reset()
+
+
+def profile(config: dict, steps: int, top: int = 14) -> None:
+    """Print the step's time by function (own time, ms per step) for T = 40, 1 and 5
+    obstacles, under cProfile."""
+    import cProfile
+    import pstats
+
+    for name, obst in (("1", OBST1), ("5", OBST5)):
+        _stream(40, obst, 20, **config)  # compile and warm up outside the profile
+        pr = cProfile.Profile()
+        pr.enable()
+        _stream(40, obst, steps, **config)
+        pr.disable()
+        rows = sorted(((v[2], v[1], k) for k, v in pstats.Stats(pr).stats.items()),
+                      reverse=True)
+        total = sum(r[0] for r in rows)
+        print(f"\nT = 40, {name} obstacle(s), {steps} steps under cProfile: "
+              f"{total / steps * 1e3:.3f} ms per step in all (the env's step included)")
+        print("| function | calls per step | own ms per step | share |")
+        print("|---|---|---|---|")
+        for tt, calls, (path, line, func) in rows[:top]:
+            where = f"{os.path.relpath(path) if path.startswith('/') else path}:{line}"
+            print(f"| `{func}` ({where}) | {calls / steps:.1f} | {tt / steps * 1e3:.3f} | "
+                  f"{tt / total:.0%} |")
+
+
 def host_reference() -> float:
     """A fixed workload (ms): setup + 50 ADMM iterations of a seeded random sparse QP of the
     planner's size. Printed per round, so runs on this drifting shared host can be compared."""
@@ -192,8 +237,16 @@ def main() -> None:
     ap.add_argument("--configs", default=",".join(CONFIGS), help="comma-separated CONFIGS keys")
     ap.add_argument("--no-margin", action="store_true", help="skip the closed-loop margin table")
     ap.add_argument("--no-rebuild", action="store_true", help="skip the rebuild comparison")
+    ap.add_argument("--profile", action="store_true",
+                    help="where a step's time goes (cProfile), for the first of --configs")
     args = ap.parse_args()
     names = args.configs.split(",")
+    unknown = [c for c in names if c not in CONFIGS]
+    if unknown:
+        raise SystemExit(f"unknown configs {unknown}; known: {sorted(CONFIGS)}")
+    if args.profile:
+        profile(CONFIGS[names[0]], args.steps)
+        return
     configs = [(c, T, name, obst) for c in names for T in SLOPE_HORIZONS
                for name, obst in (("1", OBST1), ("5", OBST5))]
     samples = {k[:3]: [] for k in configs}
