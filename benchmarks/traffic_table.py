@@ -146,7 +146,8 @@ def main() -> None:
             "benchmarks/suites/traffic.yaml` (seeds "
             f"{seeds[0]}-{seeds[-1]}, every scene and agent of the suite that ran).", "",
             "Rates with Wilson 95% intervals, returns with bootstrap 95% intervals. *At "
-            "fault*: the ego's front struck, or it was changing lanes (docs/benchmark.md). "
+            "fault*: the ego's front struck, or it was changing lanes and not evading a car "
+            "cutting in (docs/contract.md, section At-fault rule). "
             "*Between lanes*: the ego's CoG more than 1 m from every lane centre. The RL "
             "agents run only on the recorded scenes they were trained beside "
             "(HighwayReplay_heldout: the 10 of 50 scenes they never saw).", ""]

@@ -162,6 +162,32 @@ def test_struck_part_rule():
     assert not collision_at_fault(moving, size, far, centres, rtab)
 
 
+def test_an_evasive_move_away_from_a_vehicle_cutting_in_is_not_a_lane_change_into_it():
+    """A car from the right lane cuts in beside the ego's front at 4.5 m/s across the road;
+    the ego, near its lane centre, swerves left at 1.5 m/s: not at fault. The same contact is
+    the ego's when it moves toward the other, when the other does not cut in (a parked car, or
+    one drifting at 0.3 m/s), or when the ego straddles two lanes."""
+    rtab, size, centres = np.zeros((1, 3)), (5.0, 2.0), np.array([0.0, 4.0, 8.0])
+    ego = np.array([25.0, 1.5, 0.0, 0.0, 4.2, 100.0])  # e_y 4.2, moving left at 1.5 m/s
+    car = np.array([[102.4, 2.3, 0.22, 5.0, 2.0]])  # ahead right, overlapping the ego's side
+    assert struck_part(ego, size, car[0], rtab) == "side"
+    cutting_in = np.array([[18.3, 4.5]])
+    assert not collision_at_fault(ego, size, car, centres, rtab, cutting_in)
+    assert collision_at_fault(ego, size, car, centres, rtab)  # velocities unknown: 0
+    assert collision_at_fault(ego, size, car, centres, rtab, np.array([[18.3, 0.3]]))
+    toward = ego.copy()
+    toward[1] = -1.5  # the ego moves right, into the car
+    assert collision_at_fault(toward, size, car, centres, rtab, cutting_in)
+    straddling = ego.copy()
+    straddling[4] = 5.6  # 1.6 m from the nearest lane centre
+    car_high = car.copy()
+    car_high[0, 1] = 3.7
+    assert collision_at_fault(straddling, size, car_high, centres, rtab, cutting_in)
+    keeping = ego.copy()
+    keeping[1] = 0.0  # in its lane, struck on the side: not at fault, as before
+    assert not collision_at_fault(keeping, size, car, centres, rtab, cutting_in)
+
+
 @pytest.mark.parametrize("crashes", [False, True])
 def test_collisions_among_highway_vehicles_are_counted_apart(crashes):
     """Two highway-env vehicles put on top of each other far from the ego: counted once in

@@ -10,9 +10,14 @@ rectangle overlaps the ego's):
 * The ego is IN A LANE CHANGE when its lateral speed across the road exceeds
   :data:`LANE_CHANGE_SPEED` or its centre is more than :data:`LANE_CHANGE_OFFSET` from every
   lane centre.
-* At fault: the ego's front strikes, or the ego is in a lane change (its side or rear is
-  struck while it moves into a lane). Not at fault: struck from behind or from the side while
-  keeping its lane (rear-ended; a vehicle cutting into it).
+* The other CUTS IN when it moves across the road toward the ego faster than
+  :data:`LANE_CHANGE_SPEED`.
+* At fault: the ego's front strikes; or the ego is in a lane change (its side or rear is
+  struck while it moves into a lane), unless it is within :data:`LANE_CHANGE_OFFSET` of a lane
+  centre, moving away from the other, and the other cuts in (an evasive move away from a
+  vehicle cutting in is not a lane change into it). Not at fault: struck from behind or from
+  the side while keeping its lane (rear-ended; a vehicle cutting into it), or while evading
+  such a vehicle.
 
 Collisions among the other vehicles are not the ego's (``info["traffic_collisions"]``).
 """
@@ -33,12 +38,21 @@ LANE_CHANGE_OFFSET = 1.0
 changing lanes."""
 
 
+def lateral_speed(state: np.ndarray) -> float:
+    """The ego's speed across the road (m/s, + toward +e_y) from state [vx, vy, r, e_psi, ...]."""
+    vx, vy, _, e_psi = state[:4]
+    return float(vx * sin(e_psi) + vy * cos(e_psi))
+
+
+def between_lanes(state: np.ndarray, lane_centres: np.ndarray) -> bool:
+    """Whether the ego's centre is more than :data:`LANE_CHANGE_OFFSET` from every lane
+    centre."""
+    return bool(np.min(np.abs(np.asarray(lane_centres) - state[4])) > LANE_CHANGE_OFFSET)
+
+
 def in_lane_change(state: np.ndarray, lane_centres: np.ndarray) -> bool:
     """Whether the ego (state [vx, vy, r, e_psi, e_y, s]) is changing lanes (module rule)."""
-    vx, vy, _, e_psi, e_y = state[:5]
-    v_lat = vx * sin(e_psi) + vy * cos(e_psi)
-    return bool(abs(v_lat) > LANE_CHANGE_SPEED
-                or np.min(np.abs(np.asarray(lane_centres) - e_y)) > LANE_CHANGE_OFFSET)
+    return abs(lateral_speed(state)) > LANE_CHANGE_SPEED or between_lanes(state, lane_centres)
 
 
 def struck_part(state: np.ndarray, ego_size: tuple[float, float], other: np.ndarray,
@@ -58,16 +72,30 @@ def struck_part(state: np.ndarray, ego_size: tuple[float, float], other: np.ndar
 
 def collision_at_fault(state: np.ndarray, ego_size: tuple[float, float],
                        obstacles: np.ndarray, lane_centres: np.ndarray,
-                       rtab: np.ndarray) -> bool:
+                       rtab: np.ndarray, velocities: np.ndarray | None = None) -> bool:
     """Whether the ego is at fault for its collision with the obstacles (M, 5) (true s, e_y,
-    heading, length, width) whose bodies overlap its own (module rule); False without one."""
+    heading, length, width) whose bodies overlap its own (module rule); False without one.
+    ``velocities`` (M, 2): the obstacles' true (v_s, v_ey) (m/s); None: taken as 0 (no
+    obstacle cuts in)."""
     xe, ye, he = road_to_world(state[5], state[4], state[3], rtab, WORLD_DS)
-    changing = in_lane_change(state, lane_centres)
-    for o in np.asarray(obstacles, float).reshape(-1, 5):
+    v_lat, e_y = lateral_speed(state), float(state[4])
+    straddling = between_lanes(state, lane_centres)
+    obstacles = np.asarray(obstacles, float).reshape(-1, 5)
+    v_ey = (np.zeros(len(obstacles)) if velocities is None
+            else np.asarray(velocities, float).reshape(-1, 2)[:, 1])
+    if len(v_ey) != len(obstacles):
+        raise ValueError(f"velocities must have one row per obstacle: {len(v_ey)} rows for "
+                         f"{len(obstacles)} obstacles")
+    for o, v_other in zip(obstacles, v_ey, strict=True):
         xo, yo, ho = road_to_world(o[0], o[1], o[2], rtab, WORLD_DS)
         if rectangles_signed_distance(xe, ye, he, ego_size[0], ego_size[1], xo, yo, ho,
                                       o[3], o[4]) >= 0.0:
             continue
-        if changing or struck_part(state, ego_size, o, rtab) == "front":
+        if straddling or struck_part(state, ego_size, o, rtab) == "front":
             return True
+        if abs(v_lat) > LANE_CHANGE_SPEED:
+            toward = 1.0 if o[1] >= e_y else -1.0  # the other's side of the ego, across
+            evading = v_lat * toward < 0.0 and -v_other * toward > LANE_CHANGE_SPEED
+            if not evading:
+                return True
     return False

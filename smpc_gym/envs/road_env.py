@@ -254,7 +254,8 @@ class RoadEnv(gym.Env):
             "cost": o[core.R_COST],
             "collision": collided,
             "collision_at_fault": collided and collision_at_fault(
-                self._st, self._ego_size, truth, self._centres, self._rtab),
+                self._st, self._ego_size, truth, self._centres, self._rtab,
+                fr.vel[fr.active]),
             "traffic_collisions": int(self.stream.traffic_collisions),
             "offroad": bool(o[core.R_OFFROAD]),
             "clearance": o[core.R_CLEARANCE],

@@ -195,7 +195,7 @@ class RoadVectorEnv(VectorEnv):
         at_fault = np.zeros(self.num_envs, dtype=bool)
         for i in np.flatnonzero(collided):  # rare: attribution in Python
             at_fault[i] = collision_at_fault(self._st[i], self._ego_size, truth[i],
-                                             self._centres, self._rtab)
+                                             self._centres, self._rtab, self._frame.vel[i])
         infos = {
             "cost": o[:, core.R_COST], "collision": collided,
             "collision_at_fault": at_fault,
