@@ -133,11 +133,11 @@ def _ramp(x):
 @njit(cache=True)
 def _feature(kind, s0, length, amp, ramp, s):
     # one component's contribution to the mean profile at s (WindComponent's formulas)
-    if kind == 0:
+    if kind == GUST:
         if s0 <= s <= s0 + length:
             return 0.5 * amp * (1.0 - cos(2.0 * pi * (s - s0) / length))
         return 0.0
-    if kind == 1:
+    if kind == EDGE:
         return amp * _ramp((s - s0) / length)
     return amp * min(_ramp((s - s0) / ramp), _ramp((s0 + length - s) / ramp))
 
@@ -175,7 +175,7 @@ def _forecast_grid(out_mean, out_std, s, spacing, t_step, q_step, base, table, s
     n_rows = table.shape[0]
     off = np.zeros((n_rows, 5, 2))  # gust rows: (cos, sin) of node k's phase offset
     for r in range(n_rows):
-        if table[r, 0] == 0:
+        if table[r, 0] == GUST:
             for k in range(5):
                 phase = 2.0 * pi * location_std * _GH_Z[k] / table[r, 2]
                 off[r, k, 0], off[r, k, 1] = cos(phase), sin(phase)
@@ -195,7 +195,7 @@ def _forecast_grid(out_mean, out_std, s, spacing, t_step, q_step, base, table, s
                                        or sj + location_std * _GH_Z[0] > b + tol):
                 pf += _feature(kind, a, length, amp, ramp, sj)  # the same at every node
                 continue
-            if kind == 0:
+            if kind == GUST:
                 th = 2.0 * pi * (sj - a) / length
                 c, sn = cos(th), sin(th)
                 for k in range(5):
