@@ -1,7 +1,7 @@
 """Return against at-fault collision rate, one point per agent and scenario, from benchmark
 results folders: the Pareto view of a comparison in which no agent wins on both axes.
 
-    python benchmarks/pareto.py out/traffic out/rl --out docs/img/pareto
+    python benchmarks/pareto.py out/traffic out/rl --out docs/img/pareto [--envs A,B]
 
 x: the at-fault collision rate (the scene's collision rate where nothing is attributed) with
 its Wilson 95 % interval; y: the mean return with its bootstrap 95 % interval. Agents on the
@@ -10,7 +10,8 @@ axis) are drawn filled. One figure per scenario, ``pareto_<scenario>.png``, and 
 stdout; its last two columns set each agent against ``--reference`` (default the SMPC,
 ``smpc_p0.9``) on each axis: "higher" / "lower" where the two 95 % intervals do not overlap,
 "=" where they do (the two cannot be told apart on these seeds). A later folder's cell
-(scenario, agent) replaces an earlier folder's.
+(scenario, agent) replaces an earlier folder's; ``--envs`` keeps those scenarios, in that
+order.
 """
 
 from __future__ import annotations
@@ -58,7 +59,17 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("out/pareto"))
     ap.add_argument("--reference", default="smpc_p0.9",
                     help="the agent every other is set against (default smpc_p0.9)")
+    ap.add_argument("--envs", help="comma-separated scenarios to keep, in this order "
+                                   "(default: every scenario of the folders)")
     args = ap.parse_args()
+    cells = read_cells(args.folders)
+    if args.envs:
+        keep = [e.strip() for e in args.envs.split(",") if e.strip()]
+        missing = [e for e in keep if e not in cells]
+        if missing:
+            raise SystemExit(f"--envs: no results for {missing}; the folders hold "
+                             f"{sorted(cells)}")
+        cells = {e: cells[e] for e in keep}
     import matplotlib
 
     matplotlib.use("Agg")
@@ -69,7 +80,7 @@ def main() -> None:
     print(f"| scenario | agent | n | at-fault rate [95 %] | return [95 %] | on the front | "
           f"at-fault vs {ref} | return vs {ref} |")
     print("|---|---|---|---|---|---|---|---|")
-    for scen, agents in read_cells(args.folders).items():
+    for scen, agents in cells.items():
         stats = {a: (aggregate(rows, "collision_at_fault"), aggregate(rows, "return"))
                  for a, rows in agents.items()}
         best = front({a: (r[0], g[0]) for a, (r, g) in stats.items()})
