@@ -163,3 +163,23 @@ def test_cells_of_several_folders_lets_a_later_cell_replace_an_earlier_one(tmp_p
     assert [r["return"] for r in cells_of([a])[("S", "x")]] == ["1"]  # the failed row dropped
     with pytest.raises(FileNotFoundError, match="episodes.csv not found"):
         cells_of([tmp_path])
+
+
+def test_folders_judged_by_different_at_fault_rules_are_not_merged(tmp_path):
+    import json
+
+    from smpc_gym.benchmark.report import at_fault_rule, cells_of
+    from smpc_gym.envs.attribution import RULE
+
+    head = "scenario,agent,seed,status,collision_at_fault\n"
+    old, new, same = tmp_path / "old", tmp_path / "new", tmp_path / "same"
+    for folder in (old, new, same):
+        folder.mkdir()
+        (folder / "episodes.csv").write_text(head + "S,x,0,ok,1\n")
+    (old / "manifest.json").write_text(json.dumps({"digest": "d"}))  # before rules had numbers
+    for folder in (new, same):
+        (folder / "manifest.json").write_text(json.dumps({"at_fault_rule": RULE}))
+    assert at_fault_rule(old) == 1 and at_fault_rule(new) == RULE > 1
+    assert len(cells_of([new, same])[("S", "x")]) == 1
+    with pytest.raises(ValueError, match=f"old: rule 1, .*new: rule {RULE}"):
+        cells_of([old, new])

@@ -186,6 +186,23 @@ def test_an_evasive_move_away_from_a_vehicle_cutting_in_is_not_a_lane_change_int
     keeping = ego.copy()
     keeping[1] = 0.0  # in its lane, struck on the side: not at fault, as before
     assert not collision_at_fault(keeping, size, car, centres, rtab, cutting_in)
+    mirror, car_left = ego.copy(), car.copy()  # the same scene mirrored across the lane
+    mirror[1], mirror[4], car_left[0, 1:3] = -1.5, 3.8, (5.7, -0.22)
+    assert not collision_at_fault(mirror, size, car_left, centres, rtab, np.array([[18.3, -4.5]]))
+    assert collision_at_fault(mirror, size, car_left, centres, rtab)
+
+
+def test_a_follower_that_follows_the_ego_out_of_its_lane_does_not_cut_in():
+    """The ego leaves its lane at 1 m/s and its follower, directly behind, moves the same way
+    and strikes its rear: a rear contact in a lane change stays the ego's, whatever the
+    follower's lateral speed (the exemption is for side contacts only), in either direction."""
+    rtab, size, centres = np.zeros((1, 3)), (5.0, 2.0), np.array([0.0, 4.0, 8.0])
+    for sign in (1.0, -1.0):
+        ego = np.array([25.0, sign * 1.0, 0.0, 0.0, 4.0 + sign * 0.3, 100.0])
+        follower = np.array([[95.5, 4.0, 0.0, 5.0, 2.0]])
+        assert struck_part(ego, size, follower[0], rtab) == "rear"
+        assert collision_at_fault(ego, size, follower, centres, rtab,
+                                  np.array([[27.0, sign * 1.0]]))
 
 
 @pytest.mark.parametrize("crashes", [False, True])

@@ -49,9 +49,23 @@ def _groups(rows: list[dict[str, Any]]) -> dict[str, dict[str, list[dict[str, An
     return out
 
 
+def at_fault_rule(folder: Path) -> int:
+    """The at-fault rule a results folder's collisions were judged by (its manifest's
+    ``at_fault_rule``; 1 for a folder written before rules were numbered)."""
+    path = Path(folder) / "manifest.json"
+    manifest = json.loads(path.read_text()) if path.is_file() else {}
+    return int(manifest.get("at_fault_rule", 1)) if isinstance(manifest, dict) else 1
+
+
 def cells_of(folders: list[Path]) -> dict[tuple[str, str], list[dict[str, Any]]]:
     """The finished episodes (status ``ok``) of several results folders by (scenario,
-    agent); a later folder's cell replaces an earlier folder's (a re-run of some agents)."""
+    agent); a later folder's cell replaces an earlier folder's (a re-run of some agents).
+    Folders judged by different at-fault rules are refused, naming each folder's rule."""
+    rules = {str(f): at_fault_rule(Path(f)) for f in folders}
+    if len(set(rules.values())) > 1:
+        raise ValueError("these results folders were judged by different at-fault rules "
+                         f"({', '.join(f'{f}: rule {r}' for f, r in rules.items())}): "
+                         "their at-fault rates cannot be compared; merge folders of one rule")
     cells: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for folder in folders:
         path = Path(folder) / "episodes.csv"

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from .. import registry
+from ..envs.attribution import RULE as AT_FAULT_RULE
 from .metrics import METRICS, episode_metrics
 from .store import (
     ResultsFolder,
@@ -225,6 +226,11 @@ def _check_manifest(out: Path, suite: Suite, vers: dict[str, str], code: str) ->
                          f"smpc-gym {old.get('versions', {}).get('smpc-gym')}); this run is "
                          f"{suite.name!r} digest {suite.digest}, smpc-gym {vers['smpc-gym']}. "
                          "Use another --out.")
+    if old.get("at_fault_rule", 1) != AT_FAULT_RULE:
+        raise ValueError(f"{out} holds results judged by at-fault rule "
+                         f"{old.get('at_fault_rule', 1)}; this run uses rule {AT_FAULT_RULE} "
+                         "(docs/contract.md, section At-fault rule). Use another --out, or "
+                         "--fresh.")
     before = old.get("code_digests", [])
     if before and before[-1] != code:
         warnings.warn(f"{out}: resuming with other code (source digest {code}, the earlier "
@@ -319,7 +325,7 @@ def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "p
             digests.append(code)
         folder.write_manifest({
             "suite": asdict(suite), "digest": suite.digest, "versions": vers,
-            "code_digests": digests,
+            "code_digests": digests, "at_fault_rule": AT_FAULT_RULE,
             "machine": {"platform": platform.platform(), "python": platform.python_version(),
                         "cpus": os.cpu_count()},
             "backend": backend, "workers": workers,

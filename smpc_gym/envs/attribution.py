@@ -13,11 +13,15 @@ rectangle overlaps the ego's):
 * The other CUTS IN when it moves across the road toward the ego faster than
   :data:`LANE_CHANGE_SPEED`.
 * At fault: the ego's front strikes; or the ego is in a lane change (its side or rear is
-  struck while it moves into a lane), unless it is within :data:`LANE_CHANGE_OFFSET` of a lane
-  centre, moving away from the other, and the other cuts in (an evasive move away from a
-  vehicle cutting in is not a lane change into it). Not at fault: struck from behind or from
-  the side while keeping its lane (rear-ended; a vehicle cutting into it), or while evading
+  struck while it moves into a lane), unless its SIDE is struck while it is within
+  :data:`LANE_CHANGE_OFFSET` of a lane centre, moving away from the other (whose side of the
+  ego is the sign of ``v``), and the other cuts in (an evasive move away from a vehicle
+  cutting in is not a lane change into it). Not at fault: struck from behind or from the side
+  while keeping its lane (rear-ended; a vehicle cutting into it), or on the side while evading
   such a vehicle.
+
+The rule's number is :data:`RULE`; results folders record it, and folders of different rules
+are not merged.
 
 Collisions among the other vehicles are not the ego's (``info["traffic_collisions"]``).
 """
@@ -31,6 +35,8 @@ import numpy as np
 from ..obstacles.geometry import rectangles_signed_distance
 from ..road import WORLD_DS, road_to_world
 
+RULE = 2
+"""The at-fault rule's number: 1 blamed every lane change, 2 exempts the evasive move above."""
 LANE_CHANGE_SPEED = 0.5
 """Lateral speed (m/s, across the road) above which the ego counts as changing lanes."""
 LANE_CHANGE_OFFSET = 1.0
@@ -55,16 +61,23 @@ def in_lane_change(state: np.ndarray, lane_centres: np.ndarray) -> bool:
     return abs(lateral_speed(state)) > LANE_CHANGE_SPEED or between_lanes(state, lane_centres)
 
 
-def struck_part(state: np.ndarray, ego_size: tuple[float, float], other: np.ndarray,
-                rtab: np.ndarray) -> str:
-    """"front", "rear" or "side": the ego's part an obstacle (s, e_y, heading, length, width)
-    strikes (module rule), in the world frame of ``rtab`` (road.world_table)."""
+def contact_offset(state: np.ndarray, ego_size: tuple[float, float], other: np.ndarray,
+                   rtab: np.ndarray) -> tuple[float, float]:
+    """(u, v): the centre of an obstacle (s, e_y, heading, length, width) in the ego's body
+    frame (forward, left), scaled by the two bodies' summed half lengths and half widths
+    (module rule), in the world frame of ``rtab`` (road.world_table)."""
     xe, ye, he = road_to_world(state[5], state[4], state[3], rtab, WORLD_DS)
     xo, yo, _ = road_to_world(other[0], other[1], other[2], rtab, WORLD_DS)
     c, s = cos(he), sin(he)
     dx, dy = c * (xo - xe) + s * (yo - ye), -s * (xo - xe) + c * (yo - ye)
-    u = dx / (0.5 * (ego_size[0] + other[3]))
-    v = dy / (0.5 * (ego_size[1] + other[4]))
+    return dx / (0.5 * (ego_size[0] + other[3])), dy / (0.5 * (ego_size[1] + other[4]))
+
+
+def struck_part(state: np.ndarray, ego_size: tuple[float, float], other: np.ndarray,
+                rtab: np.ndarray) -> str:
+    """"front", "rear" or "side": the ego's part an obstacle (s, e_y, heading, length, width)
+    strikes (module rule)."""
+    u, v = contact_offset(state, ego_size, other, rtab)
     if u >= abs(v):
         return "front"
     return "rear" if -u >= abs(v) else "side"
@@ -78,7 +91,7 @@ def collision_at_fault(state: np.ndarray, ego_size: tuple[float, float],
     ``velocities`` (M, 2): the obstacles' true (v_s, v_ey) (m/s); None: taken as 0 (no
     obstacle cuts in)."""
     xe, ye, he = road_to_world(state[5], state[4], state[3], rtab, WORLD_DS)
-    v_lat, e_y = lateral_speed(state), float(state[4])
+    v_lat = lateral_speed(state)
     straddling = between_lanes(state, lane_centres)
     obstacles = np.asarray(obstacles, float).reshape(-1, 5)
     v_ey = (np.zeros(len(obstacles)) if velocities is None
@@ -91,11 +104,13 @@ def collision_at_fault(state: np.ndarray, ego_size: tuple[float, float],
         if rectangles_signed_distance(xe, ye, he, ego_size[0], ego_size[1], xo, yo, ho,
                                       o[3], o[4]) >= 0.0:
             continue
-        if straddling or struck_part(state, ego_size, o, rtab) == "front":
+        u, v = contact_offset(state, ego_size, o, rtab)
+        if straddling or u >= abs(v):  # between lanes, or its front strikes
             return True
         if abs(v_lat) > LANE_CHANGE_SPEED:
-            toward = 1.0 if o[1] >= e_y else -1.0  # the other's side of the ego, across
-            evading = v_lat * toward < 0.0 and -v_other * toward > LANE_CHANGE_SPEED
+            toward = 1.0 if v > 0.0 else -1.0  # the other's side of the ego (left: +e_y)
+            evading = (-u < abs(v) and v_lat * toward < 0.0
+                       and -v_other * toward > LANE_CHANGE_SPEED)
             if not evading:
                 return True
     return False
