@@ -63,11 +63,14 @@ def main() -> None:
     ap.add_argument("--ids", nargs="+", default=["Crosswind-v0", "Crosswind-v1"],
                     help="env ids without the smpc_gym/ namespace")
     args = ap.parse_args()
+    if args.rounds < 1:
+        raise SystemExit(f"--rounds must be >= 1, got {args.rounds}")
     streams = [(i, s) for i in args.ids for s in ("single", "vector")]
     with checkout(args.ref) as base:
         for tree in (base, ROOT):  # compile (and cache) every kernel before timing
             for i, s in streams:
-                run_child(tree, CHILD, i, s)
+                if run_child(tree, CHILD, i, s).split()[-1] == "nan" and tree == ROOT:
+                    raise SystemExit(f"this checkout registers no smpc_gym/{i}")
         runs: dict[tuple, list[float]] = {}
         for r in range(args.rounds):
             for i, s in streams:

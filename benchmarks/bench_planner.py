@@ -163,11 +163,10 @@ def run(T: int, obstacles, steps: int = 200, rebuild: bool = False, **config):
             {**ag.status_counts, **ag.solver_counts})
 
 
-def _stream(T: int, obstacles, steps: int, **config) -> None:
+def _stream(ag, env, steps: int) -> None:
     # run()'s closed loop without its timers and checks (for the profile)
-    env = gym.make("smpc_gym/Crosswind-v0", obstacles=obstacles)
-    ag = SMPCAgent(env, p=0.9, horizon=T, **config)
     obs, _ = env.reset(seed=0)
+    ag.reset()
     for k in range(steps):
         a, _ = ag.predict(obs)
         obs, _, te, tr, _ = env.step(a)
@@ -178,15 +177,17 @@ def _stream(T: int, obstacles, steps: int, **config) -> None:
 
 def profile(config: dict, steps: int, top: int = 14) -> None:
     """Print the step's time by function (own time, ms per step) for T = 40, 1 and 5
-    obstacles, under cProfile."""
+    obstacles, under cProfile (the env and agent built and warmed up outside it)."""
     import cProfile
     import pstats
 
     for name, obst in (("1", OBST1), ("5", OBST5)):
-        _stream(40, obst, 20, **config)  # compile and warm up outside the profile
+        env = gym.make("smpc_gym/Crosswind-v0", obstacles=obst)
+        ag = SMPCAgent(env, p=0.9, horizon=40, **config)
+        _stream(ag, env, 20)  # compile and warm up
         pr = cProfile.Profile()
         pr.enable()
-        _stream(40, obst, steps, **config)
+        _stream(ag, env, steps)
         pr.disable()
         rows = sorted(((v[2], v[1], k) for k, v in pstats.Stats(pr).stats.items()),
                       reverse=True)

@@ -72,7 +72,7 @@ def _settings(text: str, flag: str) -> str:
         raise SystemExit(f"{flag} must be a JSON object of SMPCAgent options: {e}") from None
     if not isinstance(value, dict):
         raise SystemExit(f"{flag} must be a JSON object of SMPCAgent options, got {text!r}")
-    return json.dumps(value)
+    return json.dumps(value, sort_keys=True)
 
 
 def main() -> None:

@@ -40,5 +40,10 @@ def run_child(tree: Path, code: str, *args: str) -> str:
     """stdout of ``python -c code args`` importing the package of ``tree``, one BLAS thread."""
     env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1",
            "OPENBLAS_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "-c", code, *args], cwd=tree, env=env,
-                          capture_output=True, text=True, check=True).stdout
+    done = subprocess.run([sys.executable, "-c", code, *args], cwd=tree, env=env,
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        tail = "\n".join(done.stderr.strip().splitlines()[-15:])
+        raise SystemExit(f"the benchmark's child failed in {tree} (arguments {list(args)}):\n"
+                         f"{tail}")
+    return done.stdout

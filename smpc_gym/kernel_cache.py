@@ -1,41 +1,84 @@
 """Keeps numba's on-disk cache of the package's compiled kernels in step with its sources.
 
-numba re-compiles a cached kernel when the kernel's own source file changes, but not when a
-kernel it calls, defined in another file, changes (a documented limitation of its cache): after
-an edit of ``vehicle/dynamics.py`` the env's cached step would go on running the old plant. At
-import, :func:`refresh_kernel_cache` compares a digest of the package's source files that use
-numba with the one recorded beside the caches; when they differ it removes the package's cache files
-(``*.nbi``, ``*.nbc`` in its ``__pycache__`` folders) and numba compiles afresh on first use.
-An installed, read-only package is left alone (numba then caches per user, and an install
-replaces every file at once).
+numba re-compiles a cached kernel when the kernel's own source file changes, but not when
+something it uses from another file changes (a kernel it calls, a module constant it froze
+in; a documented limitation of its cache): after an edit of ``vehicle/dynamics.py`` or of
+``envs/layout.py`` the env's cached step would go on running the old plant or layout. At
+import, :func:`refresh_kernel_cache` compares a digest of the package's files that use numba,
+and of every package file they import (transitively), with the one recorded beside the caches;
+when they differ it removes the package's cache files (``*.nbi``, ``*.nbc`` in its
+``__pycache__`` folders) and numba compiles afresh on first use.
+
+Left alone: a package whose folder is not writable (numba then caches per user, keyed by each
+file's time stamp, and an install replaces the files), and a process that sets
+``NUMBA_CACHE_DIR`` (the caches live where that user put them). A process already running
+when a file is edited keeps the kernels it has loaded.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
+import re
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
 STAMP = "numba-sources.sha1"
 """File, in the package's top ``__pycache__``, holding the digest the caches were built from."""
 
+_NUMBA = re.compile(rb"^[ \t]*(?:from|import)[ \t]+numba\b", re.M)
+_FROM = re.compile(rb"^[ \t]*from[ \t]+(\.+|smpc_gym\b\.?)([\w.]*)[ \t]+import[ \t]+"
+                   rb"(\([^)]*\)|[^\n]*)", re.M)
+
+
+def _imports(path: Path, root: Path) -> set[Path]:
+    # the package files ``path`` imports with ``from .x import ...`` / ``from smpc_gym.x ...``
+    found = set()
+    for dots, module, names in _FROM.findall(path.read_bytes()):
+        base = root if dots.startswith(b"smpc_gym") else path.parent
+        for _ in range(len(dots) - 1 if dots.startswith(b".") else 0):
+            base = base.parent
+        target = base.joinpath(*module.decode().split(".")) if module else base
+        for candidate in (target.with_suffix(".py"), target / "__init__.py"):
+            if candidate.is_file():
+                found.add(candidate)
+        for name in re.findall(rb"\w+", names):  # submodules named in the import list
+            if (target / f"{name.decode()}.py").is_file():
+                found.add(target / f"{name.decode()}.py")
+    return found
+
+
+def kernel_sources(root: Path = PACKAGE) -> list[Path]:
+    """The ``.py`` files under ``root`` that import numba and every file under ``root`` they
+    import, directly or through each other, sorted."""
+    todo = [p for p in root.rglob("*.py") if _NUMBA.search(p.read_bytes())]
+    seen = set(todo)
+    while todo:
+        for dep in _imports(todo.pop(), root):
+            dep = dep.resolve()
+            if dep not in seen and root in dep.parents:
+                seen.add(dep)
+                todo.append(dep)
+    return sorted(seen)
+
 
 def sources_digest(root: Path = PACKAGE) -> str:
-    """SHA-1 over the relative path and content of every ``.py`` file under ``root`` that
-    uses numba (an edit elsewhere cannot change a compiled kernel)."""
+    """SHA-1 over the relative path and content of :func:`kernel_sources` (an edit of any
+    other file cannot change a compiled kernel)."""
     h = hashlib.sha1()
-    for path in sorted(root.rglob("*.py")):
-        text = path.read_bytes()
-        if b"numba" in text:
-            h.update(str(path.relative_to(root)).encode())
-            h.update(b"\0")
-            h.update(text)
+    for path in kernel_sources(root):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(b"\0")
+        h.update(path.read_bytes())
     return h.hexdigest()
 
 
 def refresh_kernel_cache(root: Path = PACKAGE) -> bool:
-    """Remove numba's cache files under ``root`` if the sources changed since they were
-    built; returns whether it did. Does nothing where ``root`` is not writable."""
+    """Remove numba's cache files under ``root`` if the kernels' sources changed since they
+    were built; returns whether it did (module docstring: when it does nothing)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return False
+    root = root.resolve()
     digest = sources_digest(root)
     stamp = root / "__pycache__" / STAMP
     try:
@@ -49,7 +92,9 @@ def refresh_kernel_cache(root: Path = PACKAGE) -> bool:
         for pattern in ("*.nbi", "*.nbc"):
             for f in root.rglob(f"__pycache__/{pattern}"):
                 f.unlink(missing_ok=True)
-        stamp.write_text(digest)
+        fresh = stamp.with_name(f"{STAMP}.{os.getpid()}")
+        fresh.write_text(digest)
+        os.replace(fresh, stamp)  # readers see the old or the new stamp, never half of one
     except OSError:
         return False
     return True

@@ -191,7 +191,7 @@ def _forecast_grid(out_mean, out_std, s, spacing, t_step, q_step, base, table, s
                                           table[r, 3], table[r, 4])
             b = a + length
             tol = 1e-6 * max(1.0, abs(a), abs(b))
-            if location_std <= 0.0 or (sj + location_std * _GH_Z[4] < a - tol
+            if not location_std > 0.0 or (sj + location_std * _GH_Z[4] < a - tol
                                        or sj + location_std * _GH_Z[0] > b + tol):
                 pf += _feature(kind, a, length, amp, ramp, sj)  # the same at every node
                 continue

@@ -1,25 +1,36 @@
-"""The package's numba cache follows its sources: an edit of a file that uses numba drops the
-cached kernels (numba itself only notices edits of the kernel's own file)."""
+"""The package's numba cache follows its sources: an edit of a file that imports numba, or of
+a package file such a file imports (a callee, a constant frozen into a kernel), drops the
+cached kernels; numba itself only notices edits of the kernel's own file."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from smpc_gym.kernel_cache import STAMP, refresh_kernel_cache
+from smpc_gym.kernel_cache import STAMP, kernel_sources, refresh_kernel_cache
 
 
-def _tree(root: Path) -> tuple[Path, Path]:
+def _tree(root: Path) -> Path:
     (root / "sub" / "__pycache__").mkdir(parents=True)
-    (root / "kernels.py").write_text("from numba import njit\n\n\n@njit\ndef f():\n    return 1\n")
-    (root / "sub" / "callee.py").write_text("import numba\n\n\ndef g():\n    return 2\n")
-    (root / "cli.py").write_text("print('no kernels here')\n")
+    (root / "kernels.py").write_text("from numba import njit\n\nfrom .consts import X\n"
+                                     "from .sub import callee\n")
+    (root / "consts.py").write_text("X = 1\n")
+    (root / "sub" / "__init__.py").write_text("")
+    (root / "sub" / "callee.py").write_text("def g():\n    return 2\n")
+    (root / "cli.py").write_text("from .kernels import X\n")  # imports kernels, not imported
     cached = root / "sub" / "__pycache__" / "callee.g-1.py311.nbi"
     cached.write_bytes(b"index")
-    return cached, root / "sub" / "__pycache__" / "kept.cpython-311.pyc"
+    return cached
 
 
-def test_an_edit_of_a_file_using_numba_drops_the_cached_kernels_and_nothing_else(tmp_path):
-    cached, pyc = _tree(tmp_path)
+def test_the_kernel_sources_are_the_numba_files_and_what_they_import(tmp_path):
+    _tree(tmp_path)
+    assert [p.relative_to(tmp_path).as_posix() for p in kernel_sources(tmp_path)] == [
+        "consts.py", "kernels.py", "sub/__init__.py", "sub/callee.py"]
+
+
+def test_an_edit_a_kernel_depends_on_drops_the_cached_kernels_and_nothing_else(tmp_path):
+    cached = _tree(tmp_path)
+    pyc = cached.parent / "kept.cpython-311.pyc"
     pyc.write_bytes(b"bytecode")
     assert refresh_kernel_cache(tmp_path)  # no stamp yet: caches of unknown sources go
     assert not cached.exists() and pyc.exists()
@@ -28,21 +39,25 @@ def test_an_edit_of_a_file_using_numba_drops_the_cached_kernels_and_nothing_else
     cached.write_bytes(b"index")
     (cached.parent / "callee.g-1.py311.1.nbc").write_bytes(b"code")
     assert not refresh_kernel_cache(tmp_path)  # same sources: the caches stay
-    assert cached.exists()
-
-    (tmp_path / "cli.py").write_text("print('still no kernels')\n")  # no kernel changes
+    (tmp_path / "cli.py").write_text("print('no kernel depends on this file')\n")
     assert not refresh_kernel_cache(tmp_path)
     assert cached.exists()
 
-    (tmp_path / "sub" / "callee.py").write_text("import numba\n\n\ndef g():\n    return 3\n")
-    assert refresh_kernel_cache(tmp_path)
-    assert not cached.exists() and not (cached.parent / "callee.g-1.py311.1.nbc").exists()
-    assert pyc.exists() and (tmp_path / "kernels.py").exists()
-    assert not refresh_kernel_cache(tmp_path)
+    for edited, text in (("consts.py", "X = 2\n"), ("sub/callee.py", "def g():\n    return 3\n")):
+        cached.write_bytes(b"index")
+        assert not refresh_kernel_cache(tmp_path)
+        (tmp_path / edited).write_text(text)
+        assert refresh_kernel_cache(tmp_path), edited
+        assert not cached.exists() and not (cached.parent / "callee.g-1.py311.1.nbc").exists()
+        assert pyc.exists() and (tmp_path / "kernels.py").exists()
 
 
-def test_a_tree_it_cannot_write_is_left_alone(tmp_path):
-    cached, _ = _tree(tmp_path)
+def test_a_tree_it_cannot_write_or_a_user_cache_folder_is_left_alone(tmp_path, monkeypatch):
+    cached = _tree(tmp_path)
     (tmp_path / "__pycache__").write_text("a file where the stamp's folder would go")
     assert not refresh_kernel_cache(tmp_path)
-    assert cached.exists() and (tmp_path / "kernels.py").exists()
+    assert cached.exists()
+    (tmp_path / "__pycache__").unlink()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))
+    assert not refresh_kernel_cache(tmp_path)
+    assert cached.exists() and not (tmp_path / "__pycache__").exists()
