@@ -149,8 +149,8 @@ def main() -> None:
             "fault*: the ego's front struck, or it was changing lanes and not evading a car "
             "cutting in (docs/contract.md, section At-fault rule). "
             "*Between lanes*: the ego's CoG more than 1 m from every lane centre. The RL "
-            "agents run only on the recorded scenes they were trained beside "
-            "(HighwayReplay_heldout: the 10 of 50 scenes they never saw).", ""]
+            "agents run only on the held-out part of each recording they were trained on "
+            "(the `_heldout` scenes: the scenes or episodes they never saw).", ""]
     failures: list[str] = []
     figures: list[str] = []
     for scen in dict.fromkeys(s for s, _ in cells):
