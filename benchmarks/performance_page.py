@@ -68,7 +68,7 @@ SECTIONS = {
         quick=("--rounds", "1", "--steps", "30")),
     "env": Section(
         "Env throughput", "bench_env.py",
-        "One env through `gymnasium.make` and the vector env at N = 1-4096, `Crosswind-v0`, "
+        "One env through `gymnasium.make` and the vector env at N = 1-4096, `Crosswind-v1`, "
         "zero actions, quiet and with one competing busy process.",
         quick=("--rounds", "1", "--substeps", "5")),
     "highway": Section(
