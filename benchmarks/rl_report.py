@@ -22,6 +22,7 @@ import numpy as np
 
 from smpc_gym.agents.rl import checkpoint_meta
 from smpc_gym.benchmark.metrics import wilson_ci
+from smpc_gym.benchmark.report import cells_of
 
 
 def _rate(xs: list[float]) -> str:
@@ -46,6 +47,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="+", help="smpc-gym bench results folders")
     args = ap.parse_args()
+    try:
+        cells_of([Path(f) for f in args.folders])  # the folders exist, of one at-fault rule
+    except (FileNotFoundError, ValueError) as exc:
+        raise SystemExit(str(exc)) from None
     print("| scenario | agent | n | return | collision | at fault | any violation | "
           "cost / episode | min clearance m | a_lat rms | jerk rms | step ms median / p95 | "
           "filter modified | RL training (steps / wall) |")

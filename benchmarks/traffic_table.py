@@ -17,7 +17,6 @@ where ``benchmarks/pareto.py --out docs/img/traffic`` drew one. A later folder's
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from datetime import date
@@ -26,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from smpc_gym.benchmark.metrics import bootstrap_ci, wilson_ci
+from smpc_gym.benchmark.report import cells_of
 
 ROOT = Path(__file__).resolve().parents[1]
 SMPC = "smpc_p0.9"
@@ -34,21 +34,14 @@ BETWEEN_LIMIT = 3.0
 
 
 def read_cells(folders: list[Path]) -> tuple[dict[tuple[str, str], list[dict]], dict[str, Path]]:
-    """{(scenario, agent): finished episode rows}, and the folder each scenario's SMPC rows came
-    from (for its trajectories)."""
-    cells: dict[tuple[str, str], list[dict]] = {}
-    where: dict[str, Path] = {}
-    for folder in folders:
-        path = folder / "episodes.csv"
-        if not path.is_file():
-            sys.exit(f"{path} not found: give `smpc-gym bench --out` folders")
-        here: dict[tuple[str, str], list[dict]] = {}
-        with path.open() as f:
-            for r in csv.DictReader(f):
-                if r["status"] == "ok":
-                    here.setdefault((r["scenario"], r["agent"]), []).append(r)
-        cells.update(here)
-        where.update({s: folder for s, a in here if a == SMPC})
+    """{(scenario, agent): finished episode rows} (``cells_of``: a later folder's cell
+    replaces an earlier one's; folders of different at-fault rules refused), and the folder
+    each scenario's SMPC rows came from (for its trajectories)."""
+    try:
+        cells = cells_of(folders)
+        where = {s: folder for folder in folders for s, a in cells_of([folder]) if a == SMPC}
+    except (FileNotFoundError, ValueError) as exc:
+        sys.exit(str(exc))
     return cells, where
 
 
