@@ -66,9 +66,8 @@ class CheckedExact:
     (event "skipped_first") and ``first`` is asked on every ``PROBE_EVERY``-th solve only,
     which updates the average. A burst of misses (a few hard steps among easy ones) leaves
     the average above ``skip_below``: from 1, eight misses in a row are needed at the default
-0.2 (``PlannerSettings.hybrid_skip_below``; 0 never skips). The average
-    is the backend's state, cleared by :meth:`reset`, so an episode's solves depend only on
-    the episode."""
+    0.2 (``PlannerSettings.hybrid_skip_below``; 0 never skips). The average is the backend's
+    state, cleared by :meth:`reset`, so an episode's solves depend only on the episode."""
 
     RATE_WEIGHT = 0.2
     PROBE_EVERY = 8
