@@ -15,7 +15,7 @@ import numpy as np
 
 from .figures import benchmark_figures, executed_violations
 from .metrics import INTERVAL_KIND, METRICS, aggregate
-from .runner import read_rows
+from .runner import manifest_rule, read_rows
 from .store import safe_name
 
 TABLE_METRICS = ("collision_at_fault", "collision", "traffic_collisions", "offroad",
@@ -54,7 +54,7 @@ def at_fault_rule(folder: Path) -> int:
     ``at_fault_rule``; 1 for a folder written before rules were numbered)."""
     path = Path(folder) / "manifest.json"
     manifest = json.loads(path.read_text()) if path.is_file() else {}
-    return int(manifest.get("at_fault_rule", 1)) if isinstance(manifest, dict) else 1
+    return manifest_rule(manifest) if isinstance(manifest, dict) else 1
 
 
 def cells_of(folders: list[Path]) -> dict[tuple[str, str], list[dict[str, Any]]]:

@@ -211,6 +211,12 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
     return list(last.values())
 
 
+def manifest_rule(manifest: dict) -> int:
+    """The at-fault rule a results folder's manifest records (1 for a folder written before
+    the rules were numbered)."""
+    return int(manifest.get("at_fault_rule", 1))
+
+
 def _check_manifest(out: Path, suite: Suite, vers: dict[str, str], code: str) -> dict | None:
     path = out / "manifest.json"
     if not path.is_file():
@@ -226,9 +232,9 @@ def _check_manifest(out: Path, suite: Suite, vers: dict[str, str], code: str) ->
                          f"smpc-gym {old.get('versions', {}).get('smpc-gym')}); this run is "
                          f"{suite.name!r} digest {suite.digest}, smpc-gym {vers['smpc-gym']}. "
                          "Use another --out.")
-    if old.get("at_fault_rule", 1) != AT_FAULT_RULE:
+    if manifest_rule(old) != AT_FAULT_RULE:
         raise ValueError(f"{out} holds results judged by at-fault rule "
-                         f"{old.get('at_fault_rule', 1)}; this run uses rule {AT_FAULT_RULE} "
+                         f"{manifest_rule(old)}; this run uses rule {AT_FAULT_RULE} "
                          "(docs/contract.md, section At-fault rule). Use another --out, or "
                          "--fresh.")
     before = old.get("code_digests", [])
