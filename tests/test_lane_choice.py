@@ -239,3 +239,48 @@ def test_vehicles_in_an_ending_lane_are_marked_as_merging():
     ch(_obstacles(), 4.0, 25.0, 25.0, lo, hi, 2.5)  # lane 0 ends ahead
     obs = _obstacles(_car(10.0, -4.0, 20.0), _car(10.0, 4.0, 20.0))
     assert ch.in_open_lane(obs, 4.0)[:3].tolist() == [False, True, False]
+
+
+def _simulated_closing(dv: float, jerk: float, c: LaneChoiceSettings, dt: float = 1e-4) -> float:
+    """The closing distance integrated in small time steps (the other at constant speed)."""
+    dist, rel, decel, t = 0.0, dv, 0.0, 0.0
+    while rel > 0.0:
+        if t >= c.pass_delay:
+            decel = min(decel + jerk * dt, c.pass_decel)
+        rel -= decel * dt
+        dist += max(rel, 0.0) * dt
+        t += dt
+    return dist
+
+
+@pytest.mark.parametrize("dv", [0.5, 1.5, 3.0, 6.0, 12.0])
+def test_the_closing_distance_of_a_cut_in_matches_a_time_stepped_braking(dv):
+    """Both branches (speed matched during the jerk ramp, and after it at full braking)."""
+    c = LaneChoiceSettings()
+    assert c.closing_distance(dv, 5.0) == pytest.approx(_simulated_closing(dv, 5.0, c),
+                                                         abs=0.01)
+
+
+def test_passing_is_capped_at_the_speed_from_which_a_cut_in_can_be_braked_for():
+    """A vehicle ahead in an open lane next to the ego's caps the ego's speed at its own
+    plus the closing speed whose braking distance leaves ``pass_gap`` of the bumper gap;
+    vehicles behind, alongside, two lanes away, in the ego's lane, in a closed lane or
+    slower than ``pass_min_speed`` do not; the nearest of several counts."""
+    c = LaneChoiceSettings()
+    ch = _chooser()
+    jerk = 5.0
+    lo, hi = _bounds(None)
+    ch(_obstacles(), 4.0, 25.0, 25.0, lo, hi, 2.5)  # every lane open
+    cap = ch.passing_speed(_obstacles(_car(12.0, 4.0, 18.0)), 4.0, jerk)
+    gap = 12.0 - 4.85
+    assert 18.0 < cap < 25.0
+    assert c.closing_distance(cap - 18.0, jerk) == pytest.approx(gap - c.pass_gap, abs=1e-6)
+    near_far = _obstacles(_car(30.0, -4.0, 18.0), _car(12.0, 4.0, 18.0))
+    assert ch.passing_speed(near_far, 4.0, jerk) == pytest.approx(cap)
+    for other in (_car(-12.0, 4.0, 18.0), _car(3.0, 4.0, 18.0), _car(12.0, 0.0, 18.0),
+                  _car(12.0, 4.0, 3.0)):  # behind, alongside, in the ego's lane, slow
+        assert ch.passing_speed(_obstacles(other), 4.0, jerk) == np.inf
+    assert ch.passing_speed(_obstacles(_car(12.0, 8.0, 18.0)), 0.0, jerk) == np.inf  # 2 lanes
+    ch(_obstacles(), 4.0, 25.0, 25.0, *_bounds(60.0), 2.5)  # the right lane closes ahead
+    assert ch.passing_speed(_obstacles(_car(12.0, -4.0, 18.0)), 4.0, jerk) == np.inf
+    assert ch.passing_speed(_obstacles(_car(1.0 + 4.85, 4.0, 18.0)), 4.0, jerk) == 18.0

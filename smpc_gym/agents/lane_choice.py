@@ -31,7 +31,14 @@ needs to decide WHICH lane to track. Rule (MOBIL-like, on the observation only):
   admissible before the ego has crossed the line between the two lanes, or when the ego has
   spent ``abort_after`` s more than ``LANE_CHANGE_OFFSET`` (1 m) from every lane centre;
   an abort is itself a decision (it holds for ``hold`` s) and goes to the nearest open lane
-  when the lane of origin is closed.
+  when the lane of origin is closed;
+* **passing**: the ego closes on a vehicle ahead in an adjacent lane only as fast as it could
+  still fall in behind it, were that vehicle to cut in now
+  (:meth:`LaneChooser.passing_speed`): after ``pass_delay`` s of reaction, braking at up to
+  ``pass_decel`` reached at the vehicle's jerk limit, the ego must stop closing with
+  ``pass_gap`` m of the bumper gap left (the longitudinal cut-in case of the
+  Responsibility-Sensitive Safety model, Shalev-Shwartz et al. 2017). The agent caps the
+  planner's reference speed there.
 """
 
 from __future__ import annotations
@@ -75,6 +82,16 @@ class LaneChoiceSettings:
     abort_after: float = 2.0
     """Longest time between lanes (more than 1 m from every lane centre) before a lane change
     is aborted back (s)."""
+    pass_delay: float = 0.5
+    """Passing: time from a cut-in's start to the ego's braking (s)."""
+    pass_decel: float = 4.0
+    """Passing: the braking the ego may use to fall in behind a vehicle that cuts in (m/s^2;
+    below the vehicle's strongest, which the planner keeps in reserve)."""
+    pass_gap: float = 2.0
+    """Passing: bumper gap left when the ego has matched the speed of a vehicle that cut in
+    (m)."""
+    pass_min_speed: float = 5.0
+    """Passing: slower vehicles (a queue at a lane's end) are passed at any speed (m/s)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -89,6 +106,35 @@ class LaneChoiceSettings:
         s_star = self.jam_gap + max(v_f, 0.0) * self.time_gap + v_f * (v_f - v_ego) / (
             2.0 * np.sqrt(self.idm_accel * self.idm_decel))
         return -self.idm_accel * (max(s_star, 0.0) / max(gap, 0.1)) ** 2
+
+    def closing_distance(self, dv: float, jerk: float) -> float:
+        """Distance (m) the ego closes on a vehicle ahead that it approaches at ``dv`` m/s,
+        from the vehicle's cut-in to matching its speed: ``pass_delay`` s at ``dv``, then
+        braking ramped at ``jerk`` (m/s^3) up to ``pass_decel`` (the other at constant
+        speed)."""
+        dv, b = max(float(dv), 0.0), self.pass_decel
+        t_ramp = b / jerk
+        if dv <= 0.5 * b * t_ramp:  # matched during the ramp: dv = jerk t^2 / 2
+            t = np.sqrt(2.0 * dv / jerk)
+            ramp = dv * t - jerk * t ** 3 / 6.0
+        else:
+            left = dv - 0.5 * b * t_ramp
+            ramp = dv * t_ramp - jerk * t_ramp ** 3 / 6.0 + left * left / (2.0 * b)
+        return self.pass_delay * dv + ramp
+
+    def passing_dv(self, gap: float, jerk: float) -> float:
+        """Largest closing speed (m/s) whose :meth:`closing_distance` leaves ``pass_gap`` of
+        the bumper gap ``gap`` (m); 0 when the gap is already shorter."""
+        room = float(gap) - self.pass_gap
+        if room <= 0.0:
+            return 0.0
+        lo, hi = 0.0, 1.0
+        while self.closing_distance(hi, jerk) < room:
+            hi *= 2.0
+        for _ in range(40):  # the distance grows with dv: bisection
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self.closing_distance(mid, jerk) <= room else (lo, mid)
+        return lo
 
     def rear_safe(self, gap: float, v_f: float, v_ego: float) -> bool:
         """MOBIL's safe-deceleration criterion for the new follower (and ``gap >= rear_gap``)."""
@@ -156,6 +202,27 @@ class LaneChooser:
         e_o = ey_ego + obstacles[:, O_DEY]
         lane = np.argmin(np.abs(self.centres[None, :] - e_o[:, None]), axis=1)
         return (obstacles[:, O_PRESENT] > 0.5) & self.open[lane]
+
+    def passing_speed(self, obstacles: np.ndarray, ey_ego: float, jerk: float) -> float:
+        """The highest ego speed (m/s) at which every vehicle ahead in an open lane next to the
+        ego's (at ``pass_min_speed`` or faster) could cut in and still be fallen in behind (module
+        rule, settings ``pass_*``; ``jerk``: the ego's longitudinal jerk limit, m/s^3);
+        ``inf`` when there is none."""
+        c, here = self.cfg, self._lane_of(ey_ego)
+        cap = np.inf
+        for o in obstacles:
+            if o[O_PRESENT] < 0.5 or o[O_DS] <= 0.0 or o[O_VS] < c.pass_min_speed:
+                continue
+            e_o = ey_ego + o[O_DEY]
+            lane = int(np.argmin(np.abs(self.centres - e_o)))
+            if (abs(lane - here) != 1 or not self.open[lane]
+                    or abs(self.centres[lane] - e_o) > 0.5 * self.lane_width):
+                continue  # (a vehicle leaving an ending lane: the planner's merge rule)
+            gap = o[O_DS] - o[O_A]
+            if gap <= 0.0:  # alongside: a cut-in would be a side contact, not a closing one
+                continue
+            cap = min(cap, float(o[O_VS]) + c.passing_dv(gap, jerk))
+        return cap
 
     def lane_stats(self, obstacles: np.ndarray, ey_ego: float, vx: float, v_ref: float):
         """Per lane: (expected speed, admissible to enter by traffic) from the observation
