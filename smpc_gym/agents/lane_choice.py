@@ -124,17 +124,31 @@ class LaneChoiceSettings:
 
     def passing_dv(self, gap: float, jerk: float) -> float:
         """Largest closing speed (m/s) whose :meth:`closing_distance` leaves ``pass_gap`` of
-        the bumper gap ``gap`` (m); 0 when the gap is already shorter."""
+        the bumper gap ``gap`` (m); 0 when the gap is already shorter. The distance grows
+        with dv: past the ramp it is quadratic in dv (solved directly), within it Newton's
+        method on the convex ``t_d dv + (2/3) dv sqrt(2 dv / j)`` from the ramp's end."""
         room = float(gap) - self.pass_gap
         if room <= 0.0:
             return 0.0
-        lo, hi = 0.0, 1.0
-        while self.closing_distance(hi, jerk) < room:
-            hi *= 2.0
-        for _ in range(40):  # the distance grows with dv: bisection
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if self.closing_distance(mid, jerk) <= room else (lo, mid)
-        return lo
+        b, td = self.pass_decel, self.pass_delay
+        t_r = b / jerk
+        dv_ramp = 0.5 * b * t_r  # matched exactly at the ramp's end
+        if self.closing_distance(dv_ramp, jerk) <= room:
+            # (dv - dv_ramp)^2 / (2 b) + (td + t_r) dv - jerk t_r^3 / 6 = room
+            c1 = td + t_r
+            c0 = jerk * t_r ** 3 / 6.0 + room
+            # x = dv - dv_ramp: x^2 / (2 b) + c1 x + c1 dv_ramp - c0 = 0
+            k = c1 * dv_ramp - c0
+            return dv_ramp + b * (-c1 + np.sqrt(c1 * c1 - 2.0 * k / b))
+        dv = dv_ramp
+        for _ in range(30):
+            f = self.closing_distance(dv, jerk) - room
+            df = td + np.sqrt(2.0 * dv / jerk)  # d/d(dv) of the ramp branch
+            step = f / df
+            dv -= step
+            if abs(step) < 1e-9:
+                break
+        return max(dv, 0.0)
 
     def rear_safe(self, gap: float, v_f: float, v_ego: float) -> bool:
         """MOBIL's safe-deceleration criterion for the new follower (and ``gap >= rear_gap``)."""
