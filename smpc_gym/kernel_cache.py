@@ -7,7 +7,11 @@ in; a documented limitation of its cache): after an edit of ``vehicle/dynamics.p
 import, :func:`refresh_kernel_cache` compares a digest of the package's files that use numba,
 and of every package file they import (transitively), with the one recorded beside the caches;
 when they differ it removes the package's cache files (``*.nbi``, ``*.nbc`` in its
-``__pycache__`` folders) and numba compiles afresh on first use.
+``__pycache__`` folders) and numba compiles afresh on first use. The digest reads every
+file; so that an import does not, the stamp also records the size and modification time of
+each of the package's ``.py`` files, and the digest is recomputed only when one of those
+changed (as git trusts its index, and with its rule for racy entries: files modified less
+than :data:`RACY` s before the stamp was written are checked by content next time).
 
 Left alone: a package whose folder is not writable (numba then caches per user, keyed by each
 file's time stamp, and an install replaces the files), and a process that sets
@@ -20,11 +24,17 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+import time
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
 STAMP = "numba-sources.sha1"
 """File, in the package's top ``__pycache__``, holding the digest the caches were built from."""
+
+RACY = 2.0
+"""Seconds: a file modified this shortly before the stamp is written is not trusted by its
+size and time stamp (a second edit within the file system's time resolution could keep
+both)."""
 
 _NUMBA = re.compile(rb"^[ \t]*(?:from|import)[ \t]+numba\b", re.M)
 _FROM = re.compile(rb"^[ \t]*from[ \t]+(\.+|smpc_gym\b\.?)([\w.]*)[ \t]+import[ \t]+"
@@ -73,28 +83,55 @@ def sources_digest(root: Path = PACKAGE) -> str:
     return h.hexdigest()
 
 
+def stat_signature(root: Path = PACKAGE, now: float | None = None) -> str:
+    """SHA-1 over the relative path, size and modification time of every ``.py`` file under
+    ``root``; "" when one was modified less than :data:`RACY` s before ``now`` (default: the
+    current time), so that it is checked by content."""
+    now = time.time() if now is None else now
+    h = hashlib.sha1()
+    for path in sorted(root.rglob("*.py")):
+        st = path.stat()
+        if st.st_mtime > now - RACY:
+            return ""
+        h.update(f"{path.relative_to(root)}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+    return h.hexdigest()
+
+
+def _write_stamp(stamp: Path, text: str) -> None:
+    fresh = stamp.with_name(f"{STAMP}.{os.getpid()}")
+    fresh.write_text(text)
+    os.replace(fresh, stamp)  # readers see the old or the new stamp, never half of one
+
+
 def refresh_kernel_cache(root: Path = PACKAGE) -> bool:
     """Remove numba's cache files under ``root`` if the kernels' sources changed since they
     were built; returns whether it did (module docstring: when it does nothing)."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return False
     root = root.resolve()
-    digest = sources_digest(root)
     stamp = root / "__pycache__" / STAMP
     try:
-        if stamp.read_text() == digest:
-            return False
+        recorded, _, recorded_stat = stamp.read_text().partition("\n")
     except OSError:
-        pass
+        recorded, recorded_stat = "", ""
+    signature = stat_signature(root)
+    if recorded and signature and recorded_stat.strip() == signature:
+        return False  # no package file changed since the stamp: no file is read
+    digest = sources_digest(root)
+    if recorded == digest:
+        if signature != recorded_stat.strip():
+            try:
+                _write_stamp(stamp, f"{digest}\n{signature}")
+            except OSError:
+                pass
+        return False
     try:
         stamp.parent.mkdir(exist_ok=True)
         stamp.write_text("")  # writable? (an empty stamp matches no digest)
         for pattern in ("*.nbi", "*.nbc"):
             for f in root.rglob(f"__pycache__/{pattern}"):
                 f.unlink(missing_ok=True)
-        fresh = stamp.with_name(f"{STAMP}.{os.getpid()}")
-        fresh.write_text(digest)
-        os.replace(fresh, stamp)  # readers see the old or the new stamp, never half of one
+        _write_stamp(stamp, f"{digest}\n{signature}")
     except OSError:
         return False
     return True

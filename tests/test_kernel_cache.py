@@ -61,3 +61,47 @@ def test_a_tree_it_cannot_write_or_a_user_cache_folder_is_left_alone(tmp_path, m
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))
     assert not refresh_kernel_cache(tmp_path)
     assert cached.exists() and not (tmp_path / "__pycache__").exists()
+
+
+def _age(root: Path, seconds: float = 60.0) -> None:
+    """Date every source file ``seconds`` back (older than the racy window)."""
+    import os
+    import time
+
+    for i, p in enumerate(sorted(root.rglob("*.py"))):
+        t = time.time() - seconds - i
+        os.utime(p, (t, t))
+
+
+def test_unchanged_files_are_trusted_by_size_and_time_and_an_edit_is_still_seen(tmp_path,
+                                                                            monkeypatch):
+    """Once the sources are older than the racy window, an import reads no file (the digest
+    is not computed); an edit of the same size with a new time stamp is read and drops the
+    caches; a file edited within the window is checked by content."""
+    import os
+    import time
+
+    from smpc_gym import kernel_cache
+
+    cached = _tree(tmp_path)
+    _age(tmp_path)
+    assert refresh_kernel_cache(tmp_path)
+    cached.write_bytes(b"index")
+    real = kernel_cache.sources_digest
+    calls = []
+    monkeypatch.setattr(kernel_cache, "sources_digest",
+                        lambda root: calls.append(root) or real(root))
+    assert not refresh_kernel_cache(tmp_path)
+    assert calls == [] and cached.exists()
+
+    consts = tmp_path / "consts.py"
+    consts.write_text("X = 7\n")  # the same size
+    t = time.time() - 30.0
+    os.utime(consts, (t, t))
+    assert refresh_kernel_cache(tmp_path) and not cached.exists()
+    assert len(calls) == 1
+
+    cached.write_bytes(b"index")
+    consts.write_text("X = 8\n")  # just now: racy, so read whatever its time stamp says
+    assert kernel_cache.stat_signature(tmp_path) == ""
+    assert refresh_kernel_cache(tmp_path) and not cached.exists()
