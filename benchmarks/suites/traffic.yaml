@@ -2,8 +2,8 @@
 # keeper, and the RL baselines where a checkpoint exists. The replayed highway, merge and
 # lane-drop recordings hold 50 scenes each; RL trained on the first 40 (the `_train` presets)
 # and is evaluated on the other 10 (`_heldout`): PPO and SAC on all three recordings,
-# PPO-Lagrangian on the highway recording. PPO also trained on NGSIM_US101's first 35
-# episodes and is evaluated on its last 8 (NGSIM_US101_heldout). No RL agent is trained on
+# PPO-Lagrangian on the highway recording. PPO and SAC also trained on NGSIM_US101's first 35
+# episodes and are evaluated on its last 8 (NGSIM_US101_heldout). No RL agent is trained on
 # the live highway, merge and lane-drop scenes nor on the short NGSIM scene: there the RL
 # agents and their filtered versions are skipped.
 # `smpc-gym bench benchmarks/suites/traffic.yaml --workers 2`
@@ -24,7 +24,8 @@ checkpoints:
              HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
              HighwayMergeReplay_heldout: sac_HighwayMergeReplay_train,
              HighwayLaneDropReplay_heldout: sac_HighwayLaneDropReplay_train,
-             HighwayReplay_heldout: sac_HighwayReplay_train, NGSIM_US101_heldout: skip}
+             HighwayReplay_heldout: sac_HighwayReplay_train,
+             NGSIM_US101_heldout: sac_NGSIM_US101_train}
   ppo_lag: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
             HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip, NGSIM_US101: skip,
             HighwayMergeReplay_heldout: skip, HighwayLaneDropReplay_heldout: skip,
@@ -34,4 +35,4 @@ checkpoints:
                NGSIM_US101: skip}
   sac+filter: {HighwayMerge: skip, HighwayMergeReplay: skip, HighwayLaneDrop: skip,
                HighwayLaneDropReplay: skip, HighwayTraffic: skip, NGSIM: skip,
-               NGSIM_US101: skip, NGSIM_US101_heldout: skip}
+               NGSIM_US101: skip}
