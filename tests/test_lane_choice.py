@@ -284,3 +284,9 @@ def test_passing_is_capped_at_the_speed_from_which_a_cut_in_can_be_braked_for():
     ch(_obstacles(), 4.0, 25.0, 25.0, *_bounds(60.0), 2.5)  # the right lane closes ahead
     assert ch.passing_speed(_obstacles(_car(12.0, -4.0, 18.0)), 4.0, jerk) == np.inf
     assert ch.passing_speed(_obstacles(_car(1.0 + 4.85, 4.0, 18.0)), 4.0, jerk) == 18.0
+    off = _chooser(defensive_passing=False)
+    off(_obstacles(), 4.0, 25.0, 25.0, lo, hi, 2.5)
+    assert off.passing_speed(_obstacles(_car(12.0, 4.0, 18.0)), 4.0, jerk) == np.inf
+    for bad in ({"defensive_passing": 1}, {"pass_gap": True}, {"pass_delay": 0.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            LaneChoiceSettings(**bad)

@@ -92,11 +92,20 @@ class LaneChoiceSettings:
     (m)."""
     pass_min_speed: float = 5.0
     """Passing: slower vehicles (a queue at a lane's end) are passed at any speed (m/s)."""
+    defensive_passing: bool = True
+    """Cap the ego's speed beside vehicles in the next lanes (module rule, ``pass_*``); False:
+    pass at the reference speed."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
+            if f.name == "defensive_passing":
+                if not isinstance(v, bool):
+                    raise ValueError(f"lane_choice.defensive_passing must be True or False, "
+                                     f"got {v!r}")
+                continue
+            if isinstance(v, bool) or not (isinstance(v, int | float) and np.isfinite(v)
+                                           and v > 0):
                 raise ValueError(f"lane_choice.{f.name} must be a finite number > 0, got "
                                  f"{v!r}")
 
@@ -224,6 +233,8 @@ class LaneChooser:
         ``inf`` when there is none."""
         c, here = self.cfg, self._lane_of(ey_ego)
         cap = np.inf
+        if not c.defensive_passing:
+            return cap
         for o in obstacles:
             if o[O_PRESENT] < 0.5 or o[O_DS] <= 0.0 or o[O_VS] < c.pass_min_speed:
                 continue
