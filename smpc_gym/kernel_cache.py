@@ -9,9 +9,11 @@ and of every package file they import (transitively), with the one recorded besi
 when they differ it removes the package's cache files (``*.nbi``, ``*.nbc`` in its
 ``__pycache__`` folders) and numba compiles afresh on first use. The digest reads every
 file; so that an import does not, the stamp also records the size and modification time of
-each of the package's ``.py`` files, and the digest is recomputed only when one of those
-changed (as git trusts its index, and with its rule for racy entries: files modified less
-than :data:`RACY` s before the stamp was written are checked by content next time).
+each of the package's ``.py`` files (with its inode and change time, which a copy that
+restores the modification time still moves), and the digest is recomputed only when one
+of those changed (as git trusts its index, and with its rule for racy entries: files
+modified less than :data:`RACY` s before the check are checked by content next time; a
+file dated in the future therefore is on every import).
 
 Left alone: a package whose folder is not writable (numba then caches per user, keyed by each
 file's time stamp, and an install replaces the files), and a process that sets
@@ -44,7 +46,11 @@ _FROM = re.compile(rb"^[ \t]*from[ \t]+(\.+|smpc_gym\b\.?)([\w.]*)[ \t]+import[ 
 def _imports(path: Path, root: Path) -> set[Path]:
     # the package files ``path`` imports with ``from .x import ...`` / ``from smpc_gym.x ...``
     found = set()
-    for dots, module, names in _FROM.findall(path.read_bytes()):
+    try:
+        text = path.read_bytes()
+    except OSError:  # vanished since the scan
+        return found
+    for dots, module, names in _FROM.findall(text):
         base = root if dots.startswith(b"smpc_gym") else path.parent
         for _ in range(len(dots) - 1 if dots.startswith(b".") else 0):
             base = base.parent
@@ -61,7 +67,7 @@ def _imports(path: Path, root: Path) -> set[Path]:
 def kernel_sources(root: Path = PACKAGE) -> list[Path]:
     """The ``.py`` files under ``root`` that import numba and every file under ``root`` they
     import, directly or through each other, sorted."""
-    todo = [p for p in root.rglob("*.py") if _NUMBA.search(p.read_bytes())]
+    todo = [p for p in root.rglob("*.py") if p.is_file() and _NUMBA.search(p.read_bytes())]
     seen = set(todo)
     while todo:
         for dep in _imports(todo.pop(), root):
@@ -79,21 +85,30 @@ def sources_digest(root: Path = PACKAGE) -> str:
     for path in kernel_sources(root):
         h.update(str(path.relative_to(root)).encode())
         h.update(b"\0")
-        h.update(path.read_bytes())
+        try:
+            h.update(path.read_bytes())
+        except OSError:  # vanished since the scan: digest it as missing
+            h.update(b"\0missing")
     return h.hexdigest()
 
 
 def stat_signature(root: Path = PACKAGE, now: float | None = None) -> str:
-    """SHA-1 over the relative path, size and modification time of every ``.py`` file under
-    ``root``; "" when one was modified less than :data:`RACY` s before ``now`` (default: the
-    current time), so that it is checked by content."""
+    """SHA-1 over the relative path, size, inode, modification and change times of every
+    ``.py`` file under ``root`` (the change time moves on every write, even when a copy
+    restores the modification time); "" when one was modified or changed less than
+    :data:`RACY` s before ``now`` (default: the current time), or could not be read, so that
+    the sources are checked by content."""
     now = time.time() if now is None else now
     h = hashlib.sha1()
     for path in sorted(root.rglob("*.py")):
-        st = path.stat()
-        if st.st_mtime > now - RACY:
+        try:
+            st = path.stat()
+        except OSError:  # vanished mid-scan, a dangling link
             return ""
-        h.update(f"{path.relative_to(root)}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+        if max(st.st_mtime, st.st_ctime) > now - RACY:
+            return ""
+        h.update(f"{path.relative_to(root)}\0{st.st_size}\0{st.st_ino}\0{st.st_mtime_ns}"
+                 f"\0{st.st_ctime_ns}\0".encode())
     return h.hexdigest()
 
 

@@ -63,28 +63,18 @@ def test_a_tree_it_cannot_write_or_a_user_cache_folder_is_left_alone(tmp_path, m
     assert cached.exists() and not (tmp_path / "__pycache__").exists()
 
 
-def _age(root: Path, seconds: float = 60.0) -> None:
-    """Date every source file ``seconds`` back (older than the racy window)."""
-    import os
-    import time
-
-    for i, p in enumerate(sorted(root.rglob("*.py"))):
-        t = time.time() - seconds - i
-        os.utime(p, (t, t))
-
-
 def test_unchanged_files_are_trusted_by_size_and_time_and_an_edit_is_still_seen(tmp_path,
                                                                             monkeypatch):
-    """Once the sources are older than the racy window, an import reads no file (the digest
-    is not computed); an edit of the same size with a new time stamp is read and drops the
-    caches; a file edited within the window is checked by content."""
+    """Outside the racy window (here shrunk to 0 s: a test cannot date a change time back),
+    an import reads no file (the digest is not computed); an edit of the same size is seen,
+    also when the modification time is put back (a copy with ``cp -p``); a file changed
+    within the window is checked by content; a vanished file is no error."""
     import os
-    import time
 
     from smpc_gym import kernel_cache
 
     cached = _tree(tmp_path)
-    _age(tmp_path)
+    monkeypatch.setattr(kernel_cache, "RACY", 0.0)
     assert refresh_kernel_cache(tmp_path)
     cached.write_bytes(b"index")
     real = kernel_cache.sources_digest
@@ -95,13 +85,18 @@ def test_unchanged_files_are_trusted_by_size_and_time_and_an_edit_is_still_seen(
     assert calls == [] and cached.exists()
 
     consts = tmp_path / "consts.py"
-    consts.write_text("X = 7\n")  # the same size
-    t = time.time() - 30.0
-    os.utime(consts, (t, t))
+    before = consts.stat()
+    consts.write_text("X = 7\n")  # the same size, the old modification time put back
+    os.utime(consts, ns=(before.st_atime_ns, before.st_mtime_ns))
     assert refresh_kernel_cache(tmp_path) and not cached.exists()
     assert len(calls) == 1
 
     cached.write_bytes(b"index")
-    consts.write_text("X = 8\n")  # just now: racy, so read whatever its time stamp says
+    monkeypatch.setattr(kernel_cache, "RACY", 2.0)
+    consts.write_text("X = 8\n")  # just now: racy, so read whatever its time stamps say
     assert kernel_cache.stat_signature(tmp_path) == ""
     assert refresh_kernel_cache(tmp_path) and not cached.exists()
+
+    (tmp_path / "gone.py").symlink_to(tmp_path / "nowhere.py")  # a dangling link
+    assert kernel_cache.stat_signature(tmp_path) == ""
+    assert not refresh_kernel_cache(tmp_path)

@@ -241,31 +241,56 @@ def test_vehicles_in_an_ending_lane_are_marked_as_merging():
     assert ch.in_open_lane(obs, 4.0)[:3].tolist() == [False, True, False]
 
 
-def _simulated_closing(dv: float, jerk: float, c: LaneChoiceSettings, dt: float = 1e-4) -> float:
-    """The closing distance integrated in small time steps (the other at constant speed)."""
-    dist, rel, decel, t = 0.0, dv, 0.0, 0.0
-    while rel > 0.0:
+def _simulated_closing(dv: float, jerk: float, c: LaneChoiceSettings, accel: float = 0.0,
+                       decel: float | None = None, dt: float = 1e-4) -> float:
+    """The closing distance integrated in small time steps (the other at constant speed):
+    the ego keeps ``accel`` for the reaction time, then its acceleration falls at ``jerk``
+    down to ``-decel``."""
+    b = c.pass_decel if decel is None else decel
+    dist, rel, a, t = 0.0, dv, max(accel, 0.0), 0.0
+    while rel > 0.0 or a > 0.0:
         if t >= c.pass_delay:
-            decel = min(decel + jerk * dt, c.pass_decel)
-        rel -= decel * dt
+            a = max(a - jerk * dt, -b)
+        rel += a * dt
         dist += max(rel, 0.0) * dt
         t += dt
     return dist
 
 
-@pytest.mark.parametrize("dv", [0.5, 1.5, 3.0, 6.0, 12.0])
-def test_the_closing_distance_of_a_cut_in_matches_a_time_stepped_braking(dv):
-    """Both branches (speed matched during the jerk ramp, and after it at full braking)."""
+@pytest.mark.parametrize("dv, accel, decel", [(0.5, 0.0, None), (1.5, 0.0, None),
+                                              (3.0, 0.0, None), (6.0, 0.0, None),
+                                              (12.0, 0.0, None), (1.0, 2.0, None),
+                                              (6.0, 1.0, None), (6.0, 0.0, 2.5)])
+def test_the_closing_distance_of_a_cut_in_matches_a_time_stepped_braking(dv, accel, decel):
+    """Every branch: speed matched during the jerk ramp or after it at full braking, from
+    no acceleration or from accelerating, at the default braking or a weaker one."""
     c = LaneChoiceSettings()
-    assert c.closing_distance(dv, 5.0) == pytest.approx(_simulated_closing(dv, 5.0, c),
-                                                         abs=0.01)
+    assert c.closing_distance(dv, 5.0, accel, decel) == pytest.approx(
+        _simulated_closing(dv, 5.0, c, accel, decel), abs=0.01)
+
+
+@pytest.mark.parametrize("jerk, accel, decel", [(5.0, 0.0, 4.0), (2.0, 1.5, 8.0),
+                                                (20.0, 0.0, 2.0), (1e-4, 0.0, 4.0)])
+def test_passing_dv_inverts_the_closing_distance(jerk, accel, decel):
+    c = LaneChoiceSettings()
+    for gap in (2.0, 2.001, 3.0, 7.3, 15.0, 50.0, 150.0):
+        dv = c.passing_dv(gap, jerk, accel, decel)
+        room = gap - c.pass_gap
+        if dv == 0.0:
+            assert c.closing_distance(0.0, jerk, accel, decel) >= room - 1e-9
+        else:
+            assert c.closing_distance(dv, jerk, accel, decel) == pytest.approx(room, abs=1e-6)
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="jerk"):
+            c.passing_dv(10.0, bad)
 
 
 def test_passing_is_capped_at_the_speed_from_which_a_cut_in_can_be_braked_for():
     """A vehicle ahead in an open lane next to the ego's caps the ego's speed at its own
-    plus the closing speed whose braking distance leaves ``pass_gap`` of the bumper gap;
-    vehicles behind, alongside, two lanes away, in the ego's lane, in a closed lane or
-    slower than ``pass_min_speed`` do not; the nearest of several counts."""
+    plus the closing speed whose braking distance leaves ``pass_gap`` of the bumper gap, but
+    never below its own plus ``pass_margin``; vehicles behind, alongside, two lanes away, in
+    the ego's lane, in a closed lane or slower than ``pass_min_speed`` do not; the nearest of
+    several counts; accelerating, or a vehicle that brakes less hard, lowers the cap."""
     c = LaneChoiceSettings()
     ch = _chooser()
     jerk = 5.0
@@ -273,8 +298,10 @@ def test_passing_is_capped_at_the_speed_from_which_a_cut_in_can_be_braked_for():
     ch(_obstacles(), 4.0, 25.0, 25.0, lo, hi, 2.5)  # every lane open
     cap = ch.passing_speed(_obstacles(_car(12.0, 4.0, 18.0)), 4.0, jerk)
     gap = 12.0 - 4.85
-    assert 18.0 < cap < 25.0
+    assert 18.0 + c.pass_margin < cap < 25.0
     assert c.closing_distance(cap - 18.0, jerk) == pytest.approx(gap - c.pass_gap, abs=1e-6)
+    assert ch.passing_speed(_obstacles(_car(12.0, 4.0, 18.0)), 4.0, jerk, accel=2.0) < cap
+    assert ch.passing_speed(_obstacles(_car(12.0, 4.0, 18.0)), 4.0, jerk, max_decel=3.0) < cap
     near_far = _obstacles(_car(30.0, -4.0, 18.0), _car(12.0, 4.0, 18.0))
     assert ch.passing_speed(near_far, 4.0, jerk) == pytest.approx(cap)
     for other in (_car(-12.0, 4.0, 18.0), _car(3.0, 4.0, 18.0), _car(12.0, 0.0, 18.0),
@@ -283,10 +310,27 @@ def test_passing_is_capped_at_the_speed_from_which_a_cut_in_can_be_braked_for():
     assert ch.passing_speed(_obstacles(_car(12.0, 8.0, 18.0)), 0.0, jerk) == np.inf  # 2 lanes
     ch(_obstacles(), 4.0, 25.0, 25.0, *_bounds(60.0), 2.5)  # the right lane closes ahead
     assert ch.passing_speed(_obstacles(_car(12.0, -4.0, 18.0)), 4.0, jerk) == np.inf
-    assert ch.passing_speed(_obstacles(_car(1.0 + 4.85, 4.0, 18.0)), 4.0, jerk) == 18.0
+    close = ch.passing_speed(_obstacles(_car(1.0 + 4.85, 4.0, 18.0)), 4.0, jerk)
+    assert close == 18.0 + c.pass_margin  # 1 m of gap: no braking fits, the margin holds
     off = _chooser(defensive_passing=False)
     off(_obstacles(), 4.0, 25.0, 25.0, lo, hi, 2.5)
     assert off.passing_speed(_obstacles(_car(12.0, 4.0, 18.0)), 4.0, jerk) == np.inf
     for bad in ({"defensive_passing": 1}, {"pass_gap": True}, {"pass_delay": 0.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             LaneChoiceSettings(**bad)
+
+
+def test_an_ego_held_to_the_passing_speed_still_overtakes():
+    """Driving exactly at the cap the ego closes on a car in the next lane from 40 m back
+    and gets alongside it within a minute (without ``pass_margin`` the cap would fall to the
+    car's speed as the gap shrinks to ``pass_gap``, and the ego would trail it forever)."""
+    ch = _chooser()
+    ch(_obstacles(), 4.0, 25.0, 25.0, *_bounds(None), 2.5)
+    ds, v_o, dt = 40.0, 18.0, 0.05
+    for _ in range(int(60.0 / dt)):
+        cap = ch.passing_speed(_obstacles(_car(ds, 4.0, v_o)), 4.0, 5.0)
+        v_ego = min(25.0, cap)
+        ds -= (v_ego - v_o) * dt
+        if ds - 4.85 <= 0.0:
+            break
+    assert ds - 4.85 <= 0.0

@@ -34,11 +34,12 @@ needs to decide WHICH lane to track. Rule (MOBIL-like, on the observation only):
   when the lane of origin is closed;
 * **passing**: the ego closes on a vehicle ahead in an adjacent lane only as fast as it could
   still fall in behind it, were that vehicle to cut in now
-  (:meth:`LaneChooser.passing_speed`): after ``pass_delay`` s of reaction, braking at up to
-  ``pass_decel`` reached at the vehicle's jerk limit, the ego must stop closing with
-  ``pass_gap`` m of the bumper gap left (the longitudinal cut-in case of the
-  Responsibility-Sensitive Safety model, Shalev-Shwartz et al. 2017). The agent caps the
-  planner's reference speed there.
+  (:meth:`LaneChooser.passing_speed`): after ``pass_delay`` s of reaction at its present
+  acceleration, braking at up to ``pass_decel`` (or the vehicle's strongest, if weaker)
+  reached at the vehicle's jerk limit, the ego must stop closing with ``pass_gap`` m of the
+  bumper gap left (the longitudinal cut-in case of the Responsibility-Sensitive Safety
+  model, Shalev-Shwartz et al. 2017), but it may always close at ``pass_margin``, so that
+  it overtakes. The agent caps the planner's reference speed there.
 """
 
 from __future__ import annotations
@@ -92,6 +93,9 @@ class LaneChoiceSettings:
     (m)."""
     pass_min_speed: float = 5.0
     """Passing: slower vehicles (a queue at a lane's end) are passed at any speed (m/s)."""
+    pass_margin: float = 2.0
+    """Passing: the ego may always close at this speed (m/s), so that it overtakes: the cap
+    is never below the other's speed plus this."""
     defensive_passing: bool = True
     """Cap the ego's speed beside vehicles in the next lanes (module rule, ``pass_*``); False:
     pass at the reference speed."""
@@ -116,46 +120,55 @@ class LaneChoiceSettings:
             2.0 * np.sqrt(self.idm_accel * self.idm_decel))
         return -self.idm_accel * (max(s_star, 0.0) / max(gap, 0.1)) ** 2
 
-    def closing_distance(self, dv: float, jerk: float) -> float:
+    def closing_distance(self, dv: float, jerk: float, accel: float = 0.0,
+                         decel: float | None = None) -> float:
         """Distance (m) the ego closes on a vehicle ahead that it approaches at ``dv`` m/s,
-        from the vehicle's cut-in to matching its speed: ``pass_delay`` s at ``dv``, then
-        braking ramped at ``jerk`` (m/s^3) up to ``pass_decel`` (the other at constant
-        speed)."""
-        dv, b = max(float(dv), 0.0), self.pass_decel
-        t_ramp = b / jerk
-        if dv <= 0.5 * b * t_ramp:  # matched during the ramp: dv = jerk t^2 / 2
-            t = np.sqrt(2.0 * dv / jerk)
-            ramp = dv * t - jerk * t ** 3 / 6.0
-        else:
-            left = dv - 0.5 * b * t_ramp
-            ramp = dv * t_ramp - jerk * t_ramp ** 3 / 6.0 + left * left / (2.0 * b)
-        return self.pass_delay * dv + ramp
-
-    def passing_dv(self, gap: float, jerk: float) -> float:
-        """Largest closing speed (m/s) whose :meth:`closing_distance` leaves ``pass_gap`` of
-        the bumper gap ``gap`` (m); 0 when the gap is already shorter. The distance grows
-        with dv: past the ramp it is quadratic in dv (solved directly), within it Newton's
-        method on the convex ``t_d dv + (2/3) dv sqrt(2 dv / j)`` from the ramp's end."""
-        room = float(gap) - self.pass_gap
-        if room <= 0.0:
-            return 0.0
-        b, td = self.pass_decel, self.pass_delay
+        from the vehicle's cut-in to matching its speed (the other at constant speed):
+        ``pass_delay`` s at the ego's present acceleration ``accel`` (m/s^2; braking already
+        under way is not counted), then that acceleration ramped down at ``jerk`` (m/s^3) and
+        on into braking up to ``decel`` (m/s^2; default ``pass_decel``)."""
+        b = self.pass_decel if decel is None else float(decel)
+        a0, td = max(float(accel), 0.0), self.pass_delay
+        t0 = a0 / jerk  # from a0 down to no acceleration
+        v2 = max(float(dv), 0.0) + a0 * td + 0.5 * a0 * t0  # closing speed when braking starts
+        before = (max(float(dv), 0.0) * (td + t0) + a0 * td * (0.5 * td + t0)
+                  + a0 ** 3 / (3.0 * jerk * jerk))
         t_r = b / jerk
-        dv_ramp = 0.5 * b * t_r  # matched exactly at the ramp's end
-        if self.closing_distance(dv_ramp, jerk) <= room:
-            # (dv - dv_ramp)^2 / (2 b) + (td + t_r) dv - jerk t_r^3 / 6 = room
-            c1 = td + t_r
-            c0 = jerk * t_r ** 3 / 6.0 + room
-            # x = dv - dv_ramp: x^2 / (2 b) + c1 x + c1 dv_ramp - c0 = 0
-            k = c1 * dv_ramp - c0
-            return dv_ramp + b * (-c1 + np.sqrt(c1 * c1 - 2.0 * k / b))
-        dv = dv_ramp
-        for _ in range(30):
-            f = self.closing_distance(dv, jerk) - room
-            df = td + np.sqrt(2.0 * dv / jerk)  # d/d(dv) of the ramp branch
-            step = f / df
+        if v2 <= 0.5 * b * t_r:  # matched during the ramp: v2 = jerk t^2 / 2
+            t = np.sqrt(2.0 * v2 / jerk)
+            return before + v2 * t - jerk * t ** 3 / 6.0
+        left = v2 - 0.5 * b * t_r
+        return before + v2 * t_r - jerk * t_r ** 3 / 6.0 + left * left / (2.0 * b)
+
+    def _closing_slope(self, dv: float, jerk: float, accel: float, decel: float) -> float:
+        # d closing_distance / d dv (every phase's speed moves with dv one for one)
+        a0 = max(float(accel), 0.0)
+        v2 = max(float(dv), 0.0) + a0 * self.pass_delay + 0.5 * a0 * a0 / jerk
+        t_r = decel / jerk
+        ramp = np.sqrt(2.0 * v2 / jerk) if v2 <= 0.5 * decel * t_r else (
+            t_r + (v2 - 0.5 * decel * t_r) / decel)
+        return self.pass_delay + a0 / jerk + ramp
+
+    def passing_dv(self, gap: float, jerk: float, accel: float = 0.0,
+                   decel: float | None = None) -> float:
+        """Largest closing speed (m/s) whose :meth:`closing_distance` leaves ``pass_gap`` of
+        the bumper gap ``gap`` (m); 0 when none does. The distance is convex and increasing in
+        dv: Newton's method from above the root (``room / pass_delay``) converges to it from
+        that side."""
+        if not (np.isfinite(jerk) and jerk > 0):
+            raise ValueError(f"jerk must be a finite number > 0 (m/s^3), got {jerk!r}")
+        b = self.pass_decel if decel is None else float(decel)
+        if not (np.isfinite(b) and b > 0):
+            raise ValueError(f"decel must be a finite number > 0 (m/s^2), got {decel!r}")
+        room = float(gap) - self.pass_gap
+        if not room > 0.0 or self.closing_distance(0.0, jerk, accel, b) >= room:
+            return 0.0
+        dv = room / self.pass_delay  # closing_distance(dv) >= pass_delay dv = room
+        for _ in range(60):
+            step = (self.closing_distance(dv, jerk, accel, b) - room) / self._closing_slope(
+                dv, jerk, accel, b)
             dv -= step
-            if abs(step) < 1e-9:
+            if step < 1e-9 * max(dv, 1.0):
                 break
         return max(dv, 0.0)
 
@@ -226,27 +239,32 @@ class LaneChooser:
         lane = np.argmin(np.abs(self.centres[None, :] - e_o[:, None]), axis=1)
         return (obstacles[:, O_PRESENT] > 0.5) & self.open[lane]
 
-    def passing_speed(self, obstacles: np.ndarray, ey_ego: float, jerk: float) -> float:
+    def passing_speed(self, obstacles: np.ndarray, ey_ego: float, jerk: float,
+                      accel: float = 0.0, max_decel: float = np.inf) -> float:
         """The highest ego speed (m/s) at which every vehicle ahead in an open lane next to the
-        ego's (at ``pass_min_speed`` or faster) could cut in and still be fallen in behind (module
-        rule, settings ``pass_*``; ``jerk``: the ego's longitudinal jerk limit, m/s^3);
-        ``inf`` when there is none."""
+        ego's (at ``pass_min_speed`` or faster) could cut in and still be fallen in behind, but
+        at least its speed plus ``pass_margin`` (module rule, settings ``pass_*``; ``jerk``:
+        the ego's longitudinal jerk limit, m/s^3; ``accel``: its present acceleration, m/s^2;
+        ``max_decel``: its strongest braking, m/s^2, which bounds ``pass_decel``); ``inf``
+        when there is none."""
         c, here = self.cfg, self._lane_of(ey_ego)
         cap = np.inf
         if not c.defensive_passing:
             return cap
+        decel = min(c.pass_decel, float(max_decel))
         for o in obstacles:
-            if o[O_PRESENT] < 0.5 or o[O_DS] <= 0.0 or o[O_VS] < c.pass_min_speed:
+            if o[O_PRESENT] < 0.5 or not o[O_DS] > 0.0 or not o[O_VS] >= c.pass_min_speed:
                 continue
             e_o = ey_ego + o[O_DEY]
             lane = int(np.argmin(np.abs(self.centres - e_o)))
             if (abs(lane - here) != 1 or not self.open[lane]
-                    or abs(self.centres[lane] - e_o) > 0.5 * self.lane_width):
+                    or abs(self.centres[lane] - e_o) > 0.5 * self.lane_width + 0.5):
                 continue  # (a vehicle leaving an ending lane: the planner's merge rule)
             gap = o[O_DS] - o[O_A]
             if gap <= 0.0:  # alongside: a cut-in would be a side contact, not a closing one
                 continue
-            cap = min(cap, float(o[O_VS]) + c.passing_dv(gap, jerk))
+            dv = max(c.passing_dv(gap, jerk, accel, decel), c.pass_margin)
+            cap = min(cap, float(o[O_VS]) + dv)
         return cap
 
     def lane_stats(self, obstacles: np.ndarray, ey_ego: float, vx: float, v_ref: float):

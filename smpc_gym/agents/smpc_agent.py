@@ -243,7 +243,8 @@ class SMPCAgent:
             inp.ey_brake = float(self.choosers[i].centres[self.choosers[i].refuge])
             inp.cut_in = self.choosers[i].in_open_lane(inp.obstacles, inp.x0[4])
             inp.v_ref = min(inp.v_ref, self.choosers[i].passing_speed(
-                inp.obstacles, inp.x0[4], self.params.a_rate_max))
+                inp.obstacles, inp.x0[4], self.params.a_rate_max, float(inp.u_prev[1]),
+                -self.params.a_min))
         return inp
 
     def _act_one(self, i: int, obs: np.ndarray) -> np.ndarray:
