@@ -18,7 +18,10 @@ file dated in the future therefore is on every import).
 Left alone: a package whose folder is not writable (numba then caches per user, keyed by each
 file's time stamp, and an install replaces the files), and a process that sets
 ``NUMBA_CACHE_DIR`` (the caches live where that user put them). A process already running
-when a file is edited keeps the kernels it has loaded.
+when a file is edited keeps the kernels it has loaded, and one that compiles a kernel after
+the edit from the sources it imported before may still write it to the cache, where the
+next check no longer sees it as stale: let such runs end before editing, or clear the
+``*.nbi`` / ``*.nbc`` files after they do.
 """
 
 from __future__ import annotations

@@ -44,6 +44,7 @@ needs to decide WHICH lane to track. Rule (MOBIL-like, on the observation only):
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -108,8 +109,8 @@ class LaneChoiceSettings:
                     raise ValueError(f"lane_choice.defensive_passing must be True or False, "
                                      f"got {v!r}")
                 continue
-            if isinstance(v, bool) or not (isinstance(v, int | float) and np.isfinite(v)
-                                           and v > 0):
+            if isinstance(v, bool | np.bool_) or not (isinstance(v, numbers.Real)
+                                                      and np.isfinite(v) and v > 0):
                 raise ValueError(f"lane_choice.{f.name} must be a finite number > 0, got "
                                  f"{v!r}")
 
