@@ -110,7 +110,7 @@ class LaneChoiceSettings:
                                      f"got {v!r}")
                 continue
             if isinstance(v, bool | np.bool_) or not (isinstance(v, numbers.Real)
-                                                      and np.isfinite(v) and v > 0):
+                                                      and np.isfinite(float(v)) and v > 0):
                 raise ValueError(f"lane_choice.{f.name} must be a finite number > 0, got "
                                  f"{v!r}")
 
