@@ -37,9 +37,8 @@ STAMP = "numba-sources.sha1"
 """File, in the package's top ``__pycache__``, holding the digest the caches were built from."""
 
 RACY = 2.0
-"""Seconds: a file modified this shortly before the stamp is written is not trusted by its
-size and time stamp (a second edit within the file system's time resolution could keep
-both)."""
+"""Seconds: a file modified this shortly before a check is not trusted by its size and time
+stamps (a second edit within the file system's time resolution could keep them)."""
 
 _NUMBA = re.compile(rb"^[ \t]*(?:from|import)[ \t]+numba\b", re.M)
 _FROM = re.compile(rb"^[ \t]*from[ \t]+(\.+|smpc_gym\b\.?)([\w.]*)[ \t]+import[ \t]+"
@@ -133,11 +132,12 @@ def refresh_kernel_cache(root: Path = PACKAGE) -> bool:
     except OSError:
         recorded, recorded_stat = "", ""
     signature = stat_signature(root)
-    if recorded and signature and recorded_stat.strip() == signature:
+    recorded_stat = recorded_stat.strip()
+    if recorded and signature and recorded_stat == signature:
         return False  # no package file changed since the stamp: no file is read
     digest = sources_digest(root)
     if recorded == digest:
-        if signature != recorded_stat.strip():
+        if signature != recorded_stat:
             try:
                 _write_stamp(stamp, f"{digest}\n{signature}")
             except OSError:

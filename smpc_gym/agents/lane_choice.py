@@ -121,6 +121,13 @@ class LaneChoiceSettings:
             2.0 * np.sqrt(self.idm_accel * self.idm_decel))
         return -self.idm_accel * (max(s_star, 0.0) / max(gap, 0.1)) ** 2
 
+    def _braking_start(self, dv: float, jerk: float, accel: float) -> tuple[float, float, float]:
+        # (a0, t0, v2): the acceleration kept through the reaction time (braking under way not
+        # counted), the time to ramp it down to none, and the closing speed when braking starts
+        a0 = max(float(accel), 0.0)
+        t0 = a0 / jerk
+        return a0, t0, max(float(dv), 0.0) + a0 * self.pass_delay + 0.5 * a0 * t0
+
     def closing_distance(self, dv: float, jerk: float, accel: float = 0.0,
                          decel: float | None = None) -> float:
         """Distance (m) the ego closes on a vehicle ahead that it approaches at ``dv`` m/s,
@@ -129,9 +136,8 @@ class LaneChoiceSettings:
         under way is not counted), then that acceleration ramped down at ``jerk`` (m/s^3) and
         on into braking up to ``decel`` (m/s^2; default ``pass_decel``)."""
         b = self.pass_decel if decel is None else float(decel)
-        a0, td = max(float(accel), 0.0), self.pass_delay
-        t0 = a0 / jerk  # from a0 down to no acceleration
-        v2 = max(float(dv), 0.0) + a0 * td + 0.5 * a0 * t0  # closing speed when braking starts
+        td = self.pass_delay
+        a0, t0, v2 = self._braking_start(dv, jerk, accel)
         before = (max(float(dv), 0.0) * (td + t0) + a0 * td * (0.5 * td + t0)
                   + a0 ** 3 / (3.0 * jerk * jerk))
         t_r = b / jerk
@@ -143,12 +149,11 @@ class LaneChoiceSettings:
 
     def _closing_slope(self, dv: float, jerk: float, accel: float, decel: float) -> float:
         # d closing_distance / d dv (every phase's speed moves with dv one for one)
-        a0 = max(float(accel), 0.0)
-        v2 = max(float(dv), 0.0) + a0 * self.pass_delay + 0.5 * a0 * a0 / jerk
+        _, t0, v2 = self._braking_start(dv, jerk, accel)
         t_r = decel / jerk
         ramp = np.sqrt(2.0 * v2 / jerk) if v2 <= 0.5 * decel * t_r else (
             t_r + (v2 - 0.5 * decel * t_r) / decel)
-        return self.pass_delay + a0 / jerk + ramp
+        return self.pass_delay + t0 + ramp
 
     def passing_dv(self, gap: float, jerk: float, accel: float = 0.0,
                    decel: float | None = None) -> float:
@@ -222,6 +227,12 @@ class LaneChooser:
     def _lane_of(self, e_y: float) -> int:
         return int(np.argmin(np.abs(self.centres - e_y)))
 
+    def _vehicle_lane(self, e_o: float) -> int | None:
+        # the lane of a vehicle at e_y = e_o, None when it is off every lane (more than half a
+        # lane and 0.5 m from the nearest centre)
+        lane = self._lane_of(e_o)
+        return lane if abs(self.centres[lane] - e_o) <= 0.5 * self.lane_width + 0.5 else None
+
     def open_lanes(self, ey_min: np.ndarray, ey_max: np.ndarray, ds: float) -> np.ndarray:
         """Per lane: open over the road ahead (module rule) given the e_y bounds sampled
         ``ds`` m apart from the ego (m)."""
@@ -256,10 +267,8 @@ class LaneChooser:
         for o in obstacles:
             if o[O_PRESENT] < 0.5 or not o[O_DS] > 0.0 or not o[O_VS] >= c.pass_min_speed:
                 continue
-            e_o = ey_ego + o[O_DEY]
-            lane = int(np.argmin(np.abs(self.centres - e_o)))
-            if (abs(lane - here) != 1 or not self.open[lane]
-                    or abs(self.centres[lane] - e_o) > 0.5 * self.lane_width + 0.5):
+            lane = self._vehicle_lane(ey_ego + o[O_DEY])
+            if lane is None or abs(lane - here) != 1 or not self.open[lane]:
                 continue  # (a vehicle leaving an ending lane: the planner's merge rule)
             gap = o[O_DS] - o[O_A]
             if gap <= 0.0:  # alongside: a cut-in would be a side contact, not a closing one
@@ -278,9 +287,8 @@ class LaneChooser:
         for o in obstacles:
             if o[O_PRESENT] < 0.5:
                 continue
-            e_o = ey_ego + o[O_DEY]
-            lane = int(np.argmin(np.abs(self.centres - e_o)))
-            if abs(self.centres[lane] - e_o) > 0.5 * self.lane_width + 0.5:
+            lane = self._vehicle_lane(ey_ego + o[O_DEY])
+            if lane is None:
                 continue
             ds, v_o, a = o[O_DS], o[O_VS], o[O_A]
             if ds >= 0.0:
