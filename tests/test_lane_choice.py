@@ -39,9 +39,9 @@ def _bounds(right_close_at: float | None) -> tuple[np.ndarray, np.ndarray]:
     return right + OFFSET, np.full(GRID.size, 10.0 - OFFSET)
 
 
-def _chooser(home: int = 1, **settings) -> LaneChooser:
+def _chooser(home: int = 1, follows_traffic: bool = True, **settings) -> LaneChooser:
     return LaneChooser(CENTRES, home, 4.0, DT, LaneChoiceSettings(**settings),
-                       edge_offset=OFFSET)
+                       edge_offset=OFFSET, follows_traffic=follows_traffic)
 
 
 def test_open_lanes_follow_the_bounds_ahead():
@@ -334,3 +334,76 @@ def test_an_ego_held_to_the_passing_speed_still_overtakes():
         if ds - 4.85 <= 0.0:
             break
     assert ds - 4.85 <= 0.0
+
+
+def test_the_home_lane_is_reset_per_episode_and_validated():
+    ch = _chooser(home=1)
+    ch(_obstacles(), 4.0, 25.0, 25.0)
+    assert ch.started
+    ch.reset(home=2)
+    assert (ch.home, ch.target, ch.origin, ch.refuge, ch.started) == (2, 2, 2, 2, False)
+    ch.reset()
+    assert ch.home == 2
+    for bad in (3, -1, 1.5, True, "1"):
+        with pytest.raises(ValueError, match=r"home must be a lane index in \[0, 2\]"):
+            ch.reset(home=bad)
+
+
+def test_the_smpc_chooses_lanes_from_the_lane_each_ngsim_episode_starts_in():
+    """In a recorded scene the SMPC chooses lanes (without the traffic rules: its traffic never
+    brakes for the ego), and its home lane is the lane of the vehicle the ego replaces (the
+    episode's reference e_y), not one lane for the whole recording."""
+    from smpc_gym.agents import SMPCAgent
+
+    env = gym.make("smpc_gym/NGSIM_US101-v1")
+    base, agent = env.unwrapped, SMPCAgent(env, p=0.9)
+    assert not agent.settings.traffic and base.config.chooses_lanes
+    road = base.config.road
+    homes = set()
+    for seed in (10002, 10006, 10010):
+        obs, _ = env.reset(seed=seed)
+        agent.predict(obs)
+        lane = road.lane_of(base.e_ref)
+        assert agent.choosers[0].home == lane
+        assert agent.inputs[0].ey_ref == pytest.approx(road.lane_center(agent.choosers[0].target))
+        homes.add(lane)
+    assert len(homes) == 3
+    env.close()
+
+
+def test_an_ego_pushed_off_its_lane_commits_to_the_lane_it_was_pushed_toward():
+    """Without the traffic rules: no lane change asked for, but the ego is held 1.6 m left of
+    its lane centre (keeping clear of a car beside it in its lane); after ``displaced_after`` s
+    the chooser takes the left lane when it is free, and keeps the lane while a car blocks the
+    left one."""
+    beside = _car(0.5, -1.6, 25.0)  # in lane 1, beside the ego at e_y = 5.6
+    with_rules = _chooser(displaced_after=1.5)  # the traffic rules: no such commitment
+    for _ in range(100):
+        assert with_rules(_obstacles(beside), 5.6, 25.0, 25.0) == 1
+    ch = _chooser(displaced_after=1.5, follows_traffic=False)
+    n = 0
+    while ch.target == 1:
+        ch(_obstacles(beside), 5.6, 25.0, 25.0)
+        n += 1
+        assert n * DT <= 1.5 + 2 * DT
+    assert ch.target == 2 and ch.displaced == 1 and n * DT > 1.45
+    blocked = _chooser(displaced_after=1.5, follows_traffic=False)
+    left = _car(2.0, 2.4, 25.0)  # a car in the left lane beside the ego too
+    for _ in range(100):
+        assert blocked(_obstacles(beside, left), 5.6, 25.0, 25.0) == 1
+    assert blocked.displaced == 0
+
+
+def test_without_the_traffic_rules_the_chooser_seeks_no_speed_and_returns_home():
+    """Slow leaders in the ego's and the right lane: with the traffic rules the chooser takes
+    the free left lane for its speed, without them it keeps its lane. Placed in the left lane
+    with a slow car ahead in the home lane, it returns home only without the rules."""
+    slow = _obstacles(_car(30.0, 0.0, 15.0), _car(30.0, -4.0, 15.0))
+    assert _chooser()(slow, 4.0, 25.0, 25.0) == 2
+    assert _chooser(follows_traffic=False)(slow, 4.0, 25.0, 25.0) == 1
+    for rules, home_at_end in ((True, False), (False, True)):
+        ch = _chooser(follows_traffic=rules)
+        ch.target = ch.origin = 2  # in the left lane, the home lane 1 on its right
+        for _ in range(int(4.0 / DT)):
+            ch(_obstacles(_car(30.0, -4.0, 15.0)), 8.0, 25.0, 25.0)
+        assert (ch.target == 1) == home_at_end

@@ -22,8 +22,15 @@ needs to decide WHICH lane to track. Rule (MOBIL-like, on the observation only):
   admissible it keeps the lane (the planner's s-varying bounds make it slow down before the
   lane's end);
 * otherwise the ego moves to an adjacent admissible lane whose expected speed beats the
-  current one by ``gain`` m/s, returns to the home lane (the scenario's target lane) when
-  that costs less than ``gain`` / 4, and holds each decision for at least ``hold`` s;
+  current one by ``gain`` m/s, returns to the home lane (the lane of the episode's reference
+  e_y) when that costs less than ``gain`` / 4, and holds each decision for at least
+  ``hold`` s;
+* **recorded traffic that never brakes** (``follows_traffic=False``: the planner keeps clear
+  of every vehicle, behind ones included, and passes slower ones on a side instead of
+  following them): there is no move for speed, and the ego returns home whenever the home
+  lane is admissible. When the ego has been between lanes for ``displaced_after`` s without
+  a lane change (pushed off its lane by a vehicle it keeps clear of), the chooser commits to
+  the adjacent lane it was pushed toward if that lane is admissible;
 * **braking**: the braking fallback steers toward :attr:`LaneChooser.refuge`, the open lane
   nearest the ego, never into a closing one;
 * **commit or abort**: a lane change is completed or explicitly aborted back to the lane it
@@ -84,6 +91,10 @@ class LaneChoiceSettings:
     abort_after: float = 2.0
     """Longest time between lanes (more than 1 m from every lane centre) before a lane change
     is aborted back (s)."""
+    displaced_after: float = 1.5
+    """Without the traffic rules (``LaneChooser.follows_traffic`` False): longest time between
+    lanes without a lane change (pushed off its lane by a vehicle it keeps clear of) before
+    the ego commits to the lane it was pushed toward, when that lane is admissible (s)."""
     pass_delay: float = 0.5
     """Passing: time from a cut-in's start to the ego's braking (s)."""
     pass_decel: float = 4.0
@@ -196,27 +207,47 @@ class LaneChooser:
     """
 
     def __init__(self, centres: np.ndarray, home: int, lane_width: float, dt: float,
-                 settings: LaneChoiceSettings | None = None, edge_offset: float = 0.0):
+                 settings: LaneChoiceSettings | None = None, edge_offset: float = 0.0,
+                 follows_traffic: bool = True):
         self.centres = np.asarray(centres, float)
         if self.centres.ndim != 1 or self.centres.size == 0:
             raise ValueError(f"centres must be a non-empty 1-D array, got shape "
                              f"{self.centres.shape}")
-        if not 0 <= int(home) < self.centres.size:
-            raise ValueError(f"home must be a lane index in [0, {self.centres.size - 1}], "
-                             f"got {home!r}")
-        self.home, self.lane_width, self.dt = int(home), float(lane_width), float(dt)
+        self.lane_width, self.dt = float(lane_width), float(dt)
         self.cfg = settings or LaneChoiceSettings()
+        self.follows_traffic = bool(follows_traffic)
+        """The planner it serves follows the vehicles ahead in its lane and leaves those
+        behind to keep their distance (the traffic rules). False: it keeps clear of every
+        vehicle, passing slower ones on a side (recorded traffic that never brakes); then
+        there is no move for speed, the ego returns home whenever the home lane is
+        admissible, and it commits to the lane it is pushed toward (``displaced_after``)."""
         self.corridor = max(0.5 * self.lane_width - float(edge_offset), 0.0)
         """Half width (m) of a lane's CoG corridor: centre +- this must lie within the bounds."""
+        self.home = self._lane_index(home)
         self.reset()
 
-    def reset(self) -> None:
-        """Back to the home lane, no decision pending (call at each new episode)."""
+    def _lane_index(self, lane) -> int:
+        if isinstance(lane, bool) or not isinstance(lane, numbers.Integral) or not (
+                0 <= int(lane) < self.centres.size):
+            raise ValueError(f"home must be a lane index in [0, {self.centres.size - 1}], "
+                             f"got {lane!r}")
+        return int(lane)
+
+    def reset(self, home: int | None = None) -> None:
+        """Back to the home lane, no decision pending (call at each new episode). ``home``:
+        a new home lane index for the episode (a recorded scene's ego starts in the lane of
+        the vehicle it replaces); None keeps the present one."""
+        if home is not None:
+            self.home = self._lane_index(home)
+        self.started = False
+        """False until the first call of the episode."""
         self.target = self.home
         self.origin = self.home
         """The lane the current (or last) lane change started from."""
         self.aborts = 0
         """Lane changes aborted back in this episode."""
+        self.displaced = 0
+        """Lane changes committed to after being pushed off the lane, in this episode."""
         self.refuge = self.home
         """The open lane nearest the ego: where a braking fallback steers."""
         self.open = np.ones(self.centres.size, bool)
@@ -224,13 +255,14 @@ class LaneChooser:
         self._since = np.inf
         self._between = 0.0
 
-    def _lane_of(self, e_y: float) -> int:
+    def lane_of(self, e_y: float) -> int:
+        """Index of the lane whose centre is nearest to ``e_y`` (m)."""
         return int(np.argmin(np.abs(self.centres - e_y)))
 
     def _vehicle_lane(self, e_o: float) -> int | None:
         # the lane of a vehicle at e_y = e_o, None when it is off every lane (more than half a
         # lane and 0.5 m from the nearest centre)
-        lane = self._lane_of(e_o)
+        lane = self.lane_of(e_o)
         return lane if abs(self.centres[lane] - e_o) <= 0.5 * self.lane_width + 0.5 else None
 
     def open_lanes(self, ey_min: np.ndarray, ey_max: np.ndarray, ds: float) -> np.ndarray:
@@ -259,7 +291,7 @@ class LaneChooser:
         the ego's longitudinal jerk limit, m/s^3; ``accel``: its present acceleration, m/s^2;
         ``max_decel``: its strongest braking, m/s^2, which bounds ``pass_decel``); ``inf``
         when there is none."""
-        c, here = self.cfg, self._lane_of(ey_ego)
+        c, here = self.cfg, self.lane_of(ey_ego)
         cap = np.inf
         if not c.defensive_passing:
             return cap
@@ -316,6 +348,7 @@ class LaneChooser:
         """Update and return the target lane index. ``ey_min_ahead`` / ``ey_max_ahead``: the
         CoG bounds along the road ahead, ``road_ds`` m apart (None: every lane open)."""
         n = self.centres.size
+        self.started = True
         self._since += self.dt
         between = float(np.min(np.abs(self.centres - ey_ego))) > LANE_CHANGE_OFFSET
         self._between = self._between + self.dt if between else 0.0
@@ -326,11 +359,11 @@ class LaneChooser:
         self.open = open_
         cand = np.flatnonzero(open_)
         self.refuge = (int(cand[np.argmin(np.abs(self.centres[cand] - ey_ego))]) if cand.size
-                       else self._lane_of(ey_ego))
+                       else self.lane_of(ey_ego))
         speed, ok = self.lane_stats(obstacles, ey_ego, vx, v_ref)
         ok &= open_
         cur = self.target
-        here = self._lane_of(ey_ego)
+        here = self.lane_of(ey_ego)
         if here == cur and not between:
             self.origin = cur  # the lane change (if any) is complete
         changing = cur != self.origin
@@ -349,17 +382,26 @@ class LaneChooser:
             if cand:
                 self._decide(max(cand, key=lambda lane: speed[lane]))
             return self.target
+        if not (self.follows_traffic or changing) and self._between > self.cfg.displaced_after:
+            # pushed off its lane (keeping clear of a vehicle): commit to the lane it is in
+            # the way of, rather than hold the line between the two
+            toward = cur + int(np.sign(ey_ego - self.centres[cur]))
+            if toward != cur and 0 <= toward < n and ok[toward]:
+                self._decide(toward)
+                self._between = 0.0
+                self.displaced += 1
+            return self.target
         if self._since < self.cfg.hold or between:
             return self.target
         ok[here] = open_[here]
         best = cur
-        for lane in (cur - 1, cur + 1):
+        for lane in (cur - 1, cur + 1) if self.follows_traffic else ():
             if 0 <= lane < n and ok[lane] and speed[lane] > speed[best] + self.cfg.gain:
                 best = lane
         step = int(np.sign(self.home - cur))
         back = cur + step
-        if best == cur and step != 0 and ok[back] and speed[back] >= speed[cur] - \
-                0.25 * self.cfg.gain:
+        if best == cur and step != 0 and ok[back] and (
+                not self.follows_traffic or speed[back] >= speed[cur] - 0.25 * self.cfg.gain):
             best = back
         self._decide(best)
         return self.target

@@ -124,7 +124,8 @@ class SMPCAgent:
         self._show_plan = (getattr(base, "show_plan", None)
                            if getattr(base, "render_mode", None) is not None else None)
         self._lanes = None
-        if self.settings.traffic and scenario is not None and scenario.road.n_lanes > 1:
+        if (scenario is not None and scenario.road.n_lanes > 1
+                and (self.settings.traffic or scenario.chooses_lanes)):
             road = scenario.road
             lc = lane_choice
             if isinstance(lane_choice, dict):
@@ -161,7 +162,8 @@ class SMPCAgent:
             if self._lanes is not None:
                 centres, home, width, lc, offset = self._lanes
                 self.choosers.append(LaneChooser(centres, home, width, self.dt, lc,
-                                                 edge_offset=offset))
+                                                 edge_offset=offset,
+                                                 follows_traffic=self.settings.traffic))
             if self._tracking is not None:
                 det, ts = self._tracking
                 self.trackers.append(DetectionTracker((det.offset_std_s, det.offset_std_ey),
@@ -237,14 +239,17 @@ class SMPCAgent:
             inp.obstacles = self.trackers[i](inp.obstacles, inp.x0, float(inp.curvature[0]))
         self.inputs[i] = inp
         if self.choosers:
+            if not self.choosers[i].started:  # home: the lane of the episode's reference
+                self.choosers[i].reset(home=self.choosers[i].lane_of(inp.ey_ref))
             lane = self.choosers[i](inp.obstacles, inp.x0[4], inp.x0[0], inp.v_ref,
                                     inp.ey_min_ahead, inp.ey_max_ahead, inp.road_ds)
             inp.ey_ref = float(self.choosers[i].centres[lane])
             inp.ey_brake = float(self.choosers[i].centres[self.choosers[i].refuge])
-            inp.cut_in = self.choosers[i].in_open_lane(inp.obstacles, inp.x0[4])
-            inp.v_ref = min(inp.v_ref, self.choosers[i].passing_speed(
-                inp.obstacles, inp.x0[4], self.params.a_rate_max, float(inp.u_prev[1]),
-                -self.params.a_min))
+            if self.settings.traffic:
+                inp.cut_in = self.choosers[i].in_open_lane(inp.obstacles, inp.x0[4])
+                inp.v_ref = min(inp.v_ref, self.choosers[i].passing_speed(
+                    inp.obstacles, inp.x0[4], self.params.a_rate_max, float(inp.u_prev[1]),
+                    -self.params.a_min))
         return inp
 
     def _act_one(self, i: int, obs: np.ndarray) -> np.ndarray:

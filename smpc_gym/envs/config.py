@@ -77,6 +77,10 @@ class ScenarioConfig:
     traffic: bool = False
     """A traffic scene: agents switch on their traffic rules (follow a leader in the target
     lane, choose the lane; ``PlannerSettings.traffic``)."""
+    lane_choice: bool | None = None
+    """Agents choose their target lane among the road's lanes (``LaneChooser``); None: in a
+    traffic scene. A recorded scene whose traffic does not react to the ego sets it without
+    ``traffic``: its vehicles behind are then avoided as well, since they never brake."""
     reward: RewardWeights = field(default_factory=RewardWeights)
     """Reward weights."""
 
@@ -95,6 +99,9 @@ class ScenarioConfig:
                 raise ValueError(f"{k} must be >= 0, got {getattr(self, k)!r}")
         if self.target_lane is not None:
             self.road.lane_center(self.target_lane)  # validates
+        if self.lane_choice is not None and not isinstance(self.lane_choice, bool):
+            raise ValueError(f"lane_choice must be True, False or None, got "
+                             f"{self.lane_choice!r}")
         winds = {"wind.mean": self.wind.mean, "wind.longitudinal": self.wind.longitudinal,
                  **{f"wind.components[{i}].amplitude": c.amplitude
                     for i, c in enumerate(self.wind.components)}}
@@ -107,6 +114,11 @@ class ScenarioConfig:
         """The plant's vehicle parameters."""
         assert isinstance(self.vehicle, VehicleParams)
         return self.vehicle
+
+    @property
+    def chooses_lanes(self) -> bool:
+        """Whether agents choose their target lane (``lane_choice``, default ``traffic``)."""
+        return self.traffic if self.lane_choice is None else bool(self.lane_choice)
 
     @property
     def e_ref(self) -> float:
@@ -209,6 +221,8 @@ def _coerce(name: str, current: Any, value: Any) -> Any:
     elif name == "target_lane":
         if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
             raise ValueError(f"target_lane must be a lane index (int) or None, got {value!r}")
+    elif name == "lane_choice":
+        pass  # checked by ScenarioConfig.__post_init__
     elif name == "name":
         if not isinstance(value, str):
             raise ValueError(f"name must be a string, got {value!r}")

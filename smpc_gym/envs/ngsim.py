@@ -43,8 +43,10 @@ NGSIM_US101_MAX_STEPS = 332
 
 #: Congested US-101 (NGSIM, 2005): speeds 5-17 m/s, lanes of ~3.5 m; a moderate crosswind with
 #: one gust over the 120 m stretch. Road, start and reference speed come from the recording.
+#: Agents choose lanes but keep clear of the vehicles behind too (``lane_choice`` without
+#: ``traffic``): the recorded traffic never brakes for the ego.
 NGSIM = ScenarioConfig(
-    name="NGSIM",
+    name="NGSIM", lane_choice=True,
     road=RoadSpec(n_lanes=5, lane_width=3.5, reference_lane=4),
     wind=WindSpec(mean=2.0, components=(WindComponent("gust", s0=60.0, length=30.0,
                                                       amplitude=4.0),),
