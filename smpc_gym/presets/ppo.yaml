@@ -27,6 +27,21 @@ smpc_gym/StaticObstacle-v0:
 smpc_gym/Crosswind-v0:
   <<: *ppo_default
   learning_rate: lin_1.78e-4
+# Crosswind on layout v1 (379 values): re-tuned there (`smpc-gym tune --algo ppo --env
+# Crosswind-v1 --trials 20 --timesteps 120000`, stopped after 17 trials; every trial:
+# docs/rl/tuning/ppo_Crosswind_v1.md; best trial 15, 304.9 against 186-241 for the v0 preset
+# at the same budget), with the linear decay kept.
+smpc_gym/Crosswind-v1:
+  <<: *ppo_default
+  batch_size: 128
+  n_steps: 256
+  n_epochs: 5
+  gamma: 0.995
+  gae_lambda: 0.98
+  clip_range: 0.1
+  ent_coef: !!float 5.44e-5
+  learning_rate: lin_1.15e-4
+  policy_kwargs: "dict(net_arch=[256, 256], log_std_init=-2.0)"
 smpc_gym/CurvedRoad-v0:
   <<: *ppo_default
 smpc_gym/HighwayReplay-v0:
