@@ -6,7 +6,9 @@
 # episodes and are evaluated on its last 8 (NGSIM_US101_heldout). No RL agent is trained on
 # the live highway, merge and lane-drop scenes nor on the short NGSIM scene: there the RL
 # agents and their filtered versions are skipped.
-# `smpc-gym bench benchmarks/suites/traffic.yaml --workers 2`
+# `smpc-gym bench benchmarks/suites/traffic.yaml --workers 2`; the SMPC's cells on the four ramp
+# scenes also ran 60 seeds (`--envs HighwayMerge,HighwayMergeReplay,HighwayLaneDrop,
+# HighwayLaneDropReplay --agents smpc_p0.9 --episodes 60`): 0 of 50 bounds a rate only below 7.1 %.
 name: traffic
 scenarios: [HighwayMerge, HighwayMergeReplay, HighwayMergeReplay_heldout, HighwayLaneDrop,
             HighwayLaneDropReplay, HighwayLaneDropReplay_heldout, HighwayReplay_heldout,
