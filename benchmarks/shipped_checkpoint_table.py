@@ -2,6 +2,10 @@
 on two fixed evaluation seeds (tests/test_rl.py re-runs them against the table).
 
     python benchmarks/shipped_checkpoint_table.py
+    python benchmarks/shipped_checkpoint_table.py --bench-rows tests/data/shipped_rl_bench_rows.json
+
+The second form writes the rows a one-seed bench of the shipped PPO and SAC gives on the
+nominal scenes (tests/test_rl.py runs the same bench against them).
 """
 
 from __future__ import annotations
@@ -28,7 +32,43 @@ def rows():
         env.close()
 
 
+BENCH_KEYS = ("ey_rms", "min_clearance", "reason", "return", "steps")
+
+
+def bench_rows(out_dir) -> dict[str, dict[str, str]]:
+    """{"<scenario>/<agent>": {key: value}} of a bench of ppo and sac on StaticObstacle,
+    Crosswind and HighwayReplay_train at seed 10000 (the suite tests/test_rl.py runs)."""
+    from pathlib import Path
+
+    import yaml
+
+    from smpc_gym.benchmark import load_suite, run_suite
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "s.yaml").write_text(yaml.safe_dump({
+        "name": "rlref", "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay_train"],
+        "agents": ["ppo", "sac"], "seeds": [10000]}))
+    rows = run_suite(load_suite(out_dir / "s.yaml"), out_dir / "out", workers=2,
+                     progress=False)
+    return {f"{r['scenario']}/{r['agent']}": {k: r[k] for k in BENCH_KEYS} for r in rows}
+
+
 def main() -> None:
+    import argparse
+    import json
+    import tempfile
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--bench-rows", help="write the bench rows to this JSON file instead")
+    args = ap.parse_args()
+    if args.bench_rows:
+        with tempfile.TemporaryDirectory() as tmp:
+            rows = bench_rows(tmp)
+        with open(args.bench_rows, "w") as f:
+            json.dump(dict(sorted(rows.items())), f, indent=1, sort_keys=True)
+            f.write("\n")
+        return
     print("| checkpoint | seed | return | episode cost | steps |")
     print("|---|---|---|---|---|")
     for name, seed, ret, cost, steps in rows():
