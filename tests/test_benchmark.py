@@ -257,7 +257,7 @@ def test_rl_checkpoints_must_match_their_scenario_never_substituted(tmp_path):
 
     cw = str(CHECKPOINT_DIR / "ppo_Crosswind")
     with pytest.raises(ValueError, match="agent 'ppo:.*ppo_Crosswind' on scenario 'Short'.*"
-                                         "trained on 'smpc_gym/Crosswind-v0', not "
+                                         "trained on 'smpc_gym/Crosswind-v1', not "
                                          "'smpc_gym/StaticObstacle-v0'"):
         _suite(tmp_path, {**SMALL, "agents": [f"ppo:{cw}"]})
     with pytest.raises(ValueError, match="'sac' has no checkpoint of its own for scenario "

@@ -373,3 +373,14 @@ def test_a_preset_run_is_named_and_recorded_by_its_scenario():
     assert run.out.name == "ppo_StaticObstacle_noisy_s0"
     command = run.meta(SimpleNamespace(num_timesteps=0))["command"]
     assert command.startswith("smpc-gym train --algo ppo --env StaticObstacle_noisy ")
+
+
+def test_a_policy_refuses_an_observation_of_another_layout_naming_both():
+    pytest.importorskip("stable_baselines3")
+    agent = load_rl_agent("ppo_Crosswind")  # trained on layout v1
+    with pytest.raises(ValueError, match=r"observes in layout v1 \(379 values\), got an "
+                                         r"observation of shape \(161,\) \(layout v0"):
+        agent.predict(np.zeros(161, np.float32))
+    with pytest.raises(ValueError, match=r"shape \(2, 3, 379\)"):
+        agent.predict(np.zeros((2, 3, 379), np.float32))
+    assert agent.predict(np.zeros((2, 379), np.float32))[0].shape == (2, 2)

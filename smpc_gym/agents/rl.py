@@ -200,6 +200,13 @@ def evaluate_on_seeds(predict: Callable, env_id: str, seeds: Iterable[int],
 
 
 # --- agents and checkpoints -------------------------------------------------------------
+def _layout_words(dim: int) -> str:
+    try:
+        return f"layout {layout_of(int(dim)).name} ({dim} values)"
+    except ValueError:
+        return f"{dim} values per observation"
+
+
 class RLAgent:
     """A trained SB3 model or policy behind the same ``predict`` protocol as the SMPC agents,
     with its observation normalisation applied (so it runs on a raw env, e.g. in
@@ -228,6 +235,15 @@ class RLAgent:
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3 ``PolicyPredictor`` protocol (single or batched observations)."""
         raw = np.asarray(observation, dtype=np.float32)
+        dim = int(self.model.observation_space.shape[-1])
+        if raw.ndim not in (1, 2) or raw.shape[-1] != dim:
+            got = raw.shape[-1] if raw.ndim in (1, 2) else None
+            raise ValueError(
+                f"this policy (trained on {self.meta.get('env_id')!r}) observes in "
+                f"{_layout_words(dim)}, got an observation of shape {raw.shape}"
+                + (f" ({_layout_words(got)})" if got is not None else "")
+                + ": make the env in the checkpoint's layout (env.unwrapped.use_layout or its "
+                "env id), or pass env= to load_rl_agent to check one")
         action, state = self.model.predict(self.normalize(raw), state=state,
                                            episode_start=episode_start,
                                            deterministic=deterministic)
