@@ -407,3 +407,21 @@ def test_without_the_traffic_rules_the_chooser_seeks_no_speed_and_returns_home()
         for _ in range(int(4.0 / DT)):
             ch(_obstacles(_car(30.0, -4.0, 15.0)), 8.0, 25.0, 25.0)
         assert (ch.target == 1) == home_at_end
+
+
+def test_a_scenes_lane_choice_flag_decides_over_the_agents_traffic_rules():
+    from smpc_gym.agents import SMPCAgent
+
+    for kwargs, traffic, expected in (({}, None, True), ({"lane_choice": False}, None, False),
+                                      ({"lane_choice": False}, True, False)):
+        env = gym.make("smpc_gym/HighwayReplay-v1", **kwargs)
+        agent = SMPCAgent(env, **({} if traffic is None else {"traffic": traffic}))
+        agent.predict(env.reset(seed=0)[0])
+        assert agent.settings.traffic and bool(agent.choosers) == expected
+        env.close()
+    env = gym.make("smpc_gym/Crosswind-v1")  # no lane choice of its own: the rules decide
+    for traffic in (True, False):
+        agent = SMPCAgent(env, traffic=traffic)
+        agent.predict(env.reset(seed=0)[0])
+        assert bool(agent.choosers) == traffic
+    env.close()

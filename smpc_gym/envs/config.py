@@ -78,9 +78,10 @@ class ScenarioConfig:
     """A traffic scene: agents switch on their traffic rules (follow a leader in the target
     lane, choose the lane; ``PlannerSettings.traffic``)."""
     lane_choice: bool | None = None
-    """Agents choose their target lane among the road's lanes (``LaneChooser``); None: in a
-    traffic scene. A recorded scene whose traffic does not react to the ego sets it without
-    ``traffic``: its vehicles behind are then avoided as well, since they never brake."""
+    """Agents choose their target lane among the road's lanes (``LaneChooser``); None: when
+    their traffic rules are on (by default in a traffic scene). A recorded scene whose traffic
+    does not react to the ego sets it without ``traffic``: its vehicles behind are then
+    avoided as well, since they never brake."""
     reward: RewardWeights = field(default_factory=RewardWeights)
     """Reward weights."""
 
