@@ -30,7 +30,8 @@ needs to decide WHICH lane to track. Rule (MOBIL-like, on the observation only):
   following them): there is no move for speed, and the ego returns home whenever the home
   lane is admissible. When the ego has been between lanes for ``displaced_after`` s without
   a lane change (pushed off its lane by a vehicle it keeps clear of), the chooser commits to
-  the adjacent lane it was pushed toward if that lane is admissible;
+  the adjacent lane it was pushed toward if that lane is admissible, and such a change is
+  not aborted back into a lane that is not admissible;
 * **braking**: the braking fallback steers toward :attr:`LaneChooser.refuge`, the open lane
   nearest the ego, never into a closing one;
 * **commit or abort**: a lane change is completed or explicitly aborted back to the lane it
@@ -213,9 +214,14 @@ class LaneChooser:
         if self.centres.ndim != 1 or self.centres.size == 0:
             raise ValueError(f"centres must be a non-empty 1-D array, got shape "
                              f"{self.centres.shape}")
+        if not np.all(np.diff(self.centres) > 0):
+            raise ValueError(f"centres must increase strictly with the lane index (e_y, m), got "
+                             f"{self.centres.tolist()}")
+        if not isinstance(follows_traffic, bool):
+            raise ValueError(f"follows_traffic must be True or False, got {follows_traffic!r}")
         self.lane_width, self.dt = float(lane_width), float(dt)
         self.cfg = settings or LaneChoiceSettings()
-        self.follows_traffic = bool(follows_traffic)
+        self.follows_traffic = follows_traffic
         """The planner it serves follows the vehicles ahead in its lane and leaves those
         behind to keep their distance (the traffic rules). False: it keeps clear of every
         vehicle, passing slower ones on a side (recorded traffic that never brakes); then
@@ -368,7 +374,10 @@ class LaneChooser:
             self.origin = cur  # the lane change (if any) is complete
         changing = cur != self.origin
         if changing and self._between > self.cfg.abort_after:
-            self._abort(open_)
+            # without the traffic rules the ego may have been pushed out of its lane of origin:
+            # not back into it while it is not admissible (the vehicle that pushed it is there)
+            if self.follows_traffic or ok[self.origin]:
+                self._abort(open_)
             return self.target
         if changing and between and not ok[cur] and open_[self.origin]:
             # the target closed up before the ego crossed into it: go back

@@ -233,7 +233,7 @@ class SMPCAgent:
 
     def _planner_input(self, i: int, obs: np.ndarray) -> PlannerInput:
         """Row ``i``'s planner input: the decoded observation with its detections tracked,
-        the forecast's error model and (with traffic rules) the lane chosen for it."""
+        the forecast's error model and (where lanes are chosen) the lane chosen for it."""
         inp = decode_observation(obs)
         inp.forecast_error = self.forecast_error
         if self.trackers:

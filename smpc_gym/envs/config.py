@@ -76,7 +76,8 @@ class ScenarioConfig:
     """Lane to drive in (default: the reference lane)."""
     traffic: bool = False
     """A traffic scene: agents switch on their traffic rules (follow a leader in the target
-    lane, choose the lane; ``PlannerSettings.traffic``)."""
+    lane, leave the vehicles behind to keep their distance; ``PlannerSettings.traffic``) and,
+    unless ``lane_choice`` says otherwise, choose the lane."""
     lane_choice: bool | None = None
     """Agents choose their target lane among the road's lanes (``LaneChooser``); None: when
     their traffic rules are on (by default in a traffic scene). A recorded scene whose traffic
@@ -118,7 +119,9 @@ class ScenarioConfig:
 
     @property
     def chooses_lanes(self) -> bool:
-        """Whether agents choose their target lane (``lane_choice``, default ``traffic``)."""
+        """Whether agents with the scene's own traffic setting choose their target lane
+        (``lane_choice``, default ``traffic``; an agent given ``traffic=`` decides by that
+        where ``lane_choice`` is None)."""
         return self.traffic if self.lane_choice is None else bool(self.lane_choice)
 
     @property
