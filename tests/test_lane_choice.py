@@ -425,3 +425,26 @@ def test_a_scenes_lane_choice_flag_decides_over_the_agents_traffic_rules():
         agent.predict(env.reset(seed=0)[0])
         assert bool(agent.choosers) == traffic
     env.close()
+
+
+def test_a_push_to_the_right_commits_right_and_is_not_aborted_back_into_the_blocked_lane():
+    """Mirror of the left push, held between lanes after the commit: the change is not aborted
+    back into lane 1 while the car that pushed the ego is still beside it there."""
+    beside = _car(0.5, 1.6, 25.0)  # in lane 1, beside the ego at e_y = 2.4
+    ch = _chooser(displaced_after=1.5, abort_after=2.0, follows_traffic=False)
+    for _ in range(int(1.6 / DT)):
+        ch(_obstacles(beside), 2.4, 25.0, 25.0)
+    assert ch.target == 0 and ch.displaced == 1
+    for _ in range(int(6.0 / DT)):  # the planner keeps it between lanes 0 and 1
+        assert ch(_obstacles(beside), 2.4, 25.0, 25.0) == 0
+    assert ch.aborts == 0
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"centres": np.array([8.0, 4.0, 0.0])}, "centres must increase strictly"),
+    ({"follows_traffic": "False"}, "follows_traffic must be True or False"),
+])
+def test_the_chooser_refuses_decreasing_centres_and_a_non_bool_mode(kwargs, message):
+    args = {"centres": CENTRES, "home": 1, "lane_width": 4.0, "dt": DT, **kwargs}
+    with pytest.raises(ValueError, match=message):
+        LaneChooser(**args)
