@@ -47,6 +47,12 @@ def test_bootstrap_interval_stays_in_the_range_of_the_data():
     # the old normal interval of this sample went below zero
     x = np.array([0.01, 0.02, 3.0])
     assert bootstrap_ci(x)[1] >= 0.0
+
+
+def test_the_bootstrap_interval_does_not_depend_on_the_order_of_the_episodes():
+    x = np.random.default_rng(3).normal(280.0, 30.0, 50)
+    assert bootstrap_ci(x) == bootstrap_ci(x[::-1]) == bootstrap_ci(np.random.default_rng(
+        4).permutation(x))
     assert bootstrap_ci(x) == bootstrap_ci(x)  # seeded: a report is reproducible
 
 

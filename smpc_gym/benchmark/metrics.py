@@ -131,9 +131,10 @@ def mean_ci(x: np.ndarray, z: float = 1.96) -> tuple[float, float, float]:
 def bootstrap_ci(x: np.ndarray, level: float = 0.95, n_resamples: int = BOOTSTRAP_RESAMPLES,
                  seed: int = 0) -> tuple[float, float, float]:
     """Mean and its percentile-bootstrap interval over episodes (non-finite values dropped;
-    seeded, so a report is reproducible). The bounds lie within [min(x), max(x)]."""
+    seeded and taken over the sorted values, so a report is reproducible whatever order the
+    episodes finished in). The bounds lie within [min(x), max(x)]."""
     x = np.asarray(x, float)
-    x = x[np.isfinite(x)]
+    x = np.sort(x[np.isfinite(x)])
     if x.size == 0:
         return float("nan"), float("nan"), float("nan")
     m = float(x.mean())
