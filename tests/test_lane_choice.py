@@ -357,7 +357,7 @@ def test_the_smpc_chooses_lanes_from_the_lane_each_ngsim_episode_starts_in():
 
     env = gym.make("smpc_gym/NGSIM_US101-v1")
     base, agent = env.unwrapped, SMPCAgent(env, p=0.9)
-    assert not agent.settings.traffic and base.config.chooses_lanes
+    assert not agent.settings.traffic and base.config.chooses_lanes()
     road = base.config.road
     homes = set()
     for seed in (10002, 10006, 10010):

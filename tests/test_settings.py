@@ -130,9 +130,12 @@ def test_the_planner_refuses_arguments_of_the_wrong_kind(args, message):
 def test_a_scenarios_lane_choice_defaults_to_its_traffic_flag_and_is_checked():
     from smpc_gym.envs.config import HIGHWAY, STATIC_OBSTACLE
 
-    assert HIGHWAY.chooses_lanes and not STATIC_OBSTACLE.chooses_lanes
-    assert STATIC_OBSTACLE.replace(lane_choice=True).chooses_lanes
-    assert not HIGHWAY.replace(lane_choice=False).chooses_lanes
+    assert HIGHWAY.chooses_lanes() and not STATIC_OBSTACLE.chooses_lanes()
+    assert STATIC_OBSTACLE.replace(lane_choice=True).chooses_lanes()
+    assert not HIGHWAY.replace(lane_choice=False).chooses_lanes()
+    # where the scene leaves it open, an agent's own traffic rules decide
+    assert STATIC_OBSTACLE.chooses_lanes(True) and not HIGHWAY.chooses_lanes(False)
+    assert not HIGHWAY.replace(lane_choice=False).chooses_lanes(True)
     for bad in ("yes", 1):
         with pytest.raises(ValueError, match="lane_choice must be True, False or None"):
             STATIC_OBSTACLE.replace(lane_choice=bad)

@@ -124,9 +124,8 @@ class SMPCAgent:
         self._show_plan = (getattr(base, "show_plan", None)
                            if getattr(base, "render_mode", None) is not None else None)
         self._lanes = None
-        chooses = None if scenario is None else (
-            self.settings.traffic if scenario.lane_choice is None else scenario.lane_choice)
-        if chooses and scenario.road.n_lanes > 1:  # the scene's lane_choice, else the rules
+        if (scenario is not None and scenario.road.n_lanes > 1
+                and scenario.chooses_lanes(self.settings.traffic)):
             road = scenario.road
             lc = lane_choice
             if isinstance(lane_choice, dict):

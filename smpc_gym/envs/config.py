@@ -117,12 +117,12 @@ class ScenarioConfig:
         assert isinstance(self.vehicle, VehicleParams)
         return self.vehicle
 
-    @property
-    def chooses_lanes(self) -> bool:
-        """Whether agents with the scene's own traffic setting choose their target lane
-        (``lane_choice``, default ``traffic``; an agent given ``traffic=`` decides by that
-        where ``lane_choice`` is None)."""
-        return self.traffic if self.lane_choice is None else bool(self.lane_choice)
+    def chooses_lanes(self, traffic: bool | None = None) -> bool:
+        """Whether an agent chooses its target lane here: ``lane_choice``, or where that is
+        None, whether the agent's traffic rules are on (``traffic``; None: the scene's own)."""
+        if self.lane_choice is not None:
+            return self.lane_choice
+        return self.traffic if traffic is None else bool(traffic)
 
     @property
     def e_ref(self) -> float:
