@@ -356,7 +356,8 @@ class LaneChooser:
         n = self.centres.size
         self.started = True
         self._since += self.dt
-        between = float(np.min(np.abs(self.centres - ey_ego))) > LANE_CHANGE_OFFSET
+        here = self.lane_of(ey_ego)
+        between = abs(float(self.centres[here]) - ey_ego) > LANE_CHANGE_OFFSET
         self._between = self._between + self.dt if between else 0.0
         if ey_min_ahead is None or ey_max_ahead is None:
             open_ = np.ones(n, bool)
@@ -365,11 +366,10 @@ class LaneChooser:
         self.open = open_
         cand = np.flatnonzero(open_)
         self.refuge = (int(cand[np.argmin(np.abs(self.centres[cand] - ey_ego))]) if cand.size
-                       else self.lane_of(ey_ego))
+                       else here)
         speed, ok = self.lane_stats(obstacles, ey_ego, vx, v_ref)
         ok &= open_
         cur = self.target
-        here = self.lane_of(ey_ego)
         if here == cur and not between:
             self.origin = cur  # the lane change (if any) is complete
         changing = cur != self.origin
