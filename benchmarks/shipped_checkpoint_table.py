@@ -10,6 +10,8 @@ nominal scenes (tests/test_rl.py runs the same bench against them).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 
 import smpc_gym  # noqa: F401
@@ -35,22 +37,17 @@ def rows():
 BENCH_KEYS = ("ey_rms", "min_clearance", "reason", "return", "steps")
 
 
+BENCH_SUITE = (Path(__file__).resolve().parent.parent / "tests" / "data"
+               / "shipped_rl_bench_suite.yaml")
+"""The one-seed bench of the shipped PPO and SAC on the nominal scenes (tests/test_rl.py runs
+the same file)."""
+
+
 def bench_rows(out_dir) -> dict[str, dict[str, str]]:
-    """{"<scenario>/<agent>": {key: value}} of a bench of ppo and sac on StaticObstacle,
-    Crosswind and HighwayReplay_train at seed 10000 (the suite tests/test_rl.py runs)."""
-    from pathlib import Path
-
-    import yaml
-
+    """{"<scenario>/<agent>": {key: value}} of the bench in :data:`BENCH_SUITE`."""
     from smpc_gym.benchmark import load_suite, run_suite
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "s.yaml").write_text(yaml.safe_dump({
-        "name": "rlref", "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay_train"],
-        "agents": ["ppo", "sac"], "seeds": [10000]}))
-    rows = run_suite(load_suite(out_dir / "s.yaml"), out_dir / "out", workers=2,
-                     progress=False)
+    rows = run_suite(load_suite(BENCH_SUITE), Path(out_dir) / "out", workers=2, progress=False)
     return {f"{r['scenario']}/{r['agent']}": {k: r[k] for k in BENCH_KEYS} for r in rows}
 
 

@@ -215,12 +215,10 @@ def test_bench_with_shipped_rl_agents_gives_their_recorded_rows(tmp_path):
 
     from smpc_gym.benchmark import load_suite, run_suite
 
-    (tmp_path / "s.yaml").write_text(yaml.safe_dump({
-        "name": "rlref", "scenarios": ["StaticObstacle", "Crosswind", "HighwayReplay_train"],
-        "agents": ["ppo", "sac"], "seeds": [10000]}))
-    rows = run_suite(load_suite(tmp_path / "s.yaml"), tmp_path / "out", workers=2,
-                     progress=False)
-    ref = json.loads((Path(__file__).parent / "data" / "shipped_rl_bench_rows.json").read_text())
+    data = Path(__file__).parent / "data"
+    rows = run_suite(load_suite(data / "shipped_rl_bench_suite.yaml"), tmp_path / "out",
+                     workers=2, progress=False)
+    ref = json.loads((data / "shipped_rl_bench_rows.json").read_text())
     got = {f"{r['scenario']}/{r['agent']}": {k: r[k] for k in ref["Crosswind/ppo"]}
            for r in rows}
     assert got == ref
