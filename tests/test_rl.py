@@ -354,6 +354,30 @@ def test_learning_curve_band_runs_to_the_longest_seed_and_drops_the_short_ones()
     np.testing.assert_allclose(hi[:3], [2.0, 7.0, 12.0])
 
 
+def test_learning_curves_are_labelled_by_algorithm_for_scenes_with_underscores(tmp_path):
+    """A run of a scene whose name holds an underscore (HighwayReplay_train) is labelled by its
+    algorithm (from its checkpoint's JSON, else the longest registered name its folder starts
+    with), not by the folder name less its last two parts."""
+    import json
+
+    from smpc_gym.agents.training import plot_learning_curves, run_algorithm
+
+    header = "timesteps,wall_time,return,return_std,cost,collision_rate,length\n"
+    for run, algo in (("ppo_HighwayReplay_train_s0", "ppo"),
+                      ("ppo_lag_HighwayReplay_train_s0", None)):
+        (tmp_path / run).mkdir()
+        (tmp_path / run / "curve.csv").write_text(header + "0,0,1,0,0,0,10\n100,1,2,0,0,0,10\n")
+        if algo:
+            (tmp_path / run / "checkpoint").mkdir()
+            (tmp_path / run / "checkpoint" / "model.json").write_text(json.dumps({"algo": algo}))
+    assert run_algorithm(tmp_path / "ppo_lag_HighwayReplay_train_s0") == "PPO_LAG"
+    assert run_algorithm(tmp_path / "ppo_HighwayReplay_train_s0") == "PPO"
+    plot_learning_curves(tmp_path)
+    algos = {line.split(",")[0] for line in
+             (tmp_path / "curves_summary.csv").read_text().splitlines()[1:]}
+    assert algos == {"PPO", "PPO_LAG"}
+
+
 def test_a_preset_run_is_named_and_recorded_by_its_scenario():
     """A run of a scenario preset that adds kwargs to its id (StaticObstacle_noisy) is named
     by the preset in its folder and its recorded command, so the command reproduces it."""

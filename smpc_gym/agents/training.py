@@ -416,6 +416,23 @@ def seed_band(runs: list[dict[str, np.ndarray]], xkey: str, metric: str, points:
     return grid, np.nanmean(ys, 0), np.nanmin(ys, 0), np.nanmax(ys, 0), n
 
 
+def run_algorithm(run: str | Path) -> str:
+    """The algorithm of a run folder, upper case (``"PPO_LAG"``): its checkpoint's ``algo``
+    when ``checkpoint/model.json`` names one, else the longest registered algorithm name the
+    folder's name (``<algo>_<scene>_s<k>``) starts with, else the folder's name."""
+    run = Path(run)
+    meta = run / "checkpoint" / "model.json"
+    if meta.is_file():
+        algo = json.loads(meta.read_text()).get("algo")
+        if isinstance(algo, str) and algo:
+            return algo.upper()
+    known = sorted(registry.algorithm_names(), key=len, reverse=True)
+    for name in known:
+        if run.name.startswith(name + "_"):
+            return name.upper()
+    return run.name.upper()
+
+
 def plot_learning_curves(folder: str | Path) -> list[Path]:
     """Figures of every ``*/curve.csv`` under ``folder``: return, cost and collision rate vs
     env steps and vs wall time, mean and range over the seeds that reached each point (up to
@@ -437,7 +454,7 @@ def plot_learning_curves(folder: str | Path) -> list[Path]:
             rows = list(csv.DictReader(f))
         if not rows:
             continue
-        algo = "_".join(path.parent.name.split("_")[:-2]).upper() or path.parent.name.upper()
+        algo = run_algorithm(path.parent)
         meta = path.parent / "checkpoint" / "model.json"
         if meta.is_file():
             lag = json.loads(meta.read_text()).get("lagrangian")
