@@ -448,3 +448,42 @@ def test_the_chooser_refuses_decreasing_centres_and_a_non_bool_mode(kwargs, mess
     args = {"centres": CENTRES, "home": 1, "lane_width": 4.0, "dt": DT, **kwargs}
     with pytest.raises(ValueError, match=message):
         LaneChooser(**args)
+
+
+def test_without_the_traffic_rules_the_reference_speed_stays_behind_the_target_lanes_leader():
+    """following_speed: a leader ahead in the target lane caps the speed at its own plus the
+    gap beyond follow_gap + follow_time_gap v, closed over follow_tau; vehicles in other lanes
+    or behind do not; the lowest of several leaders counts."""
+    ch = _chooser(home=1, follows_traffic=False)
+    c = ch.cfg
+    assert ch.following_speed(_obstacles(), 4.0) == np.inf
+    lead = _car(30.0, 0.2, 10.0)  # in lane 1, 30 m ahead at 10 m/s
+    room = 30.0 - 4.85 - (c.follow_gap + c.follow_time_gap * 10.0)
+    assert ch.following_speed(_obstacles(lead), 4.0) == pytest.approx(10.0 + room / c.follow_tau)
+    close = _car(8.0, 0.0, 6.0)  # nearer than the gap wanted: its speed
+    assert ch.following_speed(_obstacles(lead, close), 4.0) == pytest.approx(6.0)
+    others = _obstacles(_car(20.0, 4.0, 3.0), _car(-15.0, 0.0, 30.0), _car(20.0, -4.0, 2.0))
+    assert ch.following_speed(others, 4.0) == np.inf  # next lanes and behind
+    with pytest.raises(ValueError, match="follow_tau"):
+        LaneChoiceSettings(follow_tau=0.0)
+
+
+@pytest.mark.slow
+def test_the_smpc_passes_no_recorded_leader_between_two_lanes():
+    """US-101 episode of seed 10036: without a speed behind the leader in its lane the SMPC
+    planned past slower traffic on a side and held the ego more than 1 m from every lane
+    centre for 4.1 s; with it, no run between lanes lasts 3 s."""
+    from smpc_gym.agents import SMPCAgent, rollout
+
+    env = gym.make("smpc_gym/NGSIM_US101-v1")
+    ep = rollout(env, SMPCAgent(env, p=0.9), 10036, info_keys=("collision",))
+    road = env.unwrapped.config.road
+    centres = np.array([road.lane_center(i) for i in range(road.n_lanes)])
+    off = np.min(np.abs(ep.states[1:, 4][:, None] - centres[None]), axis=1) > 1.0
+    longest = run = 0
+    for b in off:
+        run = run + 1 if b else 0
+        longest = max(longest, run)
+    assert longest * env.unwrapped.config.dt < 3.0
+    assert not ep.infos["collision"].any()
+    env.close()

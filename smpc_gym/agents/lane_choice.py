@@ -31,7 +31,10 @@ needs to decide WHICH lane to track. Rule (MOBIL-like, on the observation only):
   lane is admissible. When the ego has been between lanes for ``displaced_after`` s without
   a lane change (pushed off its lane by a vehicle it keeps clear of), the chooser commits to
   the adjacent lane it was pushed toward if that lane is admissible, and such a change is
-  not aborted back into a lane that is not admissible;
+  not aborted back into a lane that is not admissible. Such a planner has no following
+  constraint, so the chooser gives it a reference speed behind the vehicles ahead in the
+  target lane (:meth:`LaneChooser.following_speed`, settings ``follow_*``): it stays behind
+  a leader in its lane instead of planning past it on a side, between two lanes;
 * **braking**: the braking fallback steers toward :attr:`LaneChooser.refuge`, the open lane
   nearest the ego, never into a closing one;
 * **commit or abort**: a lane change is completed or explicitly aborted back to the lane it
@@ -96,6 +99,16 @@ class LaneChoiceSettings:
     """Without the traffic rules (``LaneChooser.follows_traffic`` False): longest time between
     lanes without a lane change (pushed off its lane by a vehicle it keeps clear of) before
     the ego commits to the lane it was pushed toward, when that lane is admissible (s)."""
+    follow_gap: float = 3.0
+    """Without the traffic rules: the bumper gap to a leader in the target lane at which the
+    ego's reference speed falls to the leader's, at standstill (m;
+    :meth:`LaneChooser.following_speed`)."""
+    follow_time_gap: float = 1.0
+    """Without the traffic rules: the time gap added to ``follow_gap`` at the leader's speed
+    (s)."""
+    follow_tau: float = 2.0
+    """Without the traffic rules: the time over which the ego would close the gap beyond
+    ``follow_gap`` + ``follow_time_gap`` times the leader's speed (s)."""
     pass_delay: float = 0.5
     """Passing: time from a cut-in's start to the ego's braking (s)."""
     pass_decel: float = 4.0
@@ -313,6 +326,25 @@ class LaneChooser:
                 continue
             dv = max(c.passing_dv(gap, jerk, accel, decel), c.pass_margin)
             cap = min(cap, float(o[O_VS]) + dv)
+        return cap
+
+    def following_speed(self, obstacles: np.ndarray, ey_ego: float) -> float:
+        """The reference speed (m/s) behind the vehicles ahead in the target lane, for a
+        planner without the traffic rules (which has no following constraint): per vehicle
+        ahead (``ds`` > 0) in the target lane, its speed plus the bumper gap beyond
+        ``follow_gap + follow_time_gap v_o``, closed over ``follow_tau``; the lowest over
+        them, ``inf`` when there is none. The planner then stays behind a leader in its lane
+        instead of planning past it on a side, between two lanes."""
+        c = self.cfg
+        cap = np.inf
+        for o in obstacles:
+            if o[O_PRESENT] < 0.5 or not o[O_DS] > 0.0:
+                continue
+            if self._vehicle_lane(ey_ego + o[O_DEY]) != self.target:
+                continue
+            v_o = max(float(o[O_VS]), 0.0)
+            room = float(o[O_DS] - o[O_A]) - (c.follow_gap + c.follow_time_gap * v_o)
+            cap = min(cap, v_o + max(room, 0.0) / c.follow_tau)
         return cap
 
     def lane_stats(self, obstacles: np.ndarray, ey_ego: float, vx: float, v_ref: float):

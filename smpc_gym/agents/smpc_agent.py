@@ -245,7 +245,10 @@ class SMPCAgent:
                                     inp.ey_min_ahead, inp.ey_max_ahead, inp.road_ds)
             inp.ey_ref = float(self.choosers[i].centres[lane])
             inp.ey_brake = float(self.choosers[i].centres[self.choosers[i].refuge])
-            if self.settings.traffic:
+            if not self.settings.traffic:  # no following constraint: a speed behind leaders
+                inp.v_ref = min(inp.v_ref, self.choosers[i].following_speed(inp.obstacles,
+                                                                            inp.x0[4]))
+            else:
                 inp.cut_in = self.choosers[i].in_open_lane(inp.obstacles, inp.x0[4])
                 inp.v_ref = min(inp.v_ref, self.choosers[i].passing_speed(
                     inp.obstacles, inp.x0[4], self.params.a_rate_max, float(inp.u_prev[1]),
