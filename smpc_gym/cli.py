@@ -102,13 +102,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="repository the file comes from, naming the licence recorded in the "
                    "provenance (commonroad-io, commonroad-route-planner)")
     c.add_argument("--out", required=True, help="recording file (.npz)")
-    t = cmd("train", "train a stable-baselines3 baseline (PPO or SAC)")
+    t = cmd("train", "train a stable-baselines3 baseline (PPO, SAC or PPO-Lagrangian)")
     t.add_argument("--algo", choices=registry.algorithm_names(), required=True,
                    help="algorithm (ppo_lag: PPO-Lagrangian on info['cost'])")
     t.add_argument("--cost-budget", type=_number(float, 0), default=None,
                    help="ppo_lag: episode cost budget; None: the preset's (agents/ppo_lag.yaml)")
     t.add_argument("--env", required=True, help="scenario: short name or full id, any case "
-                   "(Crosswind, crosswind, smpc_gym/Crosswind-v0)")
+                   "(Crosswind, crosswind, smpc_gym/Crosswind-v1)")
     t.add_argument("--timesteps", type=POS_INT, default=None,
                    help="env steps to train; None: the preset's n_timesteps")
     t.add_argument("--seed", type=int, default=0, help="training seed (one run)")

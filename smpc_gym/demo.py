@@ -96,7 +96,7 @@ def main(out: str = "out/demo", seeds: tuple[int, ...] = (0, 1, 2)) -> None:
         for name, make_agent in AGENTS.items():
             eps = []
             for seed in seeds:
-                env = gym.make(f"smpc_gym/{scn}-v0")
+                env = gym.make(f"smpc_gym/{scn}-v1")
                 eps.append(run_episode(env, make_agent(env), seed))
                 env.close()
             results[name] = eps[0]

@@ -347,7 +347,8 @@ def _resolve_agent(name: str, smpc_presets: dict[str, Any], scenarios: dict[str,
         return _resolve_rl(name, algo, path, scenarios, mapping or {}, where)
     raise ValueError(f"{where}: unknown agent {name!r}; allowed (any case): "
                      f"{sorted(smpc_presets)} (from {AGENT_FILE}), {list(known_agents())}, "
-                     f"{_paths_text()}, or package.module:factory")
+                     f"{_paths_text()}, or package.module:factory; any of them as "
+                     f"<agent>+filter behind the SMPC safety filter (ppo+filter)")
 
 
 def _resolve_registered(name: str, smpc_presets: dict[str, Any], where: str

@@ -9,12 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
 from ..envs.config import EVAL_SEEDS
 from ..envs.rollout import rollout
-from .common import StudyResult, figure, save_figure
+from .common import StudyResult, figure, make_study_env, save_figure
 
 REFERENCE = {"solver": "osqp", "eps": 1e-5, "receding_max_iter": 4000, "refine_max_iter": 0}
 
@@ -41,7 +40,7 @@ def closed_loop_margin(scenario: str, seeds, **config) -> dict:
 
     clear, times, viol, hits = [], [], [], 0
     for seed in seeds:
-        env = gym.make(f"smpc_gym/{scenario}-v0")
+        env = make_study_env(scenario)
         ep = rollout(env, SMPCAgent(env, **config), seed, info_keys=("clearance",),
                      record_plans=True)
         env.close()

@@ -23,7 +23,6 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 from numba import njit
 
@@ -34,7 +33,7 @@ from ..envs.rollout import rollout
 from ..obstacles.geometry import rectangles_signed_distance
 from ..vehicle.dynamics import rk4_step_batch
 from ..wind import mean_profile
-from .common import StudyResult, figure, save_figure
+from .common import StudyResult, figure, make_study_env, save_figure
 
 ACTIVE_SLACK = 0.01  # m: a constraint whose planned slack is below this is active
 MAX_ACTIVE_STEP = 40  # the active step lies in the first 2 s of the plan (mid-avoidance)
@@ -97,7 +96,7 @@ def _active_step(agent, env, seed, max_steps=400):
 
 def open_loop(scenario: str, vehicle: str, p: float, seed: int, n: int) -> dict | None:
     """One open-loop Monte Carlo of an active plan (module docstring, part a)."""
-    env = gym.make(f"smpc_gym/{scenario}-v0", vehicle=vehicle)
+    env = make_study_env(scenario, vehicle=vehicle)
     # the exact solver: the plan's nominal must follow its inputs through the model to well
     # under its planned std along the normal (about 1 mm here); a plan OSQP left within 1 cm
     # of its dynamics rows is off by several of those
@@ -191,7 +190,7 @@ def open_loop(scenario: str, vehicle: str, p: float, seed: int, n: int) -> dict 
 
 
 def _closed_loop_episode(scenario: str, p: float, seed: int) -> tuple[bool, float]:
-    env = gym.make(f"smpc_gym/{scenario}-v0")
+    env = make_study_env(scenario)
     ep = rollout(env, SMPCAgent(env, p=p), seed, info_keys=("collision", "clearance"))
     env.close()
     return bool(ep.infos["collision"].any()), float(ep.infos["clearance"].min())

@@ -4,6 +4,7 @@ and the writer of each study's CSV, figure and write-up."""
 from __future__ import annotations
 
 import csv
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,14 +17,22 @@ from ..obstacles.ellipse import signed_distance
 from ..planning import PlannerInput, PlannerSettings, SMPCPlanner
 
 
+def make_study_env(scenario: str, **kwargs: Any) -> gym.Env:
+    """``gymnasium.make("smpc_gym/<scenario>-v0", **kwargs)``: the studies run the planners on
+    the layout-v0 ids their write-ups were measured on (the planners read either layout), so
+    gymnasium's notice that a -v1 id exists is not shown for them."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r".*is out of date", category=DeprecationWarning)
+        return gym.make(f"smpc_gym/{scenario}-v0", **kwargs)
+
+
 def single_horizon_input(distance: float, offset: float = 0.0, v: float = 20.0,
-                         env_id: str = "smpc_gym/StaticObstacle-v0") -> tuple[PlannerInput,
-                                                                                 Any]:
+                         scenario: str = "StaticObstacle") -> tuple[PlannerInput, Any]:
     """The planner input of a real first observation with ONE static obstacle placed exactly
     at (distance, offset) ahead of the ego (its detection std as the env reports it)."""
-    env = gym.make(env_id, obstacles=[{"s0": distance, "e_y": offset}], v0=v, v0_jitter=0.0,
-                   e_y0_jitter=0.0, wind={"mean": 0.0, "turbulence_std": 0.0,
-                                          "components": []})
+    env = make_study_env(scenario, obstacles=[{"s0": distance, "e_y": offset}], v0=v,
+                         v0_jitter=0.0, e_y0_jitter=0.0,
+                         wind={"mean": 0.0, "turbulence_std": 0.0, "components": []})
     obs, _ = env.reset(seed=0)
     inp = decode_observation(obs)
     inp.obstacles[0, 1], inp.obstacles[0, 2] = distance, offset - inp.x0[4]

@@ -10,12 +10,11 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
 from ..envs.rollout import rollout
 from ..vehicle.params import vehicle_preset
-from .common import StudyResult, figure, save_figure
+from .common import StudyResult, figure, make_study_env, save_figure
 
 PROFILES = {
     "gust": {"mean": 0.0, "components": [{"kind": "gust", "s0": 120.0, "length": 40.0,
@@ -45,8 +44,8 @@ def _episode(vehicle, profile: str, agent_cfg: dict, seed: int, steps: int) -> d
     wind = {"mean": prof["mean"], "components": tuple(WindComponent(**c) for c in
                                                       prof["components"]),
             "turbulence_std": 0.5, "forecast_bias_std": 0.3, "random_sign": False}
-    env = gym.make("smpc_gym/Crosswind-v0", vehicle=vehicle, obstacles=[], wind=wind,
-                   max_episode_steps=steps, e_y0_jitter=0.0, v0_jitter=0.0)
+    env = make_study_env("Crosswind", vehicle=vehicle, obstacles=[], wind=wind,
+                         max_episode_steps=steps, e_y0_jitter=0.0, v0_jitter=0.0)
     agent = SMPCAgent(env, **agent_cfg)
     e_ref = env.unwrapped.config.e_ref
     ep = rollout(env, agent, seed, info_keys=("delta", "steer_rate", "bound_violation"))

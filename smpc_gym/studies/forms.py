@@ -7,13 +7,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
 from ..envs.rollout import rollout
 from .common import (
     StudyResult,
     figure,
+    make_study_env,
     plan_once,
     planned_clearance,
     save_figure,
@@ -47,7 +47,7 @@ def run(cfg: FormsConfig, out: Path) -> StudyResult:
                              "time_ms": round(1e3 * float(np.median(times)), 3),
                              "clearance_m": round(planned_clearance(plan, inp), 4),
                              "status": plan.status})
-        env = gym.make("smpc_gym/StaticObstacle-v0")
+        env = make_study_env("StaticObstacle")
         agent = SMPCAgent(env, p=cfg.p, form=form)
         for seed in cfg.rh_seeds:
             ep = rollout(env, agent, seed, info_keys=("clearance",), record_plans=True)

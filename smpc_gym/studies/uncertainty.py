@@ -11,12 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
 from ..envs.rollout import rollout
 from ..planning.uncertainty import risk_quantile
-from .common import StudyResult, figure, monotone, save_figure
+from .common import StudyResult, figure, make_study_env, monotone, save_figure
 
 
 @dataclass(frozen=True)
@@ -37,7 +36,7 @@ def run(cfg: UncertaintyConfig, out: Path) -> StudyResult:
         z = {h: [] for h in cfg.leads}
         clear, ratio, excursion, hits = [], [], [], 0
         for seed in cfg.seeds:
-            env = gym.make("smpc_gym/StaticObstacle-v0")
+            env = make_study_env("StaticObstacle")
             agent = SMPCAgent(env, p=cfg.p, noise_scale=scale)
             ep = rollout(env, agent, seed, info_keys=("clearance",), record_plans=True)
             env.close()
