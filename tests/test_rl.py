@@ -111,6 +111,25 @@ def test_stopped_run_resumes_from_its_checkpoint(tmp_path, hp_file):
                     progress=False).run()
 
 
+def test_an_extension_keeps_the_runs_evaluation_schedule(tmp_path, hp_file):
+    """The default eval_freq follows the budget (budget // 26): an --extend to a larger budget
+    keeps the run's recorded schedule instead of refusing the run as another one; an explicit
+    eval_freq that differs is still refused."""
+    def run(timesteps, **kw):
+        return TrainingRun("ppo", ENV, seed=0, timesteps=timesteps, out=tmp_path / "run",
+                           hyperparams=hp_file, env_kwargs=WINDY, progress=False, **kw)
+
+    first = run(52_000)
+    assert first.eval_freq == 2000
+    (tmp_path / "run" / "checkpoint").mkdir(parents=True)
+    (tmp_path / "run" / "checkpoint" / "model.json").write_text(json.dumps(
+        {"run": first.identity(), "budget": 52_000, "timesteps": 52_000}))
+    longer = run(104_000, extend=True)
+    assert longer.previous()["budget"] == 52_000 and longer.eval_freq == 2000
+    with pytest.raises(ValueError, match="eval_freq: 2000 there, 3000 here"):
+        run(104_000, extend=True, eval_freq=3000).previous()
+
+
 def test_resume_continues_only_the_same_run_and_a_finished_one_is_not_redone(tmp_path,
                                                                            hp_file):
     _run(tmp_path, hp_file, 2048).run()

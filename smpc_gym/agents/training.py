@@ -134,6 +134,7 @@ class TrainingRun:
         self.eval_seeds = tuple(eval_seeds)
         self.eval_freq = int(eval_freq if eval_freq is not None else
                              max(self.timesteps // EVALUATIONS, MIN_EVAL_FREQ))
+        self._eval_freq_given = eval_freq is not None
         self.scenario = scenario
         """The scenario name the run was asked for (a preset may add ``env_kwargs`` to its
         id); None: the id itself. It names the run in ``command`` and the default folder."""
@@ -219,12 +220,19 @@ class TrainingRun:
 
     def previous(self) -> dict[str, Any] | None:
         """The checkpoint's metadata if ``out`` holds this same run; refuses another run (naming
-        what differs) and another budget unless ``extend`` asks for a larger one."""
+        what differs) and another budget unless ``extend`` asks for a larger one. An
+        extension without an explicit ``eval_freq`` keeps the run's evaluation schedule (the
+        default one follows the budget)."""
         path = self.out / "checkpoint" / "model.json"
         if not path.is_file():
             return None
         meta = json.loads(path.read_text())
-        old, new = meta.get("run") or {}, json.loads(json.dumps(self.identity()))
+        old = meta.get("run") or {}
+        recorded = old.get("eval_freq")
+        if (self.extend and not self._eval_freq_given and isinstance(recorded, int)
+                and not isinstance(recorded, bool) and recorded >= 1):
+            self.eval_freq = recorded
+        new = json.loads(json.dumps(self.identity()))
         diffs = [f"{k}: {old.get(k)!r} there, {new[k]!r} here" for k in new
                  if old.get(k) != new[k]]
         if diffs:
