@@ -303,7 +303,7 @@ def _train(args: argparse.Namespace) -> int:
             seeds = parse_seeds(args.seeds)
             train_many(args.algo, env_id, seeds, args.out or f"runs/curves_{args.algo}_{name}",
                        workers=args.workers, backend=args.backend,
-                       progress=not args.no_progress, **common)
+                       progress=not args.no_progress, extend=args.extend, **common)
             return 0
         run = TrainingRun(args.algo, env_id, seed=args.seed,
                           out=args.out or f"runs/{args.algo}_{name}_s{args.seed}",

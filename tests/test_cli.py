@@ -102,6 +102,21 @@ def test_train_takes_any_spelling_of_the_env(monkeypatch, capsys):
     assert "unknown scenario 'Crosswnd'" in capsys.readouterr().err
 
 
+def test_train_passes_extend_to_every_seed_of_a_multi_seed_run(monkeypatch):
+    """`train --seeds 0,1 --extend` continues each seed's run (the flag reached only the
+    single-seed form)."""
+    pytest.importorskip("stable_baselines3")
+    from smpc_gym.agents import training
+
+    seen = {}
+    monkeypatch.setattr(training, "train_many", lambda *a, **kw: seen.update(kw))
+    assert main(["train", "--algo", "ppo", "--env", "Crosswind", "--seeds", "0,1",
+                 "--timesteps", "4096", "--extend"]) == 0
+    assert seen["extend"] is True and seen["timesteps"] == 4096
+    assert main(["train", "--algo", "ppo", "--env", "Crosswind", "--seeds", "0,1"]) == 0
+    assert seen["extend"] is False
+
+
 def test_multi_seed_training_shows_progress(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")
     from smpc_gym.agents.training import train_many
