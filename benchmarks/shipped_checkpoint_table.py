@@ -61,9 +61,9 @@ def main() -> None:
     args = ap.parse_args()
     if args.bench_rows:
         with tempfile.TemporaryDirectory() as tmp:
-            rows = bench_rows(tmp)
+            bench = bench_rows(tmp)
         with open(args.bench_rows, "w") as f:
-            json.dump(dict(sorted(rows.items())), f, indent=1, sort_keys=True)
+            json.dump(dict(sorted(bench.items())), f, indent=1, sort_keys=True)
             f.write("\n")
         return
     print("| checkpoint | seed | return | episode cost | steps |")
