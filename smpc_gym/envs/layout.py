@@ -27,7 +27,7 @@ ROAD        2+3*N   e_y of the reference (target lane centre, m), reference
                     1/m)
 ==========  ======  ==============================================================
 
-Layout v0 (the ``-v0`` ids; the shipped RL checkpoints were trained on it): EGO and OBSTACLES as
+Layout v0 (the ``-v0`` ids; the earlier RL checkpoints were trained on it): EGO and OBSTACLES as
 above; WIND 2*H_FORECAST, the forecast at t = 0, dt, .., (H-1) dt placed at s + vx t (mean
 then std); ROAD 4 + R_ROAD: e_y,min and e_y,max at the ego, e_y of the reference, reference
 speed, then curvature at ds = 0, DS_ROAD, .., (R_ROAD - 1) DS_ROAD.
@@ -103,7 +103,8 @@ LAYOUTS: dict[str, ObservationLayout] = {
 """The layouts by name."""
 CURRENT_LAYOUT = "v0"
 """The layout of an env built directly (``RoadEnv(...)``, ``RoadVectorEnv(...)``) and of the
-``-v0`` ids the suites, presets and shipped checkpoints use; the ``-v1`` ids observe in v1."""
+``-v0`` ids; the ``-v1`` ids, which the presets, suites and shipped checkpoints use, observe in
+v1."""
 
 
 def layout_named(name: str) -> ObservationLayout:
