@@ -16,6 +16,7 @@ nav:
   - RL baselines: training.md
   - RL comparison: rl/README.md
   - RL plateau test: rl/plateau.md
+  - RL layout-v0 runs: rl/layout_v0.md
   - Studies: studies.md
   - Risk scenes: risk.md
   - Fallback below p: fallback.md
