@@ -1,7 +1,7 @@
 """Ship a finished `smpc-gym train --seeds ...` folder: each seed's final checkpoint into the
 package and its learning curve into the docs.
 
-    python benchmarks/ship_run.py RUN_FOLDER DOCS_FOLDER [--references FILE]
+    python benchmarks/ship_run.py RUN_FOLDER DOCS_FOLDER [--references FILE] [--docs-only]
 
 RUN_FOLDER holds ``<algo>_<scene>_s<k>/`` runs, each with ``final.{pt,npz,json}`` (the
 checkpoint at the end of the budget, never one chosen on evaluation seeds), ``curve.csv`` and
@@ -10,7 +10,8 @@ k > 0 ``<algo>_<scene>_s<k>``. DOCS_FOLDER receives each run's ``curve.csv`` and
 ``checkpoint/model.json``, the run folder's ``references.json`` (the SMPC/MPC lines of the
 figures, on the runs' validation seeds; ``--references`` for another file), and the
 learning-curve figures and ``curves_summary.csv`` drawn from them. A run without
-``final.json`` (unfinished) is refused, naming it.
+``final.json`` (unfinished) is refused, naming it. ``--docs-only`` records a run in the docs
+without shipping its checkpoints (a longer or alternative run kept for its curves).
 """
 
 from __future__ import annotations
@@ -48,6 +49,8 @@ def main() -> None:
     ap.add_argument("--references", type=Path, default=None,
                     help="references.json (SMPC/MPC lines) for the docs folder; default: the "
                     "run folder's")
+    ap.add_argument("--docs-only", action="store_true",
+                    help="copy the curves into DOCS_FOLDER, leave the package's checkpoints")
     args = ap.parse_args()
     from smpc_gym.agents.training import plot_learning_curves
 
@@ -55,13 +58,15 @@ def main() -> None:
     args.docs_folder.mkdir(parents=True, exist_ok=True)
     for run, name, seed in runs:
         target = CHECKPOINTS / (name if seed == 0 else f"{name}_s{seed}")
-        for ext in (".pt", ".npz", ".json"):
-            shutil.copyfile(run / f"final{ext}", target.with_suffix(ext))
+        if not args.docs_only:
+            for ext in (".pt", ".npz", ".json"):
+                shutil.copyfile(run / f"final{ext}", target.with_suffix(ext))
         docs_run = args.docs_folder / run.name
         (docs_run / "checkpoint").mkdir(parents=True, exist_ok=True)
         shutil.copyfile(run / "curve.csv", docs_run / "curve.csv")
         shutil.copyfile(run / "checkpoint" / "model.json", docs_run / "checkpoint" / "model.json")
-        print(f"{run} -> {target.relative_to(ROOT)}, {docs_run}")
+        shipped = "not shipped" if args.docs_only else str(target.relative_to(ROOT))
+        print(f"{run} -> {shipped}, {docs_run}")
     refs = args.references or args.run_folder / "references.json"
     if refs.is_file():
         shutil.copyfile(refs, args.docs_folder / "references.json")
