@@ -215,3 +215,29 @@ def test_plot_on_a_folder_without_complete_rows_is_one_line_not_a_traceback(tmp_
     assert main(["plot", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "plot: " in err and "holds no episodes" in err and "Traceback" not in err
+
+
+@pytest.mark.slow  # loads SB3 and runs a PPO checkpoint: about 10 s
+def test_a_resume_with_other_weights_behind_a_checkpoint_name_is_refused(tmp_path):
+    """The manifest records each RL checkpoint's file digest: rows made by one policy are
+    never completed by another that was saved under the same name."""
+    pytest.importorskip("stable_baselines3")
+    import shutil
+
+    from smpc_gym.agents.rl import CHECKPOINT_DIR
+
+    for ext in (".json", ".npz", ".pt"):
+        shutil.copyfile(CHECKPOINT_DIR / f"ppo_StaticObstacle{ext}", tmp_path / f"mine{ext}")
+    suite = load_suite(_suite_file(tmp_path, {
+        "name": "ck", "scenarios": [{"StaticObstacle": {"id": "smpc_gym/StaticObstacle-v1",
+                                                        "kwargs": {"max_episode_steps": 5}}}],
+        "agents": [f"ppo:{tmp_path / 'mine'}"], "seeds": [1, 2]}))
+    out = tmp_path / "out"
+    run_suite(suite, out, progress=False, max_episodes=1)
+    recorded = json.loads((out / "manifest.json").read_text())["checkpoints"]
+    assert [v["checkpoint"] for v in recorded.values()] == [str(tmp_path / "mine")]
+    run_suite(suite, out, progress=False, max_episodes=1)  # same weights: resumes
+    other = tmp_path / "mine.npz"
+    other.write_bytes(other.read_bytes() + b"\0")
+    with pytest.raises(ValueError, match="other weights behind checkpoint"):
+        run_suite(suite, out, progress=False)

@@ -317,6 +317,19 @@ def checkpoint_meta(name_or_path: str | Path) -> tuple[Path, dict[str, Any]]:
         raise ValueError(f"{meta_path}: not valid JSON ({exc})") from None
 
 
+def checkpoint_digest(name_or_path: str | Path) -> str:
+    """Hash of a checkpoint's files (its ``.json``, ``.npz`` and ``.pt``): what a results
+    folder records, so that rows made by other weights behind the same name are not reused."""
+    prefix = checkpoint_prefix(name_or_path)
+    h = hashlib.sha256()
+    for ext in (".json", ".npz", ".pt"):
+        f = prefix.with_suffix(ext)
+        if f.is_file():
+            h.update(ext.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def check_checkpoint(meta: dict[str, Any], name: str, env_id: str | None,
                      layout: str | None = None) -> None:
     """Refuse a checkpoint of another scenario (env id up to its version) or of another

@@ -60,6 +60,25 @@ def agent_layout(spec: dict[str, Any], scenario: str) -> str | None:
     return None
 
 
+def checkpoint_digests(suite: Suite) -> dict[str, dict[str, str]]:
+    """``"<agent>@<scenario>"`` -> {checkpoint, digest} of every RL checkpoint the suite runs
+    (filtered agents' policies included): the manifest records them, and a resumed run whose
+    checkpoint files changed behind a name is refused rather than mixing two policies' rows."""
+    from ..agents.rl import checkpoint_digest
+
+    found = {}
+    for agent, spec in suite.agents.items():
+        inner = spec["inner"] if spec.get("kind") == "filter" else spec
+        if inner.get("kind") != "rl":
+            continue
+        for scenario in suite.scenarios:
+            name = inner["checkpoints"].get(scenario)
+            if name is not None:
+                found[f"{agent}@{scenario}"] = {"checkpoint": str(name),
+                                                "digest": checkpoint_digest(name)}
+    return found
+
+
 def make_agent(spec: dict[str, Any], env, scenario: str):
     """Build the agent of a resolved suite entry for ``env``: the entry of its kind in
     :mod:`smpc_gym.registry` (:func:`~smpc_gym.registry.build_agent`); ValueError naming the
@@ -217,7 +236,8 @@ def manifest_rule(manifest: dict) -> int:
     return int(manifest.get("at_fault_rule", 1))
 
 
-def _check_manifest(out: Path, suite: Suite, vers: dict[str, str], code: str) -> dict | None:
+def _check_manifest(out: Path, suite: Suite, vers: dict[str, str], code: str,
+                    checkpoints: dict[str, dict[str, str]]) -> dict | None:
     path = out / "manifest.json"
     if not path.is_file():
         return None
@@ -237,6 +257,14 @@ def _check_manifest(out: Path, suite: Suite, vers: dict[str, str], code: str) ->
                          f"{manifest_rule(old)}; this run uses rule {AT_FAULT_RULE} "
                          "(docs/contract.md, section At-fault rule). Use another --out, or "
                          "--fresh.")
+    for key, was in (old.get("checkpoints") or {}).items():
+        now = checkpoints.get(key)
+        if now is not None and now["digest"] != was.get("digest"):
+            agent, scenario = key.split("@", 1)
+            raise ValueError(f"{out}: the rows of agent {agent!r} on {scenario!r} were run "
+                             f"with other weights behind checkpoint {was.get('checkpoint')!r} "
+                             f"(digest {was.get('digest')} there, {now['digest']} now); use "
+                             "another --out, or --fresh")
     before = old.get("code_digests", [])
     if before and before[-1] != code:
         warnings.warn(f"{out}: resuming with other code (source digest {code}, the earlier "
@@ -320,8 +348,9 @@ def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "p
     out = Path(out)
     vers = versions()
     code = code_digest()
+    checkpoints = checkpoint_digests(suite)
     with ResultsFolder(out, COLUMNS, fresh=fresh) as folder:
-        old = _check_manifest(out, suite, vers, code)
+        old = _check_manifest(out, suite, vers, code, checkpoints)
         for n in folder.notes:
             warnings.warn(f"{out}: {n}", stacklevel=2)
         if notes is not None:
@@ -332,6 +361,7 @@ def run_suite(suite: Suite, out: str | Path, workers: int = 1, backend: str = "p
         folder.write_manifest({
             "suite": asdict(suite), "digest": suite.digest, "versions": vers,
             "code_digests": digests, "at_fault_rule": AT_FAULT_RULE,
+            "checkpoints": {**((old or {}).get("checkpoints") or {}), **checkpoints},
             "machine": {"platform": platform.platform(), "python": platform.python_version(),
                         "cpus": os.cpu_count()},
             "backend": backend, "workers": workers,
