@@ -28,6 +28,7 @@ import yaml
 import smpc_gym  # noqa: F401
 from smpc_gym import registry
 from smpc_gym.agents.plateau import (
+    COLLAPSE_SD,
     MIN_EPISODES,
     MIN_PER_FIFTH,
     MIN_SEEDS,
@@ -140,17 +141,26 @@ def _verdict(r: RunPlateau) -> str:
     return r.result.verdict if r.finished else f"running ({r.result.verdict})"
 
 
+def _final(p: Plateau) -> str:
+    """The final evaluation's return, and the collapse flag with what it was measured against."""
+    text = f"{p.final:.1f}"
+    if p.ends_in_collapse:
+        text += f" (collapse: the rest of the last fifth {p.rest_mean:.1f}, SD {p.rest_sd:.1f})"
+    return text
+
+
 def plateau_tables(runs: list[RunPlateau]) -> str:
     """Markdown: one row per run, then one per (folder, algorithm) pair."""
     lines = ["| folder | algorithm | seed | env steps | episodes / evaluation (seeds) | "
              "evaluations (60-80% / 80-100%) | mean 60-80% | mean 80-100% | difference | 2 SE | "
-             "threshold | verdict |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "threshold | verdict | final evaluation |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in runs:
         p = r.result
         lines.append(f"| {r.folder} | {r.algo} | {r.seed} | {p.budget:,.0f} | {_seeds(r)} | "
                      f"{p.n_before} / {p.n_last} | {p.mean_before:.1f} | {p.mean_last:.1f} | "
                      f"{p.difference:+.1f} | {p.two_se:.1f} | {p.threshold:.1f} | "
-                     f"{_verdict(r)} |")
+                     f"{_verdict(r)} | {_final(p)} |")
     pairs: dict[tuple[str, str], list[RunPlateau]] = {}
     for r in runs:
         pairs.setdefault((r.folder, r.algo), []).append(r)
@@ -169,6 +179,10 @@ def plateau_tables(runs: list[RunPlateau]) -> str:
             verdict += "; on the benchmark's evaluation seeds"
         if any(r.seeds is None for r in rs):
             verdict += "; evaluation seeds not recorded"
+        collapsed = [str(r.seed) for r in rs if r.result.ends_in_collapse]
+        if collapsed:
+            verdict += (f"; seed {collapsed[0]} ends in a collapse" if len(collapsed) == 1
+                        else f"; seeds {', '.join(collapsed)} end in a collapse")
         lines.append(f"| {folder} | {algo} | {', '.join(str(r.seed) for r in rs)} | "
                      f"{verdict} |")
     return "\n".join(lines) + "\n"
@@ -201,7 +215,9 @@ rising seed makes the pair rising. The rule is stated for evaluations of at leas
 {MIN_EPISODES} episodes on validation seeds, none of them the benchmark's evaluation seeds
 (10000-10049); the episodes column gives each run's count and seeds (from its checkpoint's
 record; "?": not recorded). A fall between the two fifths passes the rule: it asks whether a
-curve is still rising.
+curve is still rising. So does a collapse in the final evaluation, which is flagged beside the
+verdict when the final return lies more than {COLLAPSE_SD:g} SD below the mean of the last fifth's
+other evaluations: the shipped model is the final one.
 
 {tables}"""
 

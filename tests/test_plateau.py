@@ -88,6 +88,26 @@ def test_a_falling_curve_passes():
     assert plateau_test(ts, 400.0 - ts / 1e4).on_plateau is True
 
 
+def test_a_collapse_in_the_final_evaluation_passes_the_rule_and_is_flagged():
+    """SAC on StaticObstacle's seed 0 at 600k: flat for the whole last fifth, then a final
+    evaluation far below it. The two-fifths rule passes it; the flag beside it does not."""
+    rng = np.random.default_rng(1)
+    ts = _grid()
+    ret = 250.0 + rng.normal(0.0, 5.0, ts.size)
+    steady = plateau_test(ts, ret)
+    assert steady.on_plateau is True and not steady.ends_in_collapse
+    ret[-1] = 40.0
+    res = plateau_test(ts, ret)
+    assert res.on_plateau is True and res.ends_in_collapse
+    assert res.final == 40.0 and res.rest_mean == pytest.approx(ret[-6:-1].mean())
+    # the evaluations may come in any order: the final one is the last in env steps
+    shuffled = rng.permutation(ts.size)
+    assert plateau_test(ts[shuffled], ret[shuffled]).ends_in_collapse
+    # a final evaluation within the last fifth's spread is not a collapse
+    ret[-1] = steady.rest_mean - 1.5 * steady.rest_sd
+    assert not plateau_test(ts, ret).ends_in_collapse
+
+
 def test_too_few_evaluations_per_fifth_are_refused():
     ts = np.arange(0, BUDGET + 1, 50_000)  # 20 evaluations: 4 per fifth
     ret = np.full(ts.size, 300.0)
@@ -244,6 +264,9 @@ def test_bench_rl_prints_and_writes_the_plateau_table(tmp_path, monkeypatch, cap
                      300.0 + rng.normal(0.0, 5.0, ts.size))
     _write_curve(tmp_path / "Flat" / "sac_Flat_s0", ts, 300.0 * (1 + 0.006 * np.arange(ts.size)))
     _write_curve(tmp_path / "Short" / "ppo_Short_s0", ts[::2], np.ones(ts[::2].size))
+    crash = np.full(ts.size, 250.0) + rng.normal(0.0, 5.0, ts.size)
+    crash[-1] = 40.0
+    _write_curve(tmp_path / "Crash" / "sac_Crash_s0", ts, crash)
     monkeypatch.setattr("sys.argv", ["bench_rl.py", "--plateau", str(tmp_path)])
     bench.main()
     out = capsys.readouterr().out
@@ -251,6 +274,9 @@ def test_bench_rl_prints_and_writes_the_plateau_table(tmp_path, monkeypatch, cap
     assert "| Flat | sac | 0 | rising (1 of 1 seeds); evaluation seeds not recorded |" in out
     assert "| Short | ppo | 0 | 1,000,000 | ? | 3 / 3 |" in out
     assert "too few evaluations (3 and 3 in the last two fifths; needs 5 each) |" in out
+    assert ("| Crash | sac | 0 | too few seeds (1; needs 3); evaluation seeds not recorded; "
+            "seed 0 ends in a collapse |") in out
+    assert "| on plateau | 40.0 (collapse: the rest of the last fifth 2" in out
     page = (tmp_path / "plateau.md").read_text()
     assert page.startswith("# Plateau of the RL training curves\n\nGenerated on ")
     assert " at commit `" in page.splitlines()[2] and out in page

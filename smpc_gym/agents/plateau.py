@@ -12,7 +12,11 @@ the budget, the budget being the env steps of the curve's last evaluation:
   from the sample standard deviations (``ddof=1``) of the per-evaluation returns in each fifth;
 * with fewer than :data:`MIN_PER_FIFTH` evaluations in either fifth the rule does not judge.
 
-The rule asks whether the curve is still rising: a fall between the two fifths passes it. An
+The rule asks whether the curve is still rising: a fall between the two fifths passes it, and
+so does a collapse in the last evaluation, which moves the last fifth's mean by a fraction of
+the drop. :attr:`Plateau.ends_in_collapse` flags that case separately (the final evaluation
+more than :data:`COLLAPSE_SD` sample standard deviations below the mean of the last fifth's
+other evaluations): the final model is what ships, so a reader needs to know. An
 (algorithm, scene) pair is on its plateau when at least :data:`MIN_SEEDS` seeds were judged and
 every one is on its plateau (:func:`pair_verdict`).
 
@@ -24,7 +28,7 @@ evaluates that way by default.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,6 +43,10 @@ RELATIVE_TOLERANCE = 0.02
 """The rise allowed as a fraction of the magnitude of the mean over the fifth before."""
 SE_MULTIPLE = 2.0
 """The rise allowed in standard errors of the difference of the two means."""
+COLLAPSE_SD = 2.0
+"""How many sample standard deviations of the last fifth's other evaluations the final one must
+fall below their mean (and by more than :data:`RELATIVE_TOLERANCE` of it) to count as a
+collapse at the end."""
 
 ON_PLATEAU = "on plateau"
 RISING = "rising"
@@ -73,6 +81,25 @@ class Plateau:
     """Env steps of the last evaluation: the fifths are fifths of this."""
     on_plateau: bool | None
     """Whether ``difference <= threshold``; None when the rule does not judge."""
+    final: float = float("nan")
+    """Return of the last evaluation (the final model's)."""
+    rest_mean: float = field(default=float("nan"), compare=False)
+    """Mean return of the last fifth's evaluations other than the final one (NaN for none;
+    like ``rest_sd``, left out of ``==``, as NaN equals nothing)."""
+    rest_sd: float = field(default=float("nan"), compare=False)
+    """Their sample standard deviation (NaN with fewer than 2)."""
+
+    @property
+    def ends_in_collapse(self) -> bool:
+        """Whether the final evaluation lies more than :data:`COLLAPSE_SD` sample standard
+        deviations, and more than :data:`RELATIVE_TOLERANCE` of their magnitude, below the
+        mean of the last fifth's other evaluations (at least :data:`MIN_PER_FIFTH` - 1 of them).
+        Not part of the plateau rule; a flag beside it."""
+        if self.n_last - 1 < MIN_PER_FIFTH - 1 or not np.isfinite(self.rest_sd):
+            return False
+        drop = self.rest_mean - self.final
+        return bool(drop > COLLAPSE_SD * self.rest_sd
+                    and drop > RELATIVE_TOLERANCE * abs(self.rest_mean))
 
     @property
     def judged(self) -> bool:
@@ -114,6 +141,9 @@ def plateau_test(timesteps: Sequence[float] | np.ndarray, returns: Sequence[floa
     if not (np.isfinite(ts).all() and np.isfinite(ret).all()):
         raise ValueError("timesteps and returns must be finite")
     budget = float(ts.max())
+    order = np.argsort(ts, kind="stable")
+    final = float(ret[order[-1]])
+    rest = np.delete(ret, order[-1])[np.delete(ts, order[-1]) > 0.8 * budget]
     last = ret[ts > 0.8 * budget]
     before = ret[(ts > 0.6 * budget) & (ts <= 0.8 * budget)]
     m1, m2 = _mean(before), _mean(last)
@@ -122,7 +152,9 @@ def plateau_test(timesteps: Sequence[float] | np.ndarray, returns: Sequence[floa
     judged = min(before.size, last.size) >= MIN_PER_FIFTH
     res = Plateau(mean_before=m1, mean_last=m2, difference=m2 - m1, two_se=two_se,
                   threshold=threshold, n_before=int(before.size), n_last=int(last.size),
-                  budget=budget, on_plateau=bool(m2 - m1 <= threshold) if judged else None)
+                  budget=budget, on_plateau=bool(m2 - m1 <= threshold) if judged else None,
+                  final=final, rest_mean=_mean(rest),
+                  rest_sd=float(rest.std(ddof=1)) if rest.size >= 2 else float("nan"))
     if strict and not judged:
         raise TooFewEvaluations(
             f"the plateau rule needs at least {MIN_PER_FIFTH} evaluations in each of the last "
