@@ -216,8 +216,9 @@ rising seed makes the pair rising. The rule is stated for evaluations of at leas
 (10000-10049); the episodes column gives each run's count and seeds (from its checkpoint's
 record; "?": not recorded). A fall between the two fifths passes the rule: it asks whether a
 curve is still rising. So does a collapse in the final evaluation, which is flagged beside the
-verdict when the final return lies more than {COLLAPSE_SD:g} SD below the mean of the last fifth's
-other evaluations: the shipped model is the final one.
+verdict when the final return lies more than {COLLAPSE_SD:g} SD (and more than
+{RELATIVE_TOLERANCE:.0%}) below the mean of the last fifth's other evaluations, given at least
+{MIN_PER_FIFTH - 1} of them: the shipped model is the final one.
 
 {tables}"""
 

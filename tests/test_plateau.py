@@ -103,6 +103,12 @@ def test_a_collapse_in_the_final_evaluation_passes_the_rule_and_is_flagged():
     # the evaluations may come in any order: the final one is the last in env steps
     shuffled = rng.permutation(ts.size)
     assert plateau_test(ts[shuffled], ret[shuffled]).ends_in_collapse
+    # two evaluations at the last step: the higher is the final one, in any order
+    tied_ts, tied = np.append(ts, ts[-1]), np.append(ret, 250.0)
+    assert not plateau_test(tied_ts, tied).ends_in_collapse
+    a, b = plateau_test(tied_ts, tied), plateau_test(tied_ts[::-1], tied[::-1])
+    assert (a.final, a.ends_in_collapse) == (b.final, b.ends_in_collapse) == (250.0, False)
+    assert a.rest_mean == pytest.approx(b.rest_mean) and a.rest_sd == pytest.approx(b.rest_sd)
     # a final evaluation within the last fifth's spread is not a collapse
     ret[-1] = steady.rest_mean - 1.5 * steady.rest_sd
     assert not plateau_test(ts, ret).ends_in_collapse

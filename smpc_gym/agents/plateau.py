@@ -28,7 +28,7 @@ evaluates that way by default.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -82,12 +82,12 @@ class Plateau:
     on_plateau: bool | None
     """Whether ``difference <= threshold``; None when the rule does not judge."""
     final: float = float("nan")
-    """Return of the last evaluation (the final model's)."""
-    rest_mean: float = field(default=float("nan"), compare=False)
-    """Mean return of the last fifth's evaluations other than the final one (NaN for none;
-    like ``rest_sd``, left out of ``==``, as NaN equals nothing)."""
-    rest_sd: float = field(default=float("nan"), compare=False)
-    """Their sample standard deviation (NaN with fewer than 2)."""
+    """Return of the evaluation at the most env steps (of a finished run: the final model's;
+    of several at the same step, the highest)."""
+    rest_mean: float | None = None
+    """Mean return of the last fifth's evaluations other than the final one (None for none)."""
+    rest_sd: float | None = None
+    """Their sample standard deviation (None with fewer than 2)."""
 
     @property
     def ends_in_collapse(self) -> bool:
@@ -95,7 +95,7 @@ class Plateau:
         deviations, and more than :data:`RELATIVE_TOLERANCE` of their magnitude, below the
         mean of the last fifth's other evaluations (at least :data:`MIN_PER_FIFTH` - 1 of them).
         Not part of the plateau rule; a flag beside it."""
-        if self.n_last - 1 < MIN_PER_FIFTH - 1 or not np.isfinite(self.rest_sd):
+        if self.n_last - 1 < MIN_PER_FIFTH - 1 or self.rest_mean is None or self.rest_sd is None:
             return False
         drop = self.rest_mean - self.final
         return bool(drop > COLLAPSE_SD * self.rest_sd
@@ -141,7 +141,7 @@ def plateau_test(timesteps: Sequence[float] | np.ndarray, returns: Sequence[floa
     if not (np.isfinite(ts).all() and np.isfinite(ret).all()):
         raise ValueError("timesteps and returns must be finite")
     budget = float(ts.max())
-    order = np.argsort(ts, kind="stable")
+    order = np.lexsort((ret, ts))  # by env steps, ties by return: the final is the best tied
     final = float(ret[order[-1]])
     rest = np.delete(ret, order[-1])[np.delete(ts, order[-1]) > 0.8 * budget]
     last = ret[ts > 0.8 * budget]
@@ -153,8 +153,8 @@ def plateau_test(timesteps: Sequence[float] | np.ndarray, returns: Sequence[floa
     res = Plateau(mean_before=m1, mean_last=m2, difference=m2 - m1, two_se=two_se,
                   threshold=threshold, n_before=int(before.size), n_last=int(last.size),
                   budget=budget, on_plateau=bool(m2 - m1 <= threshold) if judged else None,
-                  final=final, rest_mean=_mean(rest),
-                  rest_sd=float(rest.std(ddof=1)) if rest.size >= 2 else float("nan"))
+                  final=final, rest_mean=float(rest.mean()) if rest.size else None,
+                  rest_sd=float(rest.std(ddof=1)) if rest.size >= 2 else None)
     if strict and not judged:
         raise TooFewEvaluations(
             f"the plateau rule needs at least {MIN_PER_FIFTH} evaluations in each of the last "

@@ -260,7 +260,7 @@ def _check_manifest(out: Path, suite: Suite, vers: dict[str, str], code: str,
     for key, was in (old.get("checkpoints") or {}).items():
         now = checkpoints.get(key)
         if now is not None and now["digest"] != was.get("digest"):
-            agent, scenario = key.split("@", 1)
+            agent, scenario = key.rsplit("@", 1)  # an agent's path may hold an "@"
             raise ValueError(f"{out}: the rows of agent {agent!r} on {scenario!r} were run "
                              f"with other weights behind checkpoint {was.get('checkpoint')!r} "
                              f"(digest {was.get('digest')} there, {now['digest']} now); use "
