@@ -141,10 +141,12 @@ def plateau_test(timesteps: Sequence[float] | np.ndarray, returns: Sequence[floa
     if not (np.isfinite(ts).all() and np.isfinite(ret).all()):
         raise ValueError("timesteps and returns must be finite")
     budget = float(ts.max())
-    order = np.lexsort((ret, ts))  # by env steps, ties by return: the final is the best tied
-    final = float(ret[order[-1]])
-    rest = np.delete(ret, order[-1])[np.delete(ts, order[-1]) > 0.8 * budget]
-    last = ret[ts > 0.8 * budget]
+    in_last = ts > 0.8 * budget
+    last = ret[in_last]
+    i_final = np.lexsort((ret, ts))[-1]  # by env steps, ties by return: the best tied
+    final = float(ret[i_final])
+    in_last[i_final] = False
+    rest = ret[in_last]
     before = ret[(ts > 0.6 * budget) & (ts <= 0.8 * budget)]
     m1, m2 = _mean(before), _mean(last)
     two_se = SE_MULTIPLE * float(np.sqrt(_var_of_mean(before) + _var_of_mean(last)))

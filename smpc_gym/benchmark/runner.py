@@ -66,7 +66,7 @@ def checkpoint_digests(suite: Suite) -> dict[str, dict[str, str]]:
     checkpoint files changed behind a name is refused rather than mixing two policies' rows."""
     from ..agents.rl import checkpoint_digest
 
-    found = {}
+    found, digests = {}, {}  # a checkpoint serves several scenes and agents: read it once
     for agent, spec in suite.agents.items():
         inner = spec["inner"] if spec.get("kind") == "filter" else spec
         if inner.get("kind") != "rl":
@@ -74,8 +74,10 @@ def checkpoint_digests(suite: Suite) -> dict[str, dict[str, str]]:
         for scenario in suite.scenarios:
             name = inner["checkpoints"].get(scenario)
             if name is not None:
+                if name not in digests:
+                    digests[name] = checkpoint_digest(name)
                 found[f"{agent}@{scenario}"] = {"checkpoint": str(name),
-                                                "digest": checkpoint_digest(name)}
+                                                "digest": digests[name]}
     return found
 
 
