@@ -149,6 +149,35 @@ def bounds_at(s, cfg, etab):
 
 
 @njit(cache=True)
+def bounds_along(s, ds, cfg, etab, out_lo, out_hi):
+    """:func:`bounds_at`'s e_y bounds at s + j ds, j = 0 .. len(out_lo) - 1 (ds >= 0), into
+    ``out_lo`` / ``out_hi``: the constants once for a one-row ``etab``, else one forward walk
+    over its rows."""
+    c = cfg[0]  # the env's CONSTANTS record
+    n_pts = out_lo.shape[0]
+    if etab.shape[0] == 1:
+        for j in range(n_pts):
+            out_lo[j], out_hi[j] = c.ey_min, c.ey_max
+        return
+    d_lo, d_hi = c.ey_min - c.right_edge, c.left_edge - c.ey_max
+    n = etab.shape[0]
+    i = 0
+    for j in range(n_pts):
+        sj = s + j * ds
+        if sj <= etab[0, 0]:
+            right, left = etab[0, 1], etab[0, 2]
+        elif sj >= etab[n - 1, 0]:
+            right, left = etab[n - 1, 1], etab[n - 1, 2]
+        else:
+            while etab[i + 1, 0] < sj:
+                i += 1
+            w = (sj - etab[i, 0]) / (etab[i + 1, 0] - etab[i, 0])
+            right = etab[i, 1] + w * (etab[i + 1, 1] - etab[i, 1])
+            left = etab[i, 2] + w * (etab[i + 1, 2] - etab[i, 2])
+        out_lo[j], out_hi[j] = right + d_lo, left - d_hi
+
+
+@njit(cache=True)
 def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rate, det_off, key,
             obs, lo, hi, rtab, etab, lay):
     """Fill ``obs`` (layout.py; ``lay`` LAYOUT_V0 or LAYOUT_V1) from the state and the TRUE
@@ -207,10 +236,9 @@ def observe(st, cfg, ks, kv, wtab, o_pos, o_vel, o_head, o_half, o_active, o_rat
                        c.wind_trend, c.forecast_location_std)
         obs[V1_ROAD0], obs[V1_ROAD0 + 1] = c.e_ref, c.v_ref
         r_lo, r_hi, r_k = V1_ROAD0 + 2, V1_ROAD0 + 2 + N_AHEAD, V1_ROAD0 + 2 + 2 * N_AHEAD
+        bounds_along(s, DS_AHEAD, cfg, etab, obs[r_lo:r_hi], obs[r_hi:r_k])
         for j in range(N_AHEAD):
-            sj = s + j * DS_AHEAD
-            obs[r_lo + j], obs[r_hi + j], _, _ = bounds_at(sj, cfg, etab)
-            obs[r_k + j] = interp1(sj, ks, kv)
+            obs[r_k + j] = interp1(s + j * DS_AHEAD, ks, kv)
     for i in range(obs.shape[0]):
         obs[i] = min(max(obs[i], lo[i]), hi[i])
     return clearance
