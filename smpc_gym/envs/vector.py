@@ -94,7 +94,8 @@ class RoadVectorEnv(VectorEnv):
             det_off=np.zeros((n, m, 2)), keys=np.zeros(n, dtype=np.uint64))
         # scratch of the compiled loop
         self._frame = vector_core.Frame(pos=np.zeros((n, m, 2)), vel=np.zeros((n, m, 2)),
-                                        head=np.zeros((n, m)))
+                                        head=np.zeros((n, m)),
+                                        obs64=np.zeros((n, self.layout.dim)))
         self._truth = np.zeros((n, m, 5))
         self._rngs = [np.random.default_rng(i) for i in range(n)]
         self._needs_reset = np.zeros(n, dtype=bool)

@@ -92,7 +92,7 @@ class Pending(NamedTuple):
 
 
 class Frame(NamedTuple):
-    """Scratch of the loop: the true obstacle frame."""
+    """Scratch of the loop: the true obstacle frame and the float64 observation."""
 
     pos: np.ndarray
     """(N, M, 2) obstacle positions (s, e_y)."""
@@ -100,6 +100,8 @@ class Frame(NamedTuple):
     """(N, M, 2) obstacle velocities."""
     head: np.ndarray
     """(N, M) obstacle headings."""
+    obs64: np.ndarray
+    """(N, dim) observation before the float32 cast."""
 
 
 class Outputs(NamedTuple):
@@ -143,8 +145,7 @@ def _one(e, world, live, pending, frame, res, action, start):
     """Sub-env e: start its pending episode (``start[e]``) or advance it one step; write its
     float32 observation, outputs, flags and obstacle truth into ``res``."""
     st, o, flags = live.state[e], res.out[e], res.flags
-    pos, vel, head = frame.pos[e], frame.vel[e], frame.head[e]
-    obs64 = np.empty(res.obs.shape[1])  # the float64 observation (cache-hot scratch)
+    pos, vel, head, obs64 = frame.pos[e], frame.vel[e], frame.head[e], frame.obs64[e]
     w = world
     if start[e]:
         _start_episode(e, world, live, pending)
@@ -185,13 +186,13 @@ def _one(e, world, live, pending, frame, res, action, start):
 # field counts checked below.
 _SIZES = (len(World._fields), len(Episodes._fields), len(Pending._fields), len(Frame._fields),
           len(Outputs._fields))
-assert _SIZES == (12, 9, 6, 3, 4), _SIZES
+assert _SIZES == (12, 9, 6, 4, 4), _SIZES
 
 
 @njit(cache=True)
 def _split(args):
     return (World(*args[0:12]), Episodes(*args[12:21]), Pending(*args[21:27]),
-            Frame(*args[27:30]), Outputs(*args[30:34]), args[34], args[35])
+            Frame(*args[27:31]), Outputs(*args[31:35]), args[35], args[36])
 
 
 @njit(cache=True)
