@@ -39,7 +39,7 @@ from .store import (
     safe_name,
     save_npz_atomic,
 )
-from .suite import Suite
+from .suite import Suite, policy_spec
 from .video import VIDEO_DIR
 
 KEY = ("scenario", "agent", "seed")
@@ -50,14 +50,13 @@ COLUMNS = (*KEY, "status", "error", "reason", "steps", *METRICS, "nominal_risk",
 def agent_layout(spec: dict[str, Any], scenario: str) -> str | None:
     """The observation layout an agent of a resolved suite entry must observe in: an RL
     checkpoint's (filtered or not), None for agents that read every layout."""
-    if spec["kind"] == "rl":
-        from ..agents.rl import checkpoint_layout, checkpoint_meta
+    spec = policy_spec(spec)
+    if spec["kind"] != "rl":
+        return None
+    from ..agents.rl import checkpoint_layout, checkpoint_meta
 
-        prefix, meta = checkpoint_meta(spec["checkpoints"][scenario])
-        return checkpoint_layout(meta, f"checkpoint {prefix.name}")
-    if spec["kind"] == "filter":
-        return agent_layout(spec["inner"], scenario)
-    return None
+    prefix, meta = checkpoint_meta(spec["checkpoints"][scenario])
+    return checkpoint_layout(meta, f"checkpoint {prefix.name}")
 
 
 def checkpoint_digests(suite: Suite) -> dict[str, dict[str, str]]:
@@ -68,7 +67,7 @@ def checkpoint_digests(suite: Suite) -> dict[str, dict[str, str]]:
 
     found, digests = {}, {}  # a checkpoint serves several scenes and agents: read it once
     for agent, spec in suite.agents.items():
-        inner = spec["inner"] if spec.get("kind") == "filter" else spec
+        inner = policy_spec(spec)
         if inner.get("kind") != "rl":
             continue
         for scenario in suite.scenarios:

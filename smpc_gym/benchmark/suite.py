@@ -95,9 +95,7 @@ class Suite:
 
     def runs(self, scenario: str, agent: str) -> bool:
         """Whether the agent runs on the scenario (False: an RL agent mapped to ``skip``)."""
-        spec = self.agents[agent]
-        if spec.get("kind") == "filter":  # a filtered agent runs where its policy runs
-            spec = spec["inner"]
+        spec = policy_spec(self.agents[agent])  # a filtered agent runs where its policy runs
         return spec.get("kind") != "rl" or spec["checkpoints"].get(scenario) is not None
 
     def tasks(self) -> list[dict[str, Any]]:
@@ -292,6 +290,12 @@ def _resolve_rl(name: str, algo: str, path: str, scenarios: dict[str, Any],
                 f"suite: `checkpoints: {{{algo}: {{{s}: <name or path>}}}}`")
         ck[s] = _checkpoint_for(shipped.name, s, entry, name, where)
     return {"kind": "rl", "algo": algo, "checkpoints": ck}
+
+
+def policy_spec(spec: dict[str, Any]) -> dict[str, Any]:
+    """The resolved entry whose policy an agent entry runs: a filtered agent's inner agent,
+    else the entry itself."""
+    return spec["inner"] if spec.get("kind") == "filter" else spec
 
 
 def _check_filter_skips(name: str, inner: dict[str, Any], own: dict[str, Any],
