@@ -2,11 +2,13 @@
 
     python benchmarks/bench_env_parts.py [--id Crosswind-v1] [--repeats 200000] [--rounds 3]
 
-Steps the id's plant 50 steps (zero actions, its first episode draw from seed 0) to a
-mid-episode state, then times, in a compiled loop each, with that state's arguments: the
-whole ``core.env_step``; the plant (``rk4_step`` with the env's sub-steps); the observation
-(``core.observe``, with its parts for layout v1: the wind forecast along the road-ahead grid,
-the e_y bounds along it); the body clearance; the obstacle frame (``waypoint_positions``).
+Builds a mid-episode state of the id: its constants, wind draw, obstacle stream and start
+drawn from ``numpy.random.default_rng(0)`` (not the episode ``env.reset(seed=0)`` gives), zero
+detection offsets, then 50 compiled env steps of zero actions. Times, in a compiled loop each,
+with that state's arguments: the whole ``core.env_step``; the plant (``rk4_step`` with the
+env's sub-steps, a fixed 1 m/s lateral wind); the observation (``core.observe``, with its
+parts for layout v1: the wind forecast along the road-ahead grid, the e_y bounds along it);
+the body clearance; the obstacle frame (``waypoint_positions``).
 Prints the median over the rounds in microseconds per call. Parts overlap: ``observe``
 contains the forecast, the bounds and the clearance, ``env_step`` the plant and ``observe``.
 The bounds part needs ``core.bounds_along`` (absent from older revisions: skipped there).

@@ -60,21 +60,25 @@ def test_an_ending_lane_is_visible_ahead_before_its_taper():
     assert road.ey_max[0] - road.ey_max[-1] > 3.0
 
 
+@pytest.mark.parametrize("road", ["lane_end", "straight"])
 @pytest.mark.parametrize("s0", [-30.0, 0.0, 37.3, 100.0, 149.9, 400.0])
-def test_bounds_along_the_grid_are_those_at_each_point(s0):
+def test_bounds_along_the_grid_are_those_at_each_point(s0, road):
     from smpc_gym.envs import core
     from smpc_gym.envs.road_env import constants
     from smpc_gym.wind import WindState
 
-    config = gym.make("smpc_gym/StaticObstacle-v1", road=LANE_END, obstacles=[]).unwrapped.config
+    kw = {"road": LANE_END} if road == "lane_end" else {}
+    config = gym.make("smpc_gym/StaticObstacle-v1", obstacles=[], **kw).unwrapped.config
     cfg = constants(config, WindState(spec=config.wind, dt=config.dt))
     etab = config.road.edge_table()
-    assert etab.shape[0] > 2
+    assert (etab.shape[0] > 2) if road == "lane_end" else (etab.shape[0] == 1)
     lo, hi = np.empty(N_AHEAD), np.empty(N_AHEAD)
     core.bounds_along(s0, DS_AHEAD, cfg, etab, lo, hi)
     for j in range(N_AHEAD):  # bit for bit the point-wise bounds, inside and outside the table
         b_lo, b_hi, _, _ = core.bounds_at(s0 + j * DS_AHEAD, cfg, etab)
         assert (lo[j], hi[j]) == (b_lo, b_hi), j
+    with pytest.raises(ValueError, match="ds must be >= 0"):
+        core.bounds_along(s0, -DS_AHEAD, cfg, etab, lo, hi)
 
 
 def test_the_forecast_by_position_is_the_wind_met_there():

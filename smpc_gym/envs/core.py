@@ -153,6 +153,8 @@ def bounds_along(s, ds, cfg, etab, out_lo, out_hi):
     """:func:`bounds_at`'s e_y bounds at s + j ds, j = 0 .. len(out_lo) - 1 (ds >= 0), into
     ``out_lo`` / ``out_hi``: the constants once for a one-row ``etab``, else one forward walk
     over its rows."""
+    if not ds >= 0.0:
+        raise ValueError("bounds_along: the grid spacing ds must be >= 0")
     c = cfg[0]  # the env's CONSTANTS record
     n_pts = out_lo.shape[0]
     if etab.shape[0] == 1:
