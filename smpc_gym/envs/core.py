@@ -120,20 +120,26 @@ def body_clearance(st, cfg, o_pos, o_head, o_half, o_active, rtab):
 
 
 @njit(cache=True)
-def edges_at(s, etab):
-    """(right, left) road edges (m) at s from ``etab`` rows (s, right, left) (road.edge_table):
-    linear between rows, held outside."""
+def _edges_from(s, etab, i):
+    # (right, left, row) at s, the segment search starting at row i (at or before s's row)
     n = etab.shape[0]
     if n == 1 or s <= etab[0, 0]:
-        return etab[0, 1], etab[0, 2]
+        return etab[0, 1], etab[0, 2], i
     if s >= etab[n - 1, 0]:
-        return etab[n - 1, 1], etab[n - 1, 2]
-    i = 0
+        return etab[n - 1, 1], etab[n - 1, 2], i
     while etab[i + 1, 0] < s:
         i += 1
     w = (s - etab[i, 0]) / (etab[i + 1, 0] - etab[i, 0])
     return (etab[i, 1] + w * (etab[i + 1, 1] - etab[i, 1]),
-            etab[i, 2] + w * (etab[i + 1, 2] - etab[i, 2]))
+            etab[i, 2] + w * (etab[i + 1, 2] - etab[i, 2]), i)
+
+
+@njit(cache=True)
+def edges_at(s, etab):
+    """(right, left) road edges (m) at s from ``etab`` rows (s, right, left) (road.edge_table):
+    linear between rows, held outside."""
+    right, left, _ = _edges_from(s, etab, 0)
+    return right, left
 
 
 @njit(cache=True)
@@ -152,7 +158,7 @@ def bounds_at(s, cfg, etab):
 def bounds_along(s, ds, cfg, etab, out_lo, out_hi):
     """:func:`bounds_at`'s e_y bounds at s + j ds, j = 0 .. len(out_lo) - 1 (ds >= 0), into
     ``out_lo`` / ``out_hi``: the constants once for a one-row ``etab``, else one forward walk
-    over its rows."""
+    over its rows (:func:`edges_at`'s interpolation)."""
     if not ds >= 0.0:
         raise ValueError("bounds_along: the grid spacing ds must be >= 0")
     c = cfg[0]  # the env's CONSTANTS record
@@ -162,20 +168,9 @@ def bounds_along(s, ds, cfg, etab, out_lo, out_hi):
             out_lo[j], out_hi[j] = c.ey_min, c.ey_max
         return
     d_lo, d_hi = c.ey_min - c.right_edge, c.left_edge - c.ey_max
-    n = etab.shape[0]
-    i = 0
+    i = 0  # the grid runs forward: each point's segment search starts at the last one's row
     for j in range(n_pts):
-        sj = s + j * ds
-        if sj <= etab[0, 0]:
-            right, left = etab[0, 1], etab[0, 2]
-        elif sj >= etab[n - 1, 0]:
-            right, left = etab[n - 1, 1], etab[n - 1, 2]
-        else:
-            while etab[i + 1, 0] < sj:
-                i += 1
-            w = (sj - etab[i, 0]) / (etab[i + 1, 0] - etab[i, 0])
-            right = etab[i, 1] + w * (etab[i + 1, 1] - etab[i, 1])
-            left = etab[i, 2] + w * (etab[i + 1, 2] - etab[i, 2])
+        right, left, i = _edges_from(s + j * ds, etab, i)
         out_lo[j], out_hi[j] = right + d_lo, left - d_hi
 
 
