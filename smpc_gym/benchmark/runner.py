@@ -71,8 +71,8 @@ def checkpoint_digests(suite: Suite) -> dict[str, dict[str, str]]:
         if inner.get("kind") != "rl":
             continue
         for scenario in suite.scenarios:
-            name = inner["checkpoints"].get(scenario)
-            if name is not None:
+            if suite.runs(scenario, agent):
+                name = inner["checkpoints"][scenario]
                 if name not in digests:
                     digests[name] = checkpoint_digest(name)
                 found[f"{agent}@{scenario}"] = {"checkpoint": str(name),
