@@ -52,7 +52,7 @@ def main() -> None:
     ap.add_argument("--docs-only", action="store_true",
                     help="copy the curves into DOCS_FOLDER, leave the package's checkpoints")
     args = ap.parse_args()
-    from smpc_gym.agents.training import plot_learning_curves
+    from smpc_gym.agents.curves import plot_learning_curves
 
     runs = runs_of(args.run_folder)
     args.docs_folder.mkdir(parents=True, exist_ok=True)

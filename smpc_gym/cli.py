@@ -488,7 +488,7 @@ def _plot(args: argparse.Namespace) -> int:
     written = []
     try:
         if list(folder.glob("*/curve.csv")):
-            from .agents.training import plot_learning_curves
+            from .agents.curves import plot_learning_curves
 
             written += plot_learning_curves(folder)
         if (folder / "episodes.csv").is_file():

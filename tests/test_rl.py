@@ -361,7 +361,7 @@ def test_readme_checkpoint_table_is_reproduced():
 
 
 def test_learning_curve_band_runs_to_the_longest_seed_and_drops_the_short_ones():
-    from smpc_gym.agents.training import seed_band
+    from smpc_gym.agents.curves import seed_band
 
     short = {"timesteps": np.array([0.0, 100.0]), "return": np.array([0.0, 10.0])}
     long = {"timesteps": np.array([0.0, 100.0, 300.0]), "return": np.array([2.0, 12.0, 30.0])}
@@ -379,7 +379,7 @@ def test_learning_curves_are_labelled_by_algorithm_for_scenes_with_underscores(t
     with), not by the folder name less its last two parts."""
     import json
 
-    from smpc_gym.agents.training import plot_learning_curves, run_algorithm
+    from smpc_gym.agents.curves import plot_learning_curves, run_algorithm
 
     header = "timesteps,wall_time,return,return_std,cost,collision_rate,length\n"
     for run, algo in (("ppo_HighwayReplay_train_s0", "ppo"),
