@@ -139,3 +139,20 @@ def test_demo_uses_p_0_9_and_prints_its_table_once(tmp_path, capsys):
     assert text.count("| scenario | agent |") == 1
     assert text.count("| StaticObstacle | smpc_p0.9 |") == 1 and "p0.95" not in text
     assert (tmp_path / "demo_Crosswind.png").stat().st_size > 5000
+
+
+def test_every_command_of_the_parser_has_one_handler(capsys):
+    """`smpc_gym.cli.COMMANDS` runs exactly the parser's commands: a command added to one and
+    not the other fails here, not at a user's first call."""
+    import re
+
+    from smpc_gym.cli import COMMANDS
+
+    text = build_parser().format_help()
+    listed = set(re.findall(r"^    (\S+)", text.split("positional arguments:")[1], re.M))
+    assert listed == set(COMMANDS)
+    for name in COMMANDS:  # each one parses as a command
+        with pytest.raises(SystemExit) as exc:
+            build_parser().parse_args([name, "--help"])
+        assert exc.value.code == 0
+    capsys.readouterr()

@@ -13,6 +13,12 @@ import numpy as np
 from .. import registry
 from .rl import evaluate_on_seeds
 
+CURVE_SEEDS: tuple[int, ...] = tuple(range(20_000, 20_020))
+"""Episode seeds of a training run's periodic evaluations (its learning curve and the SMPC and
+MPC reference lines): 20 validation seeds. The hyperparameter search evaluates on the first ten
+(:data:`~smpc_gym.agents.tuning.VALIDATION_SEEDS`). None is among the benchmark's evaluation
+seeds (``EVAL_SEEDS`` and the RL suites, 10000-10049); on a replay env a seed picks a recorded
+scene by ``seed mod N``, so there both sets play the same scenes with other noise."""
 CURVE_FIELDS = ("timesteps", "wall_time", "return", "return_std", "cost", "collision_rate",
                 "length", "train_return", "train_cost", "lagrange_multiplier")
 """The columns of a run's ``curve.csv``, one row per periodic evaluation: env steps, wall
@@ -22,8 +28,8 @@ mean return and cost of the latest training episodes (SB3's episode buffer, up t
 Lagrange multiplier (PPO-Lagrangian, else NaN)."""
 
 
-def reference_lines(env_id: str, eval_seeds: tuple[int, ...], env_kwargs: dict | None = None
-                    ) -> dict[str, dict[str, float]]:
+def reference_lines(env_id: str, eval_seeds: tuple[int, ...] = CURVE_SEEDS,
+                    env_kwargs: dict | None = None) -> dict[str, dict[str, float]]:
     """SMPC (default p) and MPC evaluated on the training's evaluation seeds."""
     import gymnasium as gym
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from .. import registry
 from ..envs.wrappers import InputRateAction
-from .curves import CURVE_FIELDS, plot_learning_curves, reference_lines
+from .curves import CURVE_FIELDS, CURVE_SEEDS, plot_learning_curves, reference_lines
 from .rl import (
     EpisodeCost,
     RLAgent,
@@ -33,12 +33,6 @@ from .rl import (
 RUN_FILES = {"curve.csv", "checkpoint", "checkpoint.tmp", "checkpoint.old", "final.json",
              "final.pt", "final.npz", "tb"}
 """What a training run writes into its folder."""
-CURVE_SEEDS: tuple[int, ...] = tuple(range(20_000, 20_020))
-"""Episode seeds of a training run's periodic evaluations (its learning curve and the SMPC and
-MPC reference lines): 20 validation seeds. The hyperparameter search evaluates on the first ten
-(:data:`~smpc_gym.agents.tuning.VALIDATION_SEEDS`). None is among the benchmark's evaluation
-seeds (``EVAL_SEEDS`` and the RL suites, 10000-10049); on a replay env a seed picks a recorded
-scene by ``seed mod N``, so there both sets play the same scenes with other noise."""
 EVALUATIONS = 26
 """Periodic evaluations over a run's budget by default (``eval_freq = budget // EVALUATIONS``).
 The plateau rule (:mod:`.plateau`) needs 5 in each of the budget's last two fifths; 26 rather
@@ -47,6 +41,7 @@ end of its rollout does not cross one."""
 MIN_EVAL_FREQ = 1000
 """The default ``eval_freq`` is at least this many env steps: a budget below
 ``EVALUATIONS * MIN_EVAL_FREQ`` is evaluated fewer times (cheap test-sized runs)."""
+
 
 def _obs_stats(venv) -> tuple[np.ndarray | None, np.ndarray | None, float, float, float | None]:
     from stable_baselines3.common.vec_env import VecNormalize
@@ -91,7 +86,7 @@ class TrainingRun:
     policy, then every ``eval_freq`` env steps (default: ``timesteps // EVALUATIONS``, at least
     ``MIN_EVAL_FREQ``; each after the update of the rollout in which it falls due) and at the
     end, each time one deterministic episode per seed of ``eval_seeds`` (default
-    :data:`CURVE_SEEDS`)."""
+    :data:`~smpc_gym.agents.curves.CURVE_SEEDS`)."""
 
     def __init__(self, algo: str, env_id: str, seed: int = 0, timesteps: int | None = None,
                  n_envs: int | None = None, out: str | Path | None = None,

@@ -157,7 +157,6 @@ def _import_commonroad_locked(args: argparse.Namespace) -> int:
     return 0
 
 
-
 def demo(args: argparse.Namespace) -> int:
     import smpc_gym  # noqa: F401 - registers the envs
 

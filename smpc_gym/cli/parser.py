@@ -117,7 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--n-envs", type=POS_INT, default=None,
                    help="parallel envs per run; None: the preset's")
     t.add_argument("--eval-freq", type=POS_INT, default=None,
-                   help="env steps between evaluations; None: a tenth of --timesteps")
+                   help="env steps between evaluations; None: --timesteps / 26 (at least "
+                   "1000), or the run's own with --extend")
     t.add_argument("--workers", type=POS_INT, default=1, help="runs in parallel (with --seeds)")
     t.add_argument("--backend", choices=["process", "ray"], default="process",
                    help="executor for --seeds")
