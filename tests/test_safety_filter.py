@@ -441,10 +441,10 @@ def test_a_fallback_after_a_soft_trial_tells_the_planner_p_needs_slack(monkeypat
     calls, depth = [], [0]
     step = SMPCPlanner.step
 
-    def spy(self, inp, fallback=None, soft_at_p=False):  # the filter's calls, not step's own
+    def spy(self, inp, fallback=None, soft_at_p=False, certify=False):  # the filter's calls
         depth[0] += 1
         try:
-            plan = step(self, inp, fallback=fallback, soft_at_p=soft_at_p)
+            plan = step(self, inp, fallback=fallback, soft_at_p=soft_at_p, certify=certify)
         finally:
             depth[0] -= 1
         if depth[0] == 0:

@@ -78,7 +78,7 @@ class SafetyFilterAgent(SMPCAgent):
     """
 
     def __init__(self, policy, env=None, filter_weight: tuple[float, float] =
-                 DEFAULT_FILTER_WEIGHT, **config: Any):
+                 DEFAULT_FILTER_WEIGHT, certify: bool = True, **config: Any):
         if not hasattr(policy, "predict"):
             raise ValueError(f"policy must have a predict(obs) method (an SB3 model or agent), "
                              f"got {type(policy).__name__}")
@@ -93,6 +93,9 @@ class SafetyFilterAgent(SMPCAgent):
         bind = getattr(policy, "for_env", None)  # a policy on input rates: this env's limits
         if callable(bind) and env is not None:
             bind(env)
+        if not isinstance(certify, (bool, np.bool_)):
+            raise ValueError(f"certify must be True or False, got {certify!r}")
+        self.certify = bool(certify)
         self.policy = policy
         prm = self.params
         scale = np.array([prm.delta_max, max(prm.a_max, -prm.a_min)])
@@ -161,7 +164,8 @@ class SafetyFilterAgent(SMPCAgent):
         start = pl.warm_state()
         try:
             pl.set_first_input(pin=u_prop)
-            plan = pl.step(inp, fallback=())  # a trial: only a plan at p without slack counts
+            # a trial: only a plan at p without slack counts; a certificate spares the solve
+            plan = pl.step(inp, fallback=(), certify=self.certify)
             if plan.status == "optimal":
                 self.stats["pass"] += 1
                 self.plans[i] = plan

@@ -26,6 +26,7 @@ from ..vehicle.noise import default_mismatch
 from ..vehicle.params import VehicleParams
 from .assemble import Diagnostics, Model, Scene, stage_values
 from .backends import QPBackend, QPResult, solver, usable
+from .certificate import pinned_candidate
 from .obstacle_constraints import choose_side, traffic_side
 from .qp import BIG, HorizonQP
 from .settings import FORMS, Plan, PlannerInput, PlannerSettings
@@ -72,6 +73,8 @@ class SMPCPlanner:
         # the safety filter's re-weighted first input: QPs with W on u_0 in P (set_first_input)
         self._dist_backends: dict[int, QPBackend] = {}
         self._dist_on = False  # the next plans solve those
+        self._first_input: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
+        """(pin, target) of set_first_input, written into each QP a plan solves."""
         self._fallback = settings.fallback  # this step's fallback chain (step(fallback=...))
         self.u_min, self.u_max = u_min, u_max
         if settings.sigma_w is not None:  # checked by PlannerSettings: 6x6, symmetric PSD
@@ -103,7 +106,8 @@ class SMPCPlanner:
         PIQP solve, solver "hybrid": after OSQP or in its place; solver "daqp": after DAQP),
         "skipped_first" (solver "hybrid": PIQP in OSQP's place, OSQP having fallen short on
         most recent solves), "inexact" (a plan used with a violation above refine_tolerance),
-        "pattern_miss" (a model entry outside the pattern)."""
+        "certified" (a pinned first input's plan taken from its certificate, no QP solved:
+        ``step(certify=True)``), "pattern_miss" (a model entry outside the pattern)."""
         self.reset()
 
     def reset(self) -> None:
@@ -124,15 +128,14 @@ class SMPCPlanner:
         m/s^2), or (no argument) the planner's own problem. Used by the predictive safety
         filter. The re-weighted problem is solved on QPs of their own whose P holds ``weight``
         on u_0 from their set-up (:meth:`set_distance_weight`, here at the first call with a
-        new weight): no P changes between steps, ``target`` enters through q alone."""
+        new weight): no P changes between steps, ``target`` enters through q alone. The
+        setting is written into the QP a plan solves when its values are written."""
         if target is not None:
             if weight is None:
                 raise ValueError("set_first_input(target=...) needs the distance weight")
             self.set_distance_weight(weight)
-        for be in self._backends.values():
-            be.qp.set_first_input(pin)
-        for be in self._dist_backends.values():
-            be.qp.set_first_input(pin, target)
+        self._first_input = (None if pin is None else np.asarray(pin, float),
+                             None if target is None else np.asarray(target, float))
         self._dist_on = target is not None
 
     def set_distance_weight(self, weight: np.ndarray) -> None:
@@ -237,16 +240,30 @@ class SMPCPlanner:
                  sides: np.ndarray, warm: np.ndarray | None, warm_y: np.ndarray | None = None,
                  admm_iter: int | None = None):
         """One linearise-solve iteration: the compiled stage pass fills the QP in place."""
+        backend, extra, _ = self._write_stage(inp, Xg, Ug, zq, sides)
+        L = backend.qp.layout
+        if warm is not None and warm.size != L.n_vars:  # obstacle count changed: keep x, u
+            warm = np.concatenate([warm[:L.obstacle_slack],
+                                   np.zeros(L.n_vars - L.obstacle_slack)])
+        res = backend.solve(warm, warm_y, admm_iter, self._eps)
+        for event in res.events:
+            self.solver_counts[event] += 1
+        return res, extra
+
+    def _write_stage(self, inp: PlannerInput, Xg: np.ndarray, Ug: np.ndarray, zq: float,
+                     sides: np.ndarray, push: bool = True
+                     ) -> tuple[QPBackend, dict, np.ndarray]:
+        """Linearise along the guess, propagate Sigma, tighten, and write the step's QP values
+        (the compiled stage pass); the backend is told (``push``). Returns the backend, the
+        plan's diagnostics and the linearisation trajectory (T+1, 6: with ``linearisation``
+        "rollout", the model rolled out from x0 under the guessed inputs)."""
         T, K, cfg = self.T, self.K, self.cfg
         order = self._order(inp)
         backend = (self._dist_backends[order.size] if self._dist_on
                    else self.backend_for(order.size))
         qp = backend.qp
-        L = qp.layout
-        if warm is not None and warm.size != L.n_vars:  # obstacle count changed: keep x, u
-            warm = np.concatenate([warm[:L.obstacle_slack],
-                                   np.zeros(L.n_vars - L.obstacle_slack)])
         self.qp, self.backend = qp, backend
+        qp.set_first_input(*self._first_input)
         Kfb = self._gain(inp.x0[VX]) if cfg.feedback else self._no_gain
         out = Diagnostics(Sigma=np.empty((T + 1, NX, NX)), gamma_road=np.empty(T),
                           normals=np.empty((K, T, 2)), rhs=np.empty((K, T)),
@@ -262,14 +279,12 @@ class SMPCPlanner:
                               "the plan uses the truncated model", RuntimeWarning, stacklevel=2)
             self.solver_counts["pattern_miss"] += 1
         qp.apply_first_input()
-        backend.push()
-        res = backend.solve(warm, warm_y, admm_iter, self._eps)
-        for event in res.events:
-            self.solver_counts[event] += 1
-        return res, dict(sigma=out.Sigma, gamma_road=out.gamma_road,
+        if push:
+            backend.push()
+        return backend, dict(sigma=out.Sigma, gamma_road=out.gamma_road,
                          road_bounds=out.road_bounds, gamma_obstacles=out.gamma_obstacles,
                          normals=out.normals, rhs=out.rhs, obstacle_centers=out.centers,
-                         obstacle_axes=out.axes, active=inp.obstacles[:, 0] > 0.5)
+                         obstacle_axes=out.axes, active=inp.obstacles[:, 0] > 0.5), Xl
 
     def _scene(self, inp: PlannerInput) -> Scene:
         """The step's input as the compiled pass reads it (arrays and floats of fixed types)."""
@@ -332,6 +347,35 @@ class SMPCPlanner:
                     solve_time=time.perf_counter() - t0, max_slack=slack, sides=sides,
                     qp_iterations=res.iter, exact_iterations=res.exact_iter,
                     violation=float(res.prim_res), **extra)
+
+    def _certified(self, inp: PlannerInput, Xg: np.ndarray, Ug: np.ndarray,
+                   sides: np.ndarray, warm_y: np.ndarray | None, t0: float) -> Plan | None:
+        """The pinned first input's certificate (:mod:`.certificate`) at p as this step's plan
+        (status "optimal", solver status "certified", no QP solve), or None when neither
+        candidate (the guess's inputs after u_0 open loop, then under the LQR feedback on the
+        deviation from the linearisation trajectory) meets every row: a slack above
+        ``slack_tolerance`` or a violation above ``refine_tolerance``."""
+        p = self.cfg.p
+        backend, extra, Xl = self._write_stage(inp, Xg, Ug, risk_quantile(p), sides,
+                                               push=False)
+        qp = backend.qp
+        for gain in (self._no_gain, self._gain(inp.x0[VX])):  # open loop, then the LQR tube
+            z, slack = pinned_candidate(qp, Xl, Ug, gain)
+            violation = qp.violation(z)
+            if slack <= self.cfg.slack_tolerance and violation <= self.cfg.refine_tolerance:
+                break
+        else:
+            return None
+        X, U, _, _ = qp.split(z)
+        plan = Plan(states=X.copy(), inputs=U.copy(), status="optimal",
+                    solver_status="certified", p_used=p, iterations=0,
+                    solve_time=time.perf_counter() - t0, max_slack=slack, sides=sides,
+                    violation=float(violation), **extra)
+        self.counts["optimal"] += 1
+        self.solver_counts["certified"] += 1
+        y = warm_y if warm_y is not None and warm_y.size == qp.layout.n_rows else None
+        self._remember(plan, z, y, inp)
+        return plan
 
     def _run(self, inp: PlannerInput, Xg, Ug, p: float, sides, warm, max_iter: int,
              tol: float | None, t0: float, warm_y: np.ndarray | None = None,
@@ -479,7 +523,7 @@ class SMPCPlanner:
         return plan
 
     def step(self, inp: PlannerInput, fallback: tuple[str, ...] | None = None,
-             soft_at_p: bool = False) -> Plan:
+             soft_at_p: bool = False, certify: bool = False) -> Plan:
         """Receding horizon (thesis 3.2): shift the previous plan as the guess, run
         ``iterations`` linearise-solve iterations, return the plan (apply its first input).
         The first call of an episode runs the single-horizon algorithm instead. ``fallback``:
@@ -489,14 +533,21 @@ class SMPCPlanner:
         levels are solved first, and the problem at p only if none of them is free of slack.
         A clean lower level is then used without solving p: status "lower_p" also where p
         would have been "optimal" (the trial was soft for its own cost only) or would have
-        failed (where the full chain brakes)."""
+        failed (where the full chain brakes). ``certify`` (u_0 pinned by
+        :meth:`set_first_input`): first check the pinned input's certificate
+        (:mod:`.certificate`: the pinned u_0, then the shifted previous plan under the LQR
+        feedback); if it meets every tightened row it is the plan (status "optimal", solver
+        status "certified", the solver event "certified") and no QP is solved."""
+        if certify and self._first_input[0] is None:
+            raise ValueError("step(certify=True) checks a pinned first input: call "
+                             "set_first_input(pin=...) first")
         if fallback is not None:
             if not set(fallback) <= {"lower_p", "brake"}:
                 raise ValueError(f"fallback must hold 'lower_p' and / or 'brake', got "
                                  f"{fallback!r}")
             kept, self._fallback = self._fallback, tuple(fallback)
             try:
-                return self.step(inp, soft_at_p=soft_at_p)
+                return self.step(inp, soft_at_p=soft_at_p, certify=certify)
             finally:
                 self._fallback = kept
         if self._prev_z is None:  # a new episode, or the last plan braked / failed
@@ -518,5 +569,9 @@ class SMPCPlanner:
             warm_y = self._qp_for(order.size).shifted_dual(
                 y, k_prev, np.array_equal(order, order_prev))
         sides = self._assign_sides(inp, ds)
+        if certify and not self._dist_on:
+            plan = self._certified(inp, Xg, Ug, sides, warm_y, t0)
+            if plan is not None:
+                return plan
         return self._with_fallback(inp, Xg, Ug, sides, warm, self.cfg.iterations, None, t0,
                                    warm_y, self.cfg.receding_max_iter, soft_at_p)
