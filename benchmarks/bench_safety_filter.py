@@ -15,7 +15,9 @@ git revision ``REV`` (``git archive`` into ``out/bench_cache/``), one worker pro
 side, the two sides alternating per episode (never both busy at once): an A/B in one run on
 one host state, with the seeds whose collision or bound-violation outcome differs listed.
 ``--rev REV`` takes the measured side from a revision too (default: the checkout's package);
-either may also name a directory that holds a ``smpc_gym``. Every figure comes from this run;
+either may also name a directory that holds a ``smpc_gym``. ``--by-outcome`` splits the passing
+steps into "certified" (the certificate passed the proposal, no QP solved) and "pass" (the
+pinned solve did). Every figure comes from this run;
 the first step of an episode (the single-horizon plan) is left out of the step times.
 """
 
@@ -36,7 +38,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 CACHE = ROOT / "out" / "bench_cache"
 INFO = ("collision", "collision_at_fault", "bound_violation")
-OUTCOMES = ("pass", "filtered", "fallback", "non_finite")
+OUTCOMES = ("certified", "pass", "filtered", "fallback", "non_finite")
+"""Step outcomes; "certified" is a pass on the certificate (no QP solve), "pass" one on the
+pinned solve."""
+PASSED = ("certified", "pass")
 
 
 # --- the worker: one process per package version --------------------------------------------
@@ -59,13 +64,22 @@ class Timed:
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         stats = getattr(self.agent, "stats", None)
         before = dict(stats) if stats is not None else None
+        certified = self._certified()
         t = time.thread_time()
         out = self.agent.predict(obs, state, episode_start, deterministic)
         self.cpu.append(time.thread_time() - t)
         if before is not None:
             changed = [k for k in stats if stats[k] != before.get(k, 0)]
-            self.kinds.append(changed[0] if changed else "?")
+            kind = changed[0] if changed else "?"
+            if kind == "pass" and self._certified() > certified:
+                kind = "certified"  # a pass on the certificate, no QP solved
+            self.kinds.append(kind)
         return out
+
+    def _certified(self) -> int:
+        """Certified plans so far (the solver event; 0 for a package without it)."""
+        return sum(p.solver_counts.get("certified", 0)
+                   for p in getattr(self.agent, "planners", []))
 
 
 def _checkpoint(algo: str, scenario: str) -> str | None:
@@ -219,7 +233,7 @@ def _row(scenario: str, agent: str, label: str, eps: list[dict], outcomes: bool)
     n, steps = len(eps), sum(e["steps"] for e in eps)
     plans = sum(e["plans"] for e in eps)
     filt = agent.endswith("+filter")
-    mod = f"{np.mean([k != 'pass' for k in kinds]):.1%}" if filt else "-"
+    mod = f"{np.mean([k not in PASSED for k in kinds]):.1%}" if filt else "-"
     fb = f"{np.mean([k == 'fallback' for k in kinds]):.1%}" if filt else "-"
     dist = [d for e in eps for d in e["distances"]]
     change = f"{np.mean(dist):.3f}" if dist else "-"

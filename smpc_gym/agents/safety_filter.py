@@ -7,7 +7,13 @@ chance-constrained planner whether the SMPC problem stays feasible with that fir
 1. **pass**: the problem with u_0 held in the box ``u_prop +- PIN_BAND`` (1e-5 rad, m/s^2;
    the input box rows' bounds, eq. 3.9) has a plan meeting every tightened constraint
    (status ``"optimal"``: no slack above ``slack_tolerance``, eq. 3.19-3.23 at the
-   planner's p): the proposed action is returned unchanged, bit for bit;
+   planner's p): the proposed action is returned unchanged, bit for bit. Such a plan is
+   first looked for without a solve (``certify``, :mod:`smpc_gym.planning.certificate`):
+   the shifted previous plan's inputs after ``u_prop``, open loop or under the LQR feedback,
+   rolled out through the QP's own rows; only when neither meets them is the pinned QP
+   solved. The certificate is sufficient, not necessary: on a given step it only spares
+   solves, never turns a pass into a modified step. The kept plan (the next step's guess)
+   is then the certificate's;
 2. **filtered**: otherwise the same problem with u_0 free and its input weight R replaced by
    the weighted distance ``||u_0 - u_prop||^2_W`` (the rest of the horizon keeps the
    planner's cost) gives the closest input whose plan is feasible; its u_0 is applied;
@@ -69,7 +75,8 @@ class SafetyFilterAgent(SMPCAgent):
     deterministic=True) -> (action, state)`` (an SB3 model, :class:`~.rl.RLAgent`, the lane
     keeper). ``planner_settings``: the fields of :class:`~smpc_gym.planning.PlannerSettings`
     (default p = 0.9), as for :class:`~.smpc_agent.SMPCAgent`. ``filter_weight``: W on the
-    normalised action distance (delta_f, a_x).
+    normalised action distance (delta_f, a_x). ``certify``: look for the pass step's plan
+    without a QP solve first (True; False solves the pinned QP on every step).
 
     ``stats``: counts of "pass", "filtered", "fallback" and "non_finite" (a NaN or inf
     proposal, replaced by the planner's own plan) steps; ``distances`` the normalised

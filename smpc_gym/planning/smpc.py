@@ -75,6 +75,9 @@ class SMPCPlanner:
         self._dist_on = False  # the next plans solve those
         self._first_input: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
         """(pin, target) of set_first_input, written into each QP a plan solves."""
+        self._staged: tuple[float, QPBackend, dict] | None = None
+        """(risk quantile, backend, diagnostics) of QP values a failed certificate wrote for
+        the step's guess, unpushed: the step's first solve at that quantile takes them."""
         self._fallback = settings.fallback  # this step's fallback chain (step(fallback=...))
         self.u_min, self.u_max = u_min, u_max
         if settings.sigma_w is not None:  # checked by PlannerSettings: 6x6, symmetric PSD
@@ -240,7 +243,12 @@ class SMPCPlanner:
                  sides: np.ndarray, warm: np.ndarray | None, warm_y: np.ndarray | None = None,
                  admm_iter: int | None = None):
         """One linearise-solve iteration: the compiled stage pass fills the QP in place."""
-        backend, extra, _ = self._write_stage(inp, Xg, Ug, zq, sides)
+        staged, self._staged = self._staged, None
+        if staged is not None and staged[0] == zq:  # written by a failed certificate
+            backend, extra = staged[1], staged[2]
+            backend.push()
+        else:
+            backend, extra, _ = self._write_stage(inp, Xg, Ug, zq, sides)
         L = backend.qp.layout
         if warm is not None and warm.size != L.n_vars:  # obstacle count changed: keep x, u
             warm = np.concatenate([warm[:L.obstacle_slack],
@@ -364,7 +372,8 @@ class SMPCPlanner:
             violation = qp.violation(z)
             if slack <= self.cfg.slack_tolerance and violation <= self.cfg.refine_tolerance:
                 break
-        else:
+        else:  # the step's first solve at p uses the values written here
+            self._staged = (risk_quantile(p), backend, extra)
             return None
         X, U, _, _ = qp.split(z)
         plan = Plan(states=X.copy(), inputs=U.copy(), status="optimal",
@@ -573,5 +582,8 @@ class SMPCPlanner:
             plan = self._certified(inp, Xg, Ug, sides, warm_y, t0)
             if plan is not None:
                 return plan
-        return self._with_fallback(inp, Xg, Ug, sides, warm, self.cfg.iterations, None, t0,
-                                   warm_y, self.cfg.receding_max_iter, soft_at_p)
+        try:
+            return self._with_fallback(inp, Xg, Ug, sides, warm, self.cfg.iterations, None,
+                                       t0, warm_y, self.cfg.receding_max_iter, soft_at_p)
+        finally:
+            self._staged = None
