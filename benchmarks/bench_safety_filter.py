@@ -9,7 +9,8 @@ same seeds in one run (the agents' episodes interleaved per seed).
 
 Scenes are the suite's scenario presets (``HighwayReplay_heldout``, ``HighwayMerge``, ...);
 ``ppo`` / ``sac`` are the shipped checkpoints of the scene (``HighwayReplay*``: those trained
-on ``HighwayReplay_train``), observed in their own layout; a scene without a checkpoint skips
+on ``HighwayReplay_train``; a ``*_heldout`` split: those of its ``*_train`` split), observed in
+their own layout; a scene without a checkpoint skips
 that agent. ``--ref REV`` runs the same episodes a second time with the package as it is at
 git revision ``REV`` (``git archive`` into ``out/bench_cache/``), one worker process per
 side, the two sides alternating per episode (never both busy at once): an A/B in one run on
@@ -85,7 +86,11 @@ class Timed:
 def _checkpoint(algo: str, scenario: str) -> str | None:
     from smpc_gym.agents.rl import checkpoint_meta
 
-    base = "HighwayReplay_train" if scenario.startswith("HighwayReplay") else scenario
+    if scenario.startswith("HighwayReplay"):
+        base = "HighwayReplay_train"
+    else:  # a recording's held-out split runs the policy trained on its training split
+        base = scenario.removesuffix("_heldout") + ("_train" if scenario.endswith("_heldout")
+                                                    else "")
     name = f"{algo}_{base}"
     try:
         checkpoint_meta(name)
