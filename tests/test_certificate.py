@@ -140,3 +140,31 @@ def test_certify_needs_a_pinned_first_input():
         pl.step(sf._planner_input(0, obs), certify=True)
     with pytest.raises(ValueError, match="certify must be True or False"):
         SafetyFilterAgent(LaneKeepingAgent(env), env, certify="yes")
+
+
+def test_a_failed_certificate_hands_its_qp_values_to_the_solve(monkeypatch):
+    """A pass step the certificate cannot pass solves the values the check wrote: one stage
+    pass per step either way (the lane keeper on StaticObstacle-v0, seed 10000, 60 steps)."""
+    from smpc_gym.planning import smpc as planner_module
+
+    calls = [0]
+    real = planner_module.stage_values
+
+    def count(*args):
+        calls[0] += 1
+        return real(*args)
+
+    monkeypatch.setattr(planner_module, "stage_values", count)
+    env = gym.make("smpc_gym/StaticObstacle-v0")
+    sf = SafetyFilterAgent(LaneKeepingAgent(env), env)
+    obs, _ = env.reset(seed=10000)
+    sf.predict(obs)  # the first step: the single-horizon plan
+    solved = 0
+    for _ in range(60):
+        pl = sf.planners[0]
+        n0, c0 = calls[0], pl.solver_counts["certified"]
+        obs, *_ = env.step(sf.predict(obs)[0])
+        assert sf.stats["pass"] == sum(sf.stats.values())
+        assert calls[0] - n0 == pl.cfg.iterations
+        solved += pl.solver_counts["certified"] == c0
+    assert solved >= 3  # steps whose certificate failed were among them
