@@ -60,7 +60,7 @@ def certified_steps():
             kind = next(k for k in sf.stats if sf.stats[k] != before.get(k, 0))
             pl = sf.planners[0]
             if kind == "pass" and pl.solver_counts["certified"] > n_cert:
-                qp, z, slack = next(s for s in seen if s[2] <= pl.cfg.slack_tolerance)
+                qp, z, slack = next(s for s in seen if s[2] <= pl.cfg.refine_tolerance)
                 A, lo, up, _ = qp.rebuild_matrices()
                 kept = pl.warm_state()  # solve the same pinned problem as before
                 pl.restore_warm_state(start)
@@ -91,7 +91,7 @@ def test_a_certificate_meets_every_row_of_the_pinned_qp(certified_steps):
         box = slice(L.input_box, L.input_box + 2)
         assert np.all(up[box] - lo[box] <= 2 * PIN_BAND + 1e-12)  # u_0 pinned ...
         np.testing.assert_allclose(z[L.inputs:L.inputs + 2], 0.5 * (lo[box] + up[box]))
-        assert r["slack"] <= cfg.slack_tolerance
+        assert r["slack"] <= cfg.refine_tolerance
         for c in np.flatnonzero(z[L.road_slack:] > 1e-3)[:5] + L.road_slack:
             less = z.copy()
             less[c] -= 1e-3

@@ -12,9 +12,12 @@ previous plan's states,
 clipped into the input box and the rate limits (eq. 3.9), and the states rolled out through
 the QP's own linearised dynamics rows (eq. 3.13a as written in ``Ax`` and ``l``): the
 candidate meets the initial-state, dynamics, box and rate rows by construction. Its slacks
-are the least that meet the road, comfort and obstacle rows (eq. 3.19-3.23, tightened); the
-candidate is a certificate when they are all at most ``slack_tolerance`` and no row is
-violated by more than ``tolerance`` -- the criterion of a plan of status "optimal".
+are the least that meet the road, comfort and obstacle rows (eq. 3.19-3.23, tightened). The
+planner takes the candidate as a certificate when those slacks and every other row's
+violation are within ``refine_tolerance``: the accuracy a solved plan is accepted at. (A solved
+plan of status "optimal" may carry slack up to ``slack_tolerance``, but the exact penalty
+keeps it at 0 where the problem allows; certificates accepted at that looser bound, step
+after step, ran along the tightened bounds' outside and collided in replayed traffic.)
 
 A certificate is sufficient, not necessary: when it fails, the pinned QP is solved as before.
 """

@@ -361,8 +361,8 @@ class SMPCPlanner:
         """The pinned first input's certificate (:mod:`.certificate`) at p as this step's plan
         (status "optimal", solver status "certified", no QP solve), or None when neither
         candidate (the guess's inputs after u_0 open loop, then under the LQR feedback on the
-        deviation from the linearisation trajectory) meets every row: a slack above
-        ``slack_tolerance`` or a violation above ``refine_tolerance``."""
+        deviation from the linearisation trajectory) meets every row to within
+        ``refine_tolerance`` (its least slacks included)."""
         p = self.cfg.p
         backend, extra, Xl = self._write_stage(inp, Xg, Ug, risk_quantile(p), sides,
                                                push=False)
@@ -370,7 +370,9 @@ class SMPCPlanner:
         for gain in (self._no_gain, self._gain(inp.x0[VX])):  # open loop, then the LQR tube
             z, slack = pinned_candidate(qp, Xl, Ug, gain)
             violation = qp.violation(z)
-            if slack <= self.cfg.slack_tolerance and violation <= self.cfg.refine_tolerance:
+            # held to a solved plan's accuracy, not to the soft-plan threshold: a certificate
+            # kept within slack_tolerance step after step erodes the tightening's margin
+            if max(slack, violation) <= self.cfg.refine_tolerance:
                 break
         else:  # the step's first solve at p uses the values written here
             self._staged = (risk_quantile(p), backend, extra)
