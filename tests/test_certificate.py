@@ -8,7 +8,10 @@ import pytest
 
 import smpc_gym  # noqa: F401
 from smpc_gym.agents import LaneKeepingAgent, SafetyFilterAgent, SMPCAgent
+from smpc_gym.envs.actuators import actuate
+from smpc_gym.envs.layout import EGO
 from smpc_gym.planning import smpc
+from smpc_gym.planning.certificate import CERTIFICATE_TOLERANCE
 from smpc_gym.planning.qp import PIN_BAND
 
 
@@ -26,7 +29,8 @@ class Proposals:
         a, _ = self.inner.predict(obs)
         a = np.array(a, dtype=np.float32)
         a[0] += self.scale * self.rng.standard_normal()
-        return np.clip(a, -1, 1), state
+        self.last = np.clip(a, -1, 1)
+        return self.last.copy(), state
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +40,8 @@ def certified_steps():
     start (the formulation without the certificate), and the certificate's decision vector
     and QP are kept."""
     env = gym.make("smpc_gym/Crosswind-v0")
-    sf = SafetyFilterAgent(Proposals(env, 3, 0.02), env)
+    policy = Proposals(env, 3, 0.02)
+    sf = SafetyFilterAgent(policy, env)
     real = smpc.pinned_candidate
     seen: list = []
 
@@ -56,50 +61,73 @@ def certified_steps():
             n_cert = pl.solver_counts["certified"] if pl else 0
             start = pl.warm_state() if pl else None
             seen.clear()
+            u_applied = np.asarray(obs[EGO][5:7], float)
             a, _ = sf.predict(obs)
             kind = next(k for k in sf.stats if sf.stats[k] != before.get(k, 0))
             pl = sf.planners[0]
             if kind == "pass" and pl.solver_counts["certified"] > n_cert:
-                qp, z, slack = next(s for s in seen if s[2] <= pl.cfg.refine_tolerance)
+                qp, z, slack = next(s for s in seen if s[2] <= CERTIFICATE_TOLERANCE)
                 A, lo, up, _ = qp.rebuild_matrices()
                 kept = pl.warm_state()  # solve the same pinned problem as before
                 pl.restore_warm_state(start)
-                u_prop = z[qp.layout.inputs:qp.layout.inputs + 2]
+                u_prop = actuate(policy.last, u_applied, sf.params, sf.dt)
                 pl.set_first_input(pin=u_prop)
-                inp = sf._planner_input(0, obs)
-                solved = pl.step(inp, fallback=())
+                solved = pl.step(sf.inputs[0], fallback=())
                 pl.set_first_input()
                 pl.restore_warm_state(kept)
                 rows.append(dict(z=z, slack=slack, A=A, lo=lo, up=up, layout=qp.layout,
-                                 solved=solved, tol=pl.cfg))
+                                 solved=solved, u_prop=u_prop))
             obs, _, terminated, truncated, _ = env.step(a)
             assert not (terminated or truncated)
     return sf, rows
 
 
-@pytest.mark.slow
 def test_a_certificate_meets_every_row_of_the_pinned_qp(certified_steps):
-    """Each certified plan meets the pinned QP's rows (A z within [l, u]) to the QP's
-    tolerance, its u_0 is the pin, and its slacks are the least that do: shrinking any
-    positive one by 1 mm breaks a row."""
+    """Each certified plan meets every row of the pinned QP (A z within [l, u], independently
+    of the planner's own check) with no slack, and its u_0 is the proposal as the env applies
+    it (to the pin's band)."""
     sf, rows = certified_steps
     assert len(rows) >= 20
     for r in rows:
-        z, A, lo, up, L, cfg = r["z"], r["A"], r["lo"], r["up"], r["layout"], r["tol"]
+        z, A, lo, up, L = r["z"], r["A"], r["lo"], r["up"], r["layout"]
         Az = A @ z
-        assert np.all(Az >= lo - 1e-9) and np.all(Az <= up + 1e-9)
+        assert np.all(Az >= lo - CERTIFICATE_TOLERANCE)
+        assert np.all(Az <= up + CERTIFICATE_TOLERANCE)
+        assert np.all(z[L.road_slack:] == 0.0) and r["slack"] == 0.0
         box = slice(L.input_box, L.input_box + 2)
         assert np.all(up[box] - lo[box] <= 2 * PIN_BAND + 1e-12)  # u_0 pinned ...
-        np.testing.assert_allclose(z[L.inputs:L.inputs + 2], 0.5 * (lo[box] + up[box]))
-        assert r["slack"] <= cfg.refine_tolerance
-        for c in np.flatnonzero(z[L.road_slack:] > 1e-3)[:5] + L.road_slack:
-            less = z.copy()
-            less[c] -= 1e-3
-            Az = A @ less
-            assert np.any(Az < lo - 1e-6) or np.any(Az > up + 1e-6)
+        np.testing.assert_allclose(z[L.inputs:L.inputs + 2], r["u_prop"], atol=PIN_BAND)
 
 
-@pytest.mark.slow
+def test_least_slacks_are_the_least_that_meet_the_rows():
+    """On a candidate that needs slack (the pinned QP of a step, its road bound moved into the
+    plan), each positive slack is the least meeting its rows: 1 mm less breaks one."""
+    from smpc_gym.planning.certificate import pinned_candidate
+
+    env = gym.make("smpc_gym/StaticObstacle-v0")
+    sf = SafetyFilterAgent(LaneKeepingAgent(env), env)
+    obs, _ = env.reset(seed=10000)
+    for _ in range(3):
+        obs, *_ = env.step(sf.predict(obs)[0])
+    pl = sf.planners[0]
+    qp = pl.qp
+    L = qp.layout
+    X, U, _, _ = qp.split(pl.warm_state()[1])
+    qp.set_first_input(pin=U[0])  # the plan's own first input: it meets the rate rows
+    road = slice(L.road, L.road + 2 * qp.T, 2)  # the upper e_y rows: 0.3 m below the plan
+    qp.u[road] = X[1:, 4] - 0.3
+    z, slack = pinned_candidate(qp, X, U, np.zeros((2, 6)))
+    assert slack == pytest.approx(0.3, abs=1e-3)
+    A, lo, up, _ = qp.rebuild_matrices()
+    assert np.all(A @ z >= lo - 1e-9) and np.all(A @ z <= up + 1e-9)
+    positive = np.flatnonzero(z[L.road_slack:] > 1e-3) + L.road_slack
+    assert positive.size >= qp.T - 1
+    for c in positive[:10]:
+        less = z.copy()
+        less[c] -= 1e-3
+        assert np.any(A @ less < lo - 1e-6) or np.any(A @ less > up + 1e-6)
+
+
 def test_the_pinned_solve_agrees_where_a_certificate_spared_it(certified_steps):
     """Where the certificate passed a proposal, solving the pinned QP (the formulation without
     it, same step, same warm start) passes it too: the certificate is a sufficient test."""
@@ -124,7 +152,7 @@ def test_the_certificate_spares_most_solves_of_passing_steps():
         runs[certify] = (sf, np.array(actions))
     on, off = runs[True][0], runs[False][0]
     assert on.filter_counts == off.filter_counts == {"pass": 60}
-    assert on.planners[0].solver_counts["certified"] >= 0.7 * 59  # the first step: no plan
+    assert on.planners[0].solver_counts["certified"] >= 0.4 * 59  # the first step: no plan
     assert off.planners[0].solver_counts["certified"] == 0
     np.testing.assert_array_equal(runs[True][1], runs[False][1])
     assert sum(on.status_counts.values()) == 60

@@ -10,10 +10,11 @@ chance-constrained planner whether the SMPC problem stays feasible with that fir
    planner's p): the proposed action is returned unchanged, bit for bit. Such a plan is
    first looked for without a solve (``certify``, :mod:`smpc_gym.planning.certificate`):
    the shifted previous plan's inputs after ``u_prop``, open loop or under the LQR feedback,
-   rolled out through the QP's own rows; only when neither meets them is the pinned QP
-   solved. The certificate is sufficient, not necessary: on a given step it only spares
-   solves, never turns a pass into a modified step. The kept plan (the next step's guess)
-   is then the certificate's;
+   rolled out through the QP's own rows without slack; only when neither meets them is the
+   pinned QP solved. The certificate is sufficient, not necessary: a step the pinned solve
+   would pass is still passed (by the certificate or by the solve), and a certified step is
+   one whose problem is feasible without slack. The kept plan (the next step's guess) is
+   then the certificate's;
 2. **filtered**: otherwise the same problem with u_0 free and its input weight R replaced by
    the weighted distance ``||u_0 - u_prop||^2_W`` (the rest of the horizon keeps the
    planner's cost) gives the closest input whose plan is feasible; its u_0 is applied;

@@ -3,21 +3,26 @@
 The predictive safety filter asks, at every step, whether the tightened SMPC problem has a
 plan whose first input is the proposed one (u_0 pinned, :meth:`HorizonQP.set_first_input`).
 Any plan that meets every row of that problem answers "yes"; the QP solve is only one way to
-find one. The candidate checked here is the tube-MPC one: the proposed u_0, then the previous
-plan's inputs (shifted one step) corrected by the LQR feedback on the deviation from the
-previous plan's states,
+find one. The candidates checked here are tube-MPC ones: the proposed u_0, then the guess's
+inputs (the previous plan's, shifted one step), open loop or corrected by a feedback gain on
+the deviation from the linearisation trajectory ``X_ref`` (the states the guess's inputs
+give),
 
     u_k = clip(U_k + K (x_k - X_k)),  k = 1 .. T-1,
 
 clipped into the input box and the rate limits (eq. 3.9), and the states rolled out through
-the QP's own linearised dynamics rows (eq. 3.13a as written in ``Ax`` and ``l``): the
-candidate meets the initial-state, dynamics, box and rate rows by construction. Its slacks
-are the least that meet the road, comfort and obstacle rows (eq. 3.19-3.23, tightened). The
-planner takes the candidate as a certificate when those slacks and every other row's
-violation are within ``refine_tolerance``: the accuracy a solved plan is accepted at. (A solved
-plan of status "optimal" may carry slack up to ``slack_tolerance``, but the exact penalty
-keeps it at 0 where the problem allows; certificates accepted at that looser bound, step
-after step, ran along the tightened bounds' outside and collided in replayed traffic.)
+the QP's own linearised dynamics rows (eq. 3.13a as written in ``Ax`` and ``l``). The
+candidate meets the initial-state, dynamics and box rows and the rate rows from k = 1 by
+construction; rate row 0 (u_0 against the applied input) holds where the pin does. Its
+slacks are the least that meet the road, comfort and obstacle rows (eq. 3.19-3.23,
+tightened).
+
+The planner takes a candidate as a certificate only when it needs no slack and violates no
+row beyond :data:`CERTIFICATE_TOLERANCE` (rounding, not accuracy): it then meets every
+tightened constraint, as a solved plan of a feasible problem does (the exact slack penalty
+keeps those at zero slack). A looser test lets the kept plans ride along the outside of the
+tightened bounds step after step: accepting slack up to ``slack_tolerance`` (5 cm) made two
+replayed-traffic episodes collide that the pinned solve drives through.
 
 A certificate is sufficient, not necessary: when it fails, the pinned QP is solved as before.
 """
@@ -29,6 +34,10 @@ from numba import njit
 
 from ..vehicle.dynamics import NU, NX
 from .layout import RowOffsets
+
+CERTIFICATE_TOLERANCE = 1e-6
+"""Largest slack and row violation (m; rad, m/s, rad/s on other rows) a certificate may have:
+floating-point rounding of the rollout and of the env's rate clipping, nothing more."""
 
 
 @njit(cache=True)
@@ -94,8 +103,9 @@ def pinned_candidate(qp, X_ref: np.ndarray, U_ref: np.ndarray, gain: np.ndarray,
     are written for this step and whose u_0 is pinned) as its decision vector, and its largest
     slack (m).
 
-    ``X_ref`` (T+1, 6), ``U_ref`` (T, 2): the previous plan shifted one step (the reference the
-    feedback ``gain`` (2, 6), u = U + K (x - X), steers back to)."""
+    ``U_ref`` (T, 2): the guess's inputs (the previous plan shifted one step; ``U_ref[0]`` is
+    not used, u_0 is the pin); ``X_ref`` (T+1, 6): the linearisation trajectory, the reference
+    the feedback ``gain`` (2, 6), u = U + K (x - X), steers back to (zeros: open loop)."""
     L = qp.layout
     rows: RowOffsets = qp.index.rows
     z = np.zeros(L.n_vars)

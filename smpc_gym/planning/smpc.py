@@ -26,7 +26,7 @@ from ..vehicle.noise import default_mismatch
 from ..vehicle.params import VehicleParams
 from .assemble import Diagnostics, Model, Scene, stage_values
 from .backends import QPBackend, QPResult, solver, usable
-from .certificate import pinned_candidate
+from .certificate import CERTIFICATE_TOLERANCE, pinned_candidate
 from .obstacle_constraints import choose_side, traffic_side
 from .qp import BIG, HorizonQP
 from .settings import FORMS, Plan, PlannerInput, PlannerSettings
@@ -77,7 +77,8 @@ class SMPCPlanner:
         """(pin, target) of set_first_input, written into each QP a plan solves."""
         self._staged: tuple[float, QPBackend, dict] | None = None
         """(risk quantile, backend, diagnostics) of QP values a failed certificate wrote for
-        the step's guess, unpushed: the step's first solve at that quantile takes them."""
+        the step's guess, unpushed: the step's first solve takes them if it is at that
+        quantile (else they are dropped)."""
         self._fallback = settings.fallback  # this step's fallback chain (step(fallback=...))
         self.u_min, self.u_max = u_min, u_max
         if settings.sigma_w is not None:  # checked by PlannerSettings: 6x6, symmetric PSD
@@ -137,8 +138,8 @@ class SMPCPlanner:
             if weight is None:
                 raise ValueError("set_first_input(target=...) needs the distance weight")
             self.set_distance_weight(weight)
-        self._first_input = (None if pin is None else np.asarray(pin, float),
-                             None if target is None else np.asarray(target, float))
+        self._first_input = (None if pin is None else np.array(pin, dtype=float),
+                             None if target is None else np.array(target, dtype=float))
         self._dist_on = target is not None
 
     def set_distance_weight(self, weight: np.ndarray) -> None:
@@ -361,8 +362,9 @@ class SMPCPlanner:
         """The pinned first input's certificate (:mod:`.certificate`) at p as this step's plan
         (status "optimal", solver status "certified", no QP solve), or None when neither
         candidate (the guess's inputs after u_0 open loop, then under the LQR feedback on the
-        deviation from the linearisation trajectory) meets every row to within
-        ``refine_tolerance`` (its least slacks included)."""
+        deviation from the linearisation trajectory) meets every row without slack (to
+        :data:`~.certificate.CERTIFICATE_TOLERANCE`). The dual warm start stays the last
+        solve's multipliers, shifted along with the plan."""
         p = self.cfg.p
         backend, extra, Xl = self._write_stage(inp, Xg, Ug, risk_quantile(p), sides,
                                                push=False)
@@ -370,9 +372,9 @@ class SMPCPlanner:
         for gain in (self._no_gain, self._gain(inp.x0[VX])):  # open loop, then the LQR tube
             z, slack = pinned_candidate(qp, Xl, Ug, gain)
             violation = qp.violation(z)
-            # held to a solved plan's accuracy, not to the soft-plan threshold: a certificate
-            # kept within slack_tolerance step after step erodes the tightening's margin
-            if max(slack, violation) <= self.cfg.refine_tolerance:
+            # no slack: a certificate kept within slack_tolerance, step after step, erodes the
+            # tightening's margin (the module's docstring)
+            if max(slack, violation) <= CERTIFICATE_TOLERANCE:
                 break
         else:  # the step's first solve at p uses the values written here
             self._staged = (risk_quantile(p), backend, extra)
@@ -546,9 +548,10 @@ class SMPCPlanner:
         would have been "optimal" (the trial was soft for its own cost only) or would have
         failed (where the full chain brakes). ``certify`` (u_0 pinned by
         :meth:`set_first_input`): first check the pinned input's certificate
-        (:mod:`.certificate`: the pinned u_0, then the shifted previous plan under the LQR
-        feedback); if it meets every tightened row it is the plan (status "optimal", solver
-        status "certified", the solver event "certified") and no QP is solved."""
+        (:mod:`.certificate`: the pinned u_0, then the shifted previous plan's inputs, open
+        loop and, failing that, under the LQR feedback); if one meets every tightened row
+        without slack it is the plan (status "optimal", solver status "certified", the solver
+        event "certified") and no QP is solved."""
         if certify and self._first_input[0] is None:
             raise ValueError("step(certify=True) checks a pinned first input: call "
                              "set_first_input(pin=...) first")
