@@ -158,18 +158,6 @@ def test_the_certificate_spares_most_solves_of_passing_steps():
     assert sum(on.status_counts.values()) == 60
 
 
-def test_certify_needs_a_pinned_first_input():
-    env = gym.make("smpc_gym/StaticObstacle-v0")
-    sf = SafetyFilterAgent(LaneKeepingAgent(env), env)
-    obs, _ = env.reset(seed=0)
-    sf.predict(obs)
-    pl = sf.planners[0]
-    with pytest.raises(ValueError, match="pinned first input"):
-        pl.step(sf._planner_input(0, obs), certify=True)
-    with pytest.raises(ValueError, match="certify must be True or False"):
-        SafetyFilterAgent(LaneKeepingAgent(env), env, certify="yes")
-
-
 def test_a_failed_certificate_hands_its_qp_values_to_the_solve(monkeypatch):
     """A pass step the certificate cannot pass solves the values the check wrote: one stage
     pass per step either way (the lane keeper on StaticObstacle-v0, seed 10000, 60 steps)."""

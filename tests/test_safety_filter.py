@@ -337,6 +337,10 @@ def test_trial_steps_and_first_input_arguments_are_checked():
     obs, _ = env.reset(seed=0)
     sf.predict(obs)
     pl = sf.planners[0]
+    with pytest.raises(ValueError, match="pinned first input"):  # nothing to certify
+        pl.step(sf.inputs[0], certify=True)
+    with pytest.raises(ValueError, match="certify must be True or False"):
+        SafetyFilterAgent(LaneKeepingAgent(env), env, certify="yes")
     with pytest.raises(ValueError, match="distance weight"):
         pl.set_first_input(target=np.zeros(2))
     with pytest.raises(ValueError, match="fallback"):
