@@ -115,3 +115,16 @@ def pinned_candidate(qp, X_ref: np.ndarray, U_ref: np.ndarray, gain: np.ndarray,
     slack = _least_slacks(qp.A.indptr, qp.A.indices, qp.Ax, qp.l, qp.u, z, L.road_slack,
                           L.slack)
     return z, float(slack)
+
+
+def certificate(qp, X_ref: np.ndarray, U_ref: np.ndarray, gains) -> tuple[np.ndarray, float,
+                                                                          float] | None:
+    """The first candidate of ``qp`` (pinned u_0, values written) that needs no slack and
+    violates no row beyond :data:`CERTIFICATE_TOLERANCE`, trying the feedback ``gains`` (each
+    (2, 6)) in order: ``(z, largest slack, largest violation)``, or None when none does."""
+    for gain in gains:
+        z, slack = pinned_candidate(qp, X_ref, U_ref, gain)
+        violation = qp.violation(z)
+        if max(slack, violation) <= CERTIFICATE_TOLERANCE:
+            return z, slack, violation
+    return None

@@ -26,7 +26,7 @@ from ..vehicle.noise import default_mismatch
 from ..vehicle.params import VehicleParams
 from .assemble import Diagnostics, Model, Scene, stage_values
 from .backends import QPBackend, QPResult, solver, usable
-from .certificate import CERTIFICATE_TOLERANCE, pinned_candidate
+from .certificate import certificate
 from .obstacle_constraints import choose_side, traffic_side
 from .qp import BIG, HorizonQP
 from .settings import FORMS, Plan, PlannerInput, PlannerSettings
@@ -362,23 +362,18 @@ class SMPCPlanner:
         """The pinned first input's certificate (:mod:`.certificate`) at p as this step's plan
         (status "optimal", solver status "certified", no QP solve), or None when neither
         candidate (the guess's inputs after u_0 open loop, then under the LQR feedback on the
-        deviation from the linearisation trajectory) meets every row without slack (to
-        :data:`~.certificate.CERTIFICATE_TOLERANCE`). The dual warm start stays the last
+        deviation from the linearisation trajectory) meets every row without slack
+        (:func:`~.certificate.certificate`). The dual warm start stays the last
         solve's multipliers, shifted along with the plan."""
         p = self.cfg.p
         backend, extra, Xl = self._write_stage(inp, Xg, Ug, risk_quantile(p), sides,
                                                push=False)
         qp = backend.qp
-        for gain in (self._no_gain, self._gain(inp.x0[VX])):  # open loop, then the LQR tube
-            z, slack = pinned_candidate(qp, Xl, Ug, gain)
-            violation = qp.violation(z)
-            # no slack: a certificate kept within slack_tolerance, step after step, erodes the
-            # tightening's margin (the module's docstring)
-            if max(slack, violation) <= CERTIFICATE_TOLERANCE:
-                break
-        else:  # the step's first solve at p uses the values written here
+        found = certificate(qp, Xl, Ug, (self._no_gain, self._gain(inp.x0[VX])))
+        if found is None:  # the step's first solve at p uses the values written here
             self._staged = (risk_quantile(p), backend, extra)
             return None
+        z, slack, violation = found
         X, U, _, _ = qp.split(z)
         plan = Plan(states=X.copy(), inputs=U.copy(), status="optimal",
                     solver_status="certified", p_used=p, iterations=0,
