@@ -10,7 +10,7 @@ import smpc_gym  # noqa: F401
 from smpc_gym.agents import LaneKeepingAgent, SafetyFilterAgent, SMPCAgent
 from smpc_gym.envs.actuators import actuate
 from smpc_gym.envs.layout import EGO
-from smpc_gym.planning import smpc
+from smpc_gym.planning import certificate as certificate_module
 from smpc_gym.planning.certificate import CERTIFICATE_TOLERANCE
 from smpc_gym.planning.qp import PIN_BAND
 
@@ -42,7 +42,7 @@ def certified_steps():
     env = gym.make("smpc_gym/Crosswind-v0")
     policy = Proposals(env, 3, 0.02)
     sf = SafetyFilterAgent(policy, env)
-    real = smpc.pinned_candidate
+    real = certificate_module.pinned_candidate
     seen: list = []
 
     def keep(qp, X, U, gain):
@@ -54,7 +54,7 @@ def certified_steps():
     obs, _ = env.reset(seed=10002)
     sf.reset()
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(smpc, "pinned_candidate", keep)
+        mp.setattr(certificate_module, "pinned_candidate", keep)
         for _ in range(160):
             pl = sf.planners[0] if sf.planners else None
             before = dict(sf.stats)
