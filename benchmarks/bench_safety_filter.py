@@ -8,10 +8,9 @@ same seeds in one run (the agents' episodes interleaved per seed).
         [--ref REV] [--rev REV] [--by-outcome]
 
 Scenes are the suite's scenario presets (``HighwayReplay_heldout``, ``HighwayMerge``, ...);
-``ppo`` / ``sac`` are the shipped checkpoints of the scene (``HighwayReplay*``: those trained
-on ``HighwayReplay_train``; a ``*_heldout`` split: those of its ``*_train`` split), observed in
-their own layout; a scene without a checkpoint skips
-that agent. ``--ref REV`` runs the same episodes a second time with the package as it is at
+``ppo`` / ``sac`` are the checkpoints the benchmark suites run on the scene (their
+``checkpoints`` mappings: a ``*_heldout`` split runs those of its ``*_train`` split), observed
+in their own layout; a scene without a checkpoint skips that agent. ``--ref REV`` runs the same episodes a second time with the package as it is at
 git revision ``REV`` (``git archive`` into ``out/bench_cache/``), one worker process per
 side, the two sides alternating per episode (never both busy at once): an A/B in one run on
 one host state, with the seeds whose collision or bound-violation outcome differs listed.
@@ -84,19 +83,20 @@ class Timed:
 
 
 def _checkpoint(algo: str, scenario: str) -> str | None:
-    from smpc_gym.agents.rl import checkpoint_meta
+    """The checkpoint the benchmark suites run for ``algo`` on ``scenario`` (their
+    ``checkpoints`` mappings: a recording's held-out split runs the policy trained on its
+    training split), from the first suite that holds the scene: ``traffic.yaml``,
+    ``rl_heldout.yaml``, then the default suite; None where none runs it."""
+    from smpc_gym.benchmark.suite import load_suite
 
-    if scenario.startswith("HighwayReplay"):
-        base = "HighwayReplay_train"
-    else:  # a recording's held-out split runs the policy trained on its training split
-        base = scenario.removesuffix("_heldout") + ("_train" if scenario.endswith("_heldout")
-                                                    else "")
-    name = f"{algo}_{base}"
-    try:
-        checkpoint_meta(name)
-    except (FileNotFoundError, ValueError):
-        return None
-    return name
+    for path in (ROOT / "benchmarks" / "suites" / "traffic.yaml",
+                 ROOT / "benchmarks" / "suites" / "rl_heldout.yaml", None):
+        try:
+            suite = load_suite(path, agents=[algo], envs=[scenario])
+        except ValueError:  # the scene is not in this suite, or the agent has no checkpoint
+            continue
+        return suite.agents[algo]["checkpoints"].get(scenario)
+    return None
 
 
 class Worker:
