@@ -10,15 +10,15 @@ same seeds in one run (the agents' episodes interleaved per seed).
 Scenes are the suite's scenario presets (``HighwayReplay_heldout``, ``HighwayMerge``, ...);
 ``ppo`` / ``sac`` are the checkpoints the benchmark suites run on the scene (their
 ``checkpoints`` mappings: a ``*_heldout`` split runs those of its ``*_train`` split), observed
-in their own layout; a scene without a checkpoint skips that agent. ``--ref REV`` runs the
-same episodes a second time with the package as it is at git revision ``REV`` (``git
-archive`` into ``out/bench_cache/``), one worker process per side, the two sides alternating per episode (never both busy at once): an A/B in one run on
-one host state, with the seeds whose collision or bound-violation outcome differs listed.
-``--rev REV`` takes the measured side from a revision too (default: the checkout's package);
-either may also name a directory that holds a ``smpc_gym``. ``--by-outcome`` splits the passing
-steps into "certified" (the certificate passed the proposal, no QP solved) and "pass" (the
-pinned solve did). Every figure comes from this run;
-the first step of an episode (the single-horizon plan) is left out of the step times.
+in their own layout; a scene without a checkpoint skips that agent. ``--ref REV`` runs the same
+episodes a second time with the package as it is at git revision ``REV`` (``git archive`` into
+``out/bench_cache/``), one worker process per side, the two sides alternating per episode
+(never both busy at once): an A/B in one run on one host state, with the seeds whose collision
+or bound-violation outcome differs listed. ``--rev REV`` takes the measured side from a
+revision too (default: the checkout's package); either may also name a directory that holds a
+``smpc_gym``. ``--by-outcome`` splits the passing steps into "certified" (the certificate
+passed the proposal, no QP solved) and "pass" (the pinned solve did). Every figure comes from
+this run; the first step of an episode (the single-horizon plan) is left out of the step times.
 """
 
 from __future__ import annotations
