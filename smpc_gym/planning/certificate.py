@@ -20,9 +20,9 @@ tightened).
 The planner takes a candidate as a certificate only when it needs no slack and violates no
 row beyond :data:`CERTIFICATE_TOLERANCE` (rounding, not accuracy): it then meets every
 tightened constraint, as a solved plan of a feasible problem does (the exact slack penalty
-keeps those at zero slack). A looser test lets the kept plans ride along the outside of the
-tightened bounds step after step: accepting slack up to ``slack_tolerance`` (5 cm) made two
-replayed-traffic episodes collide that the pinned solve drives through.
+keeps those at zero slack). A looser test, slack up to ``slack_tolerance``, lets the kept
+plans ride along the outside of the tightened bounds step after step (docs/performance.md,
+section The safety filter's pass step).
 
 A certificate is sufficient, not necessary: when it fails, the pinned QP is solved as before.
 """
