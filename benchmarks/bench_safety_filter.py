@@ -17,7 +17,9 @@ episodes a second time with the package as it is at git revision ``REV`` (``git 
 or bound-violation outcome differs listed. ``--rev REV`` takes the measured side from a
 revision too (default: the checkout's package); either may also name a directory that holds a
 ``smpc_gym``. ``--by-outcome`` splits the passing steps into "certified" (the certificate
-passed the proposal, no QP solved) and "pass" (the pinned solve did). Every figure comes from
+passed the proposal, no QP solved) and "pass" (the pinned solve did), and gives each
+outcome's CPU time and QP solves per step (``SMPCPlanner.solves``, discarded trials
+included). Every figure comes from
 this run; the first step of an episode (the single-horizon plan) is left out of the step times.
 """
 
@@ -53,6 +55,7 @@ class Timed:
         self.agent = agent
         self.cpu: list[float] = []
         self.kinds: list[str] = []
+        self.solves: list[int] = []
 
     def reset(self):
         self.agent.reset()
@@ -64,10 +67,11 @@ class Timed:
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         stats = getattr(self.agent, "stats", None)
         before = dict(stats) if stats is not None else None
-        certified = self._certified()
+        certified, solves = self._certified(), self._solves()
         t = time.thread_time()
         out = self.agent.predict(obs, state, episode_start, deterministic)
         self.cpu.append(time.thread_time() - t)
+        self.solves.append(self._solves() - solves)
         if before is not None:
             changed = [k for k in stats if stats[k] != before.get(k, 0)]
             kind = changed[0] if changed else "?"
@@ -75,6 +79,14 @@ class Timed:
                 kind = "certified"  # a pass on the certificate, no QP solved
             self.kinds.append(kind)
         return out
+
+    def _solves(self) -> int:
+        """QP solves so far, discarded trials included (-1 per step for a package that does
+        not count them)."""
+        planners = getattr(self.agent, "planners", None)
+        if planners is None:
+            planners = [getattr(self.agent, "planner", None)]
+        return sum(getattr(p, "solves", -1) for p in planners if p is not None)
 
     def _certified(self) -> int:
         """Certified plans so far (the solver event; 0 for a package without it)."""
@@ -146,7 +158,7 @@ class Worker:
         if cell is None:
             return None
         env, built, timed = cell
-        timed.cpu, timed.kinds = [], []
+        timed.cpu, timed.kinds, timed.solves = [], [], []
         counts0 = dict(getattr(built, "status_counts", {}))
         d0 = len(getattr(built, "distances", []))
         ep = rollout(env, timed, seed, info_keys=INFO)
@@ -154,7 +166,7 @@ class Worker:
         plans = sum(counts.values()) - sum(counts0.values())
         return {"seed": seed, "steps": ep.length, "wall": list(ep.step_times[1:]),
                 "cpu": timed.cpu[1:],
-                "kinds": timed.kinds[1:], "plans": plans,
+                "kinds": timed.kinds[1:], "solves": timed.solves[1:], "plans": plans,
                 "distances": list(getattr(built, "distances", [])[d0:]),
                 **{k: bool(np.any(ep.infos[k])) for k in INFO}, "ret": float(ep.ret)}
 
@@ -250,11 +262,16 @@ def _row(scenario: str, agent: str, label: str, eps: list[dict], outcomes: bool)
              f"{sum(e['bound_violation'] for e in eps)}/{n} | "
              f"{np.mean([e['ret'] for e in eps]):.1f} | {plans}/{steps} |"]
     if outcomes and filt:
+        solves = [n for e in eps for n in e.get("solves", [-1] * len(e["cpu"]))]
         for kind in OUTCOMES:
             c = np.array([t for t, k in zip(cpu, kinds, strict=True) if k == kind])
-            if c.size:
-                lines.append(f"| | {kind} steps ({c.size}) | {label} | | | {np.median(c):.2f} | "
-                             f"{np.percentile(c, 99):.2f} | | | | | | | | |")
+            if not c.size:
+                continue
+            n = np.array([m for m, k in zip(solves, kinds, strict=True) if k == kind])
+            count = (f"; QP solves median {np.median(n):g}, max {n.max()}" if n.min() >= 0
+                     else "")
+            lines.append(f"| | {kind} steps ({c.size}{count}) | {label} | | | "
+                         f"{np.median(c):.2f} | {np.percentile(c, 99):.2f} | | | | | | | | |")
     return lines
 
 

@@ -154,6 +154,10 @@ def test_the_certificate_spares_most_solves_of_passing_steps():
     assert on.filter_counts == off.filter_counts == {"pass": 60}
     assert on.planners[0].solver_counts["certified"] >= 0.4 * 59  # the first step: no plan
     assert off.planners[0].solver_counts["certified"] == 0
+    # one QP solve per pass step without the certificate, none where it passed
+    assert off.planners[0].solves >= 59 + 2  # the single-horizon first step solves several
+    assert on.planners[0].solves == (off.planners[0].solves
+                                     - on.planners[0].solver_counts["certified"])
     np.testing.assert_array_equal(runs[True][1], runs[False][1])
     assert sum(on.status_counts.values()) == 60
 

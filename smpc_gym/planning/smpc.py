@@ -20,15 +20,15 @@ from collections import Counter
 
 import numpy as np
 
-from ..obstacles.geometry import enclosing_ellipse_axes
 from ..vehicle.dynamics import EY, NU, NX, VX, S, lpv_matrices, structural_pattern
 from ..vehicle.noise import default_mismatch
 from ..vehicle.params import VehicleParams
-from .assemble import Diagnostics, Model, Scene, stage_values
+from .assemble import Diagnostics, Model, stage_values
 from .backends import QPBackend, QPResult, solver, usable
+from .braking import braking_plan
 from .certificate import certificate
-from .obstacle_constraints import choose_side, traffic_side
 from .qp import BIG, HorizonQP
+from .scene import PassingSides, initial_guess, scene_of
 from .settings import FORMS, Plan, PlannerInput, PlannerSettings
 from .uncertainty import lqr_gain, risk_quantile
 
@@ -103,6 +103,11 @@ class SMPCPlanner:
             rd=np.asarray(settings.weights.rd, float), big=BIG, ego_half=self._ego_half,
             stretch=settings.ellipse_stretch, heading_margin=settings.heading_margin)
         self._eps = settings.eps  # the tolerance of the algorithm running
+        self._sides = PassingSides(settings, self.K, dt)
+        self.solves = 0
+        """QP solves run since construction (one per backend solve, whatever its solver
+        events), the discarded trials of :meth:`restore_warm_state` included: the work done,
+        where :attr:`counts` hold the plans kept."""
         self.counts: Counter[str] = Counter()
         """Plan statuses ("optimal", "soft", "lower_p", "brake"), one per planning call."""
         self.solver_counts: Counter[str] = Counter()
@@ -123,7 +128,7 @@ class SMPCPlanner:
         # and preconditioners set up from the next QP)
         for be in (*self._backends.values(), *self._dist_backends.values()):
             be.reset()
-        self._sides: list[tuple[float, float, int]] = []
+        self._sides.reset()
 
     def set_first_input(self, pin: np.ndarray | None = None, target: np.ndarray | None = None,
                         weight: np.ndarray | None = None) -> None:
@@ -163,13 +168,13 @@ class SMPCPlanner:
         from the same start and :attr:`counts` / :attr:`solver_counts` count only the steps
         that were kept."""
         return (self._prev, self._prev_z, self._prev_y, self.qp, self.backend,
-                list(self._sides), Counter(self.counts), Counter(self.solver_counts))
+                list(self._sides.remembered), Counter(self.counts), Counter(self.solver_counts))
 
     def restore_warm_state(self, state: tuple) -> None:
         """Go back to a :meth:`warm_state` (the QP solvers keep their adaptive step size)."""
         (self._prev, self._prev_z, self._prev_y, self.qp, self.backend, sides, counts,
          solver_counts) = state
-        self._sides = list(sides)
+        self._sides.remembered = list(sides)
         self.counts, self.solver_counts = Counter(counts), Counter(solver_counts)
 
     # --- pieces ---------------------------------------------------------------------------
@@ -213,33 +218,6 @@ class SMPCPlanner:
             self._gains[key] = lqr_gain(A[0], B[0], Q, R)
         return self._gains[key]
 
-    def _assign_sides(self, inp: PlannerInput, s_shift: float) -> np.ndarray:
-        sides = np.ones(self.K)
-        new: list[tuple[float, float, int]] = []
-        for j in range(self.K):
-            o = inp.obstacles[j]
-            if o[0] < 0.5:
-                continue
-            s_o, e_o = o[1], inp.x0[EY] + o[2]
-            if self.cfg.traffic:
-                cut_in = True if inp.cut_in is None else bool(inp.cut_in[j])
-                rule = traffic_side(s_o, e_o, o[3], o[5], o[6], inp.x0[EY], inp.ey_ref,
-                                    o[4], inp.x0[VX], cut_in)
-                if rule is not None:
-                    sides[j] = rule
-                    continue
-            prev = None
-            for ps, pe, side in self._sides:
-                if abs(ps - s_shift - s_o) < 6.0 and abs(pe - e_o) < 1.5:
-                    prev = side
-                    break
-            b = enclosing_ellipse_axes(o[5], o[6], self.cfg.ellipse_stretch)[1]
-            side = choose_side(e_o, b, inp.x0[EY], inp.ey_min, inp.ey_max, prev)
-            sides[j] = side
-            new.append((s_o + o[3] * self.dt, e_o + o[4] * self.dt, side))
-        self._sides = new
-        return sides
-
     def _iterate(self, inp: PlannerInput, Xg: np.ndarray, Ug: np.ndarray, zq: float,
                  sides: np.ndarray, warm: np.ndarray | None, warm_y: np.ndarray | None = None,
                  admm_iter: int | None = None):
@@ -255,6 +233,7 @@ class SMPCPlanner:
             warm = np.concatenate([warm[:L.obstacle_slack],
                                    np.zeros(L.n_vars - L.obstacle_slack)])
         res = backend.solve(warm, warm_y, admm_iter, self._eps)
+        self.solves += 1
         for event in res.events:
             self.solver_counts[event] += 1
         return res, extra
@@ -279,7 +258,7 @@ class SMPCPlanner:
                           gamma_obstacles=np.empty((K, T)), centers=np.empty((K, T, 2)),
                           axes=np.empty((K, T, 2)), road_bounds=np.empty((2, T)))
         Xl = np.array(Xg, dtype=float)  # the linearisation trajectory (the rollout is written in)
-        miss = stage_values(self._model, self._scene(inp), Xl,
+        miss = stage_values(self._model, scene_of(inp, self.cfg.forecast_correlation), Xl,
                             np.ascontiguousarray(Ug, dtype=float), Kfb, zq,
                             sides.astype(np.float64), order, qp.index, qp.values, out)
         if miss > 1e-12:  # a structural zero of the model was not one: say so, keep driving
@@ -294,46 +273,6 @@ class SMPCPlanner:
                          road_bounds=out.road_bounds, gamma_obstacles=out.gamma_obstacles,
                          normals=out.normals, rhs=out.rhs, obstacle_centers=out.centers,
                          obstacle_axes=out.axes, active=inp.obstacles[:, 0] > 0.5), Xl
-
-    def _scene(self, inp: PlannerInput) -> Scene:
-        """The step's input as the compiled pass reads it (arrays and floats of fixed types)."""
-        road_lo, road_hi = self._road_bounds(inp)
-        return Scene(x0=np.asarray(inp.x0, float), u_prev=np.asarray(inp.u_prev, float),
-                     obstacles=np.asarray(inp.obstacles, float),
-                     wind_mean=np.asarray(inp.wind_mean, float),
-                     wind_std=np.asarray(inp.wind_std, float), wind_ds=float(inp.wind_ds),
-                     curvature=np.asarray(inp.curvature, float),
-                     curvature_ds=float(inp.curvature_ds), road_lo=road_lo, road_hi=road_hi,
-                     road_ds=float(inp.road_ds), ey_ref=float(inp.ey_ref),
-                     v_ref=float(inp.v_ref), forecast_error=self._forecast_error(inp))
-
-    @staticmethod
-    def _road_bounds(inp: PlannerInput) -> tuple[np.ndarray, np.ndarray]:
-        """The e_y bounds along the road ahead (constant ``ey_min`` / ``ey_max`` without a
-        preview), as float arrays of one grid."""
-        if inp.ey_min_ahead is None or inp.ey_max_ahead is None:
-            return np.array([float(inp.ey_min)]), np.array([float(inp.ey_max)])
-        lo = np.asarray(inp.ey_min_ahead, dtype=float)
-        hi = np.asarray(inp.ey_max_ahead, dtype=float)
-        if lo.ndim != 1 or lo.shape != hi.shape or lo.size == 0:
-            raise ValueError(f"ey_min_ahead and ey_max_ahead must be 1-D arrays of one length,"
-                             f" got shapes {lo.shape} and {hi.shape}")
-        return lo, hi
-
-    def _forecast_error(self, inp: PlannerInput) -> np.ndarray:
-        if not self.cfg.forecast_correlation or inp.forecast_error is None:
-            return np.zeros(0)
-        return np.asarray(inp.forecast_error, dtype=float)
-
-    def _initial_guess(self, inp: PlannerInput) -> tuple[np.ndarray, np.ndarray]:
-        T = self.T
-        X = np.zeros((T + 1, NX))
-        v = max(inp.x0[VX], 1.0)
-        X[:, VX] = v
-        X[:, EY] = inp.ey_ref
-        X[:, S] = v * self.dt * np.arange(T + 1)
-        X[0] = inp.x0
-        return X, np.zeros((T, NU))
 
     def _usable(self, res: QPResult) -> bool:
         """Converged, or stopped at an iteration budget with every constraint met to within
@@ -438,7 +377,7 @@ class SMPCPlanner:
                 best[0].status = "lower_p"
                 plan, z, y = best
         if plan.status == "failed" and "brake" in self._fallback:
-            plan = self._braking_plan(inp, plan, t0)
+            plan = braking_plan(inp, plan, self._gain(inp.x0[VX]), self.params, self.dt, t0)
             z = None
         plan.solve_time = time.perf_counter() - t0  # every solve of the call, chain included
         self.counts[plan.status] += 1
@@ -477,27 +416,6 @@ class SMPCPlanner:
         order = np.flatnonzero(inp.obstacles[:, 0] > 0.5)
         return order if order.size else np.array([-1])
 
-    def _braking_plan(self, inp: PlannerInput, failed: Plan, t0: float) -> Plan:
-        """Fallback when no QP solution exists: brake as hard as the jerk limit allows and
-        steer by the LQR lane keeper toward the reference, or ``inp.ey_brake`` when given
-        (holding a steering angle while braking would drive a circle off the road)."""
-        T, dt, prm = self.T, self.dt, self.params
-        U = np.zeros((T, NU))
-        dx = inp.x0.copy()
-        dx[VX], dx[S] = 0.0, 0.0
-        dx[EY] -= inp.ey_ref if inp.ey_brake is None else inp.ey_brake
-        U[:, 0] = float(np.clip((self._gain(inp.x0[VX]) @ dx)[0], -prm.delta_max,
-                                prm.delta_max))
-        a = inp.u_prev[1] - prm.a_rate_max * dt * (np.arange(T) + 1)
-        U[:, 1] = np.maximum(a, prm.a_min)
-        X = np.repeat(inp.x0[None], T + 1, axis=0)
-        v = np.maximum(inp.x0[VX] + np.cumsum(np.r_[0.0, U[:, 1]]) * dt, 0.0)
-        X[:, VX] = v
-        X[:, S] = np.cumsum(np.r_[0.0, v[:-1]]) * dt
-        failed.states, failed.inputs, failed.status = X, U, "brake"
-        failed.solve_time = time.perf_counter() - t0
-        return failed
-
     # --- the two algorithms ---------------------------------------------------------------
     def plan_single_horizon(self, inp: PlannerInput) -> Plan:
         """Single horizon (thesis 3.2, Algorithm 1): from the centre line at constant speed,
@@ -512,14 +430,15 @@ class SMPCPlanner:
             self._eps = self.cfg.eps
 
     def _single_horizon(self, inp: PlannerInput, t0: float) -> Plan:
-        sides = self._assign_sides(inp, 0.0)
-        Xg, Ug = self._initial_guess(inp)
+        sides = self._sides.assign(inp, 0.0)
+        Xg, Ug = initial_guess(inp, self.T, self.dt)
         cfg = self.cfg
         nominal, z, y = self._run(inp, Xg, Ug, 0.5, sides, None, cfg.sh_max_iterations,
                                   cfg.sh_tolerance, t0)
         self.nominal = nominal
         if nominal.status == "failed" and "brake" in self._fallback:
-            nominal = self._braking_plan(inp, nominal, t0)
+            nominal = braking_plan(inp, nominal, self._gain(inp.x0[VX]), self.params, self.dt,
+                                   t0)
             z = None
         if cfg.p == 0.5 or nominal.status in ("failed", "brake"):
             self.counts[nominal.status] += 1
@@ -577,7 +496,7 @@ class SMPCPlanner:
             order = self._order(inp)
             warm_y = self._qp_for(order.size).shifted_dual(
                 y, k_prev, np.array_equal(order, order_prev))
-        sides = self._assign_sides(inp, ds)
+        sides = self._sides.assign(inp, ds)
         if certify and not self._dist_on:
             plan = self._certified(inp, Xg, Ug, sides, warm_y, t0)
             if plan is not None:
