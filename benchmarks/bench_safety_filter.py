@@ -55,7 +55,7 @@ class Timed:
         self.agent = agent
         self.cpu: list[float] = []
         self.kinds: list[str] = []
-        self.solves: list[int] = []
+        self.solves: list[float] = []
 
     def reset(self):
         self.agent.reset()
@@ -80,13 +80,13 @@ class Timed:
             self.kinds.append(kind)
         return out
 
-    def _solves(self) -> int:
-        """QP solves so far, discarded trials included (-1 per step for a package that does
-        not count them)."""
-        planners = getattr(self.agent, "planners", None)
-        if planners is None:
-            planners = [getattr(self.agent, "planner", None)]
-        return sum(getattr(p, "solves", -1) for p in planners if p is not None)
+    def _solves(self) -> float:
+        """QP solves so far, discarded trials included (NaN for a package that does not
+        count them)."""
+        planners = getattr(self.agent, "planners", [])
+        if not all(hasattr(p, "solves") for p in planners):
+            return float("nan")
+        return sum(p.solves for p in planners)
 
     def _certified(self) -> int:
         """Certified plans so far (the solver event; 0 for a package without it)."""
@@ -262,14 +262,14 @@ def _row(scenario: str, agent: str, label: str, eps: list[dict], outcomes: bool)
              f"{sum(e['bound_violation'] for e in eps)}/{n} | "
              f"{np.mean([e['ret'] for e in eps]):.1f} | {plans}/{steps} |"]
     if outcomes and filt:
-        solves = [n for e in eps for n in e.get("solves", [-1] * len(e["cpu"]))]
+        solves = [n for e in eps for n in e["solves"]]
         for kind in OUTCOMES:
             c = np.array([t for t, k in zip(cpu, kinds, strict=True) if k == kind])
             if not c.size:
                 continue
             n = np.array([m for m, k in zip(solves, kinds, strict=True) if k == kind])
-            count = (f"; QP solves median {np.median(n):g}, max {n.max()}" if n.min() >= 0
-                     else "")
+            count = ("" if np.isnan(n).any()
+                     else f"; QP solves median {np.median(n):g}, max {n.max():g}")
             lines.append(f"| | {kind} steps ({c.size}{count}) | {label} | | | "
                          f"{np.median(c):.2f} | {np.percentile(c, 99):.2f} | | | | | | | | |")
     return lines
