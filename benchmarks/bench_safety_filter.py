@@ -16,11 +16,13 @@ episodes a second time with the package as it is at git revision ``REV`` (``git 
 (never both busy at once): an A/B in one run on one host state, with the seeds whose collision
 or bound-violation outcome differs listed. ``--rev REV`` takes the measured side from a
 revision too (default: the checkout's package); either may also name a directory that holds a
-``smpc_gym``. ``--by-outcome`` splits the passing steps into "certified" (the certificate
-passed the proposal, no QP solved) and "pass" (the pinned solve did), and gives each
-outcome's CPU time and QP solves per step (``SMPCPlanner.solves``, discarded trials
-included). Every figure comes from
-this run; the first step of an episode (the single-horizon plan) is left out of the step times.
+``smpc_gym``. An SMPC or a filter takes :class:`~smpc_gym.planning.PlannerSettings` fields
+after ``@`` (``ppo+filter@horizon=40``, pairs joined by ``:``), so two settings of one filter
+run side by side on the same seeds. ``--by-outcome`` splits the passing steps into
+"certified" (the certificate passed the proposal, no QP solved) and "pass" (the pinned solve
+did), and gives each outcome's CPU time and QP solves per step (``SMPCPlanner.solves``,
+discarded trials included). Every figure comes from this run; the first step of an episode
+(the single-horizon plan) is left out of the step times.
 """
 
 from __future__ import annotations
@@ -94,6 +96,23 @@ class Timed:
                    for p in getattr(self.agent, "planners", []))
 
 
+def planner_settings(agent: str) -> tuple[str, dict]:
+    """``"ppo+filter@horizon=40:p=0.8"`` -> ``("ppo+filter", {"horizon": 40, "p": 0.8})``:
+    the agent's name and the :class:`~smpc_gym.planning.PlannerSettings` fields of its SMPC
+    (the filter's, or the SMPC's own), values read as YAML scalars."""
+    import yaml
+
+    name, _, rest = agent.partition("@")
+    settings = {}
+    for item in filter(None, rest.split(":")):
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise ValueError(f"{agent!r}: planner settings go as key=value pairs joined by "
+                             f"':' after '@' (e.g. ppo+filter@horizon=40), got {item!r}")
+        settings[key] = yaml.safe_load(value)
+    return name, settings
+
+
 def _checkpoint(algo: str, scenario: str) -> str | None:
     """The checkpoint the benchmark suites run for ``algo`` on ``scenario`` (their
     ``checkpoints`` mappings: a recording's held-out split runs the policy trained on its
@@ -131,7 +150,12 @@ class Worker:
 
         _, spec = scenario_entry(scenario)
         env = gym.make(spec["id"], **spec["kwargs"])
-        inner = agent.removesuffix("+filter")
+        name, settings = planner_settings(agent)
+        filtered = name.endswith("+filter")
+        inner = name.removesuffix("+filter")
+        if settings and not (filtered or inner == "smpc"):
+            raise ValueError(f"{agent!r}: planner settings (after '@') need an SMPC or a "
+                             "filter")
         if inner in ("ppo", "sac"):
             ck = _checkpoint(inner, scenario)
             if ck is None:
@@ -142,10 +166,10 @@ class Worker:
         elif inner == "lane_keeping":
             policy = LaneKeepingAgent(env)
         elif inner == "smpc":
-            policy = SMPCAgent(env)
+            policy = SMPCAgent(env, **({} if filtered else settings))
         else:
             raise ValueError(f"unknown agent {agent!r}")
-        built = SafetyFilterAgent(policy, env) if agent.endswith("+filter") else policy
+        built = SafetyFilterAgent(policy, env, **settings) if filtered else policy
         timed = Timed(built)
         rollout(env, timed, 95999)  # compile the kernels and load the policy outside the timing
         self.cells[key] = (env, built, timed)
@@ -249,7 +273,7 @@ def _row(scenario: str, agent: str, label: str, eps: list[dict], outcomes: bool)
     kinds = [k for e in eps for k in e["kinds"]]
     n, steps = len(eps), sum(e["steps"] for e in eps)
     plans = sum(e["plans"] for e in eps)
-    filt = agent.endswith("+filter")
+    filt = planner_settings(agent)[0].endswith("+filter")
     mod = f"{np.mean([k not in PASSED for k in kinds]):.1%}" if filt else "-"
     fb = f"{np.mean([k == 'fallback' for k in kinds]):.1%}" if filt else "-"
     dist = [d for e in eps for d in e["distances"]]
@@ -282,7 +306,9 @@ def main() -> None:
     ap.add_argument("--envs", default="StaticObstacle,Crosswind",
                     help="scenario presets, comma-separated")
     ap.add_argument("--agents", default="smpc,ppo+filter,lane_keeping+filter",
-                    help="smpc, ppo, sac, lane_keeping, each optionally +filter")
+                    help="smpc, ppo, sac, lane_keeping, each optionally +filter; an SMPC or "
+                         "filter may take planner settings after '@' (smpc@horizon=40, "
+                         "ppo+filter@horizon=40:p=0.8)")
     ap.add_argument("--ref", help="git revision to run the same episodes with (A/B)")
     ap.add_argument("--rev", help="git revision of the measured side (default: the checkout)")
     ap.add_argument("--by-outcome", action="store_true",
