@@ -6,6 +6,7 @@ same seeds in one run (the agents' episodes interleaved per seed).
     python benchmarks/bench_safety_filter.py [--seeds 10] [--start 10000]
         [--envs StaticObstacle,Crosswind] [--agents smpc,ppo+filter,lane_keeping+filter]
         [--ref REV] [--rev REV] [--by-outcome]
+    python benchmarks/bench_safety_filter.py --agents ppo+filter,ppo+filter@horizon=40
 
 Scenes are the suite's scenario presets (``HighwayReplay_heldout``, ``HighwayMerge``, ...);
 ``ppo`` / ``sac`` are the checkpoints the benchmark suites run on the scene (their
@@ -83,9 +84,11 @@ class Timed:
         return out
 
     def _solves(self) -> float:
-        """QP solves so far, discarded trials included (NaN for a package that does not
-        count them)."""
-        planners = getattr(self.agent, "planners", [])
+        """QP solves so far, discarded trials included: the agent's planners and, behind a
+        filter, those of the policy it wraps (an SMPC); NaN for a package that does not count
+        them."""
+        planners = [*getattr(self.agent, "planners", []),
+                    *getattr(getattr(self.agent, "policy", None), "planners", [])]
         if not all(hasattr(p, "solves") for p in planners):
             return float("nan")
         return sum(p.solves for p in planners)
@@ -98,8 +101,11 @@ class Timed:
 
 def planner_settings(agent: str) -> tuple[str, dict]:
     """``"ppo+filter@horizon=40:p=0.8"`` -> ``("ppo+filter", {"horizon": 40, "p": 0.8})``:
-    the agent's name and the :class:`~smpc_gym.planning.PlannerSettings` fields of its SMPC
-    (the filter's, or the SMPC's own), values read as YAML scalars."""
+    the agent's name and the keyword arguments of its SMPC agent: the filter's
+    (:class:`~smpc_gym.agents.SafetyFilterAgent`: ``certify``, ``filter_weight`` and the
+    :class:`~smpc_gym.planning.PlannerSettings` fields) or the SMPC's own. Values are read as
+    YAML scalars (``true``, ``40``, ``0.8``; write ``1.0e-4``, as YAML reads ``1e-4`` as a
+    string)."""
     import yaml
 
     name, _, rest = agent.partition("@")
@@ -271,7 +277,7 @@ def _ms(x) -> np.ndarray:
 def _row(scenario: str, agent: str, label: str, eps: list[dict], outcomes: bool) -> list[str]:
     cpu, wall = _ms([t for e in eps for t in e["cpu"]]), _ms([t for e in eps for t in e["wall"]])
     kinds = [k for e in eps for k in e["kinds"]]
-    n, steps = len(eps), sum(e["steps"] for e in eps)
+    n_eps, steps = len(eps), sum(e["steps"] for e in eps)
     plans = sum(e["plans"] for e in eps)
     filt = planner_settings(agent)[0].endswith("+filter")
     mod = f"{np.mean([k not in PASSED for k in kinds]):.1%}" if filt else "-"
@@ -281,19 +287,19 @@ def _row(scenario: str, agent: str, label: str, eps: list[dict], outcomes: bool)
     lines = [f"| {scenario} | {agent} | {label} | {np.median(wall):.2f} | "
              f"{np.percentile(wall, 99):.2f} | {np.median(cpu):.2f} | "
              f"{np.percentile(cpu, 99):.2f} | {mod} | {fb} | {change} | "
-             f"{sum(e['collision'] for e in eps)}/{n} | "
-             f"{sum(e['collision_at_fault'] for e in eps)}/{n} | "
-             f"{sum(e['bound_violation'] for e in eps)}/{n} | "
+             f"{sum(e['collision'] for e in eps)}/{n_eps} | "
+             f"{sum(e['collision_at_fault'] for e in eps)}/{n_eps} | "
+             f"{sum(e['bound_violation'] for e in eps)}/{n_eps} | "
              f"{np.mean([e['ret'] for e in eps]):.1f} | {plans}/{steps} |"]
     if outcomes and filt:
-        solves = [n for e in eps for n in e["solves"]]
+        solves = [m for e in eps for m in e["solves"]]
         for kind in OUTCOMES:
             c = np.array([t for t, k in zip(cpu, kinds, strict=True) if k == kind])
             if not c.size:
                 continue
-            n = np.array([m for m, k in zip(solves, kinds, strict=True) if k == kind])
-            count = ("" if np.isnan(n).any()
-                     else f"; QP solves median {np.median(n):g}, max {n.max():g}")
+            per_step = np.array([m for m, k in zip(solves, kinds, strict=True) if k == kind])
+            count = ("" if np.isnan(per_step).any() else
+                     f"; QP solves median {np.median(per_step):g}, max {per_step.max():g}")
             lines.append(f"| | {kind} steps ({c.size}{count}) | {label} | | | "
                          f"{np.median(c):.2f} | {np.percentile(c, 99):.2f} | | | | | | | | |")
     return lines
@@ -312,17 +318,29 @@ def main() -> None:
     ap.add_argument("--ref", help="git revision to run the same episodes with (A/B)")
     ap.add_argument("--rev", help="git revision of the measured side (default: the checkout)")
     ap.add_argument("--by-outcome", action="store_true",
-                    help="CPU time per step outcome (pass / filtered / fallback) too")
+                    help="CPU time and QP solves per step outcome (certified / pass / "
+                         "filtered / fallback) too")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
         serve()
         return
+    scenes, agents = args.envs.split(","), args.agents.split(",")
+    for agent in agents:  # refused before any episode runs, not once per episode
+        try:
+            name, settings = planner_settings(agent)
+        except ValueError as e:
+            ap.error(str(e))
+        inner = name.removesuffix("+filter")
+        if inner not in ("smpc", "ppo", "sac", "lane_keeping"):
+            ap.error(f"unknown agent {agent!r}: smpc, ppo, sac or lane_keeping, each "
+                     "optionally +filter")
+        if settings and not (name.endswith("+filter") or inner == "smpc"):
+            ap.error(f"{agent!r}: settings after '@' need an SMPC or a filter")
     sides = [Side("this" if args.rev is None else args.rev,
                   None if args.rev is None else package_at(args.rev))]
     if args.ref:
         sides.append(Side(args.ref, package_at(args.ref)))
-    scenes, agents = args.envs.split(","), args.agents.split(",")
     seeds = range(args.start, args.start + args.seeds)
     results: dict[tuple[str, str, str], list[dict]] = {}
     failed: set[tuple[str, str, int]] = set()  # episodes that raised on some side

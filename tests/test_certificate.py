@@ -140,13 +140,15 @@ def test_the_certificate_spares_most_solves_of_passing_steps():
     the obstacle): most passing steps are certified, so no QP is solved there; without the
     certificate none is, and the applied actions are the same (passes are bit for bit)."""
     env = gym.make("smpc_gym/StaticObstacle-v0")
-    runs = {}
+    runs, first = {}, {}
     for certify in (True, False):
         sf = SafetyFilterAgent(LaneKeepingAgent(env), env, certify=certify)
         obs, _ = env.reset(seed=10000)
         actions = []
-        for _ in range(60):
+        for i in range(60):
             a, _ = sf.predict(obs)
+            if i == 0:  # the single-horizon plan of the first step
+                first[certify] = sf.planners[0].solves
             actions.append(a)
             obs, *_ = env.step(a)
         runs[certify] = (sf, np.array(actions))
@@ -155,9 +157,9 @@ def test_the_certificate_spares_most_solves_of_passing_steps():
     assert on.planners[0].solver_counts["certified"] >= 0.4 * 59  # the first step: no plan
     assert off.planners[0].solver_counts["certified"] == 0
     # one QP solve per pass step without the certificate, none where it passed
-    assert off.planners[0].solves >= 59 + 2  # the single-horizon first step solves several
-    assert on.planners[0].solves == (off.planners[0].solves
-                                     - on.planners[0].solver_counts["certified"])
+    assert first[True] == first[False] >= 2
+    assert off.planners[0].solves - first[False] == 59
+    assert on.planners[0].solves - first[True] == 59 - on.planners[0].solver_counts["certified"]
     np.testing.assert_array_equal(runs[True][1], runs[False][1])
     assert sum(on.status_counts.values()) == 60
 

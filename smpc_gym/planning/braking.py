@@ -19,7 +19,8 @@ def braking_plan(inp: PlannerInput, failed: Plan, gain: np.ndarray, params: Vehi
     ``inp.ey_brake`` when given, clipped to ``delta_max`` and held (holding the steering angle
     of the moment while braking would drive a circle off the road). The states are the
     braking profile along the present lateral state (a prediction for plotting, not a
-    rollout); ``t0``: the step's start (``time.perf_counter``) for ``solve_time``."""
+    rollout) over the horizon of ``failed.inputs`` (T, 2); ``dt``: the control step (s);
+    ``t0``: the step's start (``time.perf_counter``) for ``solve_time``."""
     T = failed.inputs.shape[0]
     U = np.zeros((T, NU))
     dx = np.array(inp.x0, dtype=float)

@@ -45,8 +45,9 @@ def scene_of(inp: PlannerInput, forecast_correlation: bool) -> Scene:
 
 
 def initial_guess(inp: PlannerInput, T: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """The single-horizon algorithm's first guess (thesis 3.2): the reference line at the
-    present speed (at least 1 m/s), zero inputs. States (T+1, 6), inputs (T, 2)."""
+    """The single-horizon algorithm's first guess (thesis 3.2): ``x0`` at step 0, then the
+    reference line at the present speed (at least 1 m/s) over ``T`` steps of ``dt`` (s), zero
+    inputs. States (T+1, 6), inputs (T, 2)."""
     X = np.zeros((T + 1, NX))
     v = max(inp.x0[VX], 1.0)
     X[:, VX] = v
@@ -65,7 +66,8 @@ class PassingSides:
     def __init__(self, settings: PlannerSettings, n_obstacles: int, dt: float):
         self.cfg, self.K, self.dt = settings, int(n_obstacles), float(dt)
         self.remembered: list[tuple[float, float, int]] = []
-        """(s, e_y, side) of each obstacle passed at the last step, moved on by one step."""
+        """(s [m], e_y [m], side) of each obstacle passed at the last step, moved on by one
+        step."""
 
     def reset(self) -> None:
         """Forget the sides (new episode)."""
