@@ -21,7 +21,8 @@ __version__ = "0.1.0"
 register_envs()
 
 _LAZY = {"SMPCAgent": "agents", "MPCAgent": "agents", "LaneKeepingAgent": "agents",
-         "RLAgent": "agents", "load_rl_agent": "agents", "rollout": "envs.rollout",
+         "RLAgent": "agents", "load_rl_agent": "agents", "SafetyFilterAgent": "agents",
+         "rollout": "envs.rollout",
          "Episode": "envs.rollout", "resolve_scenario": "benchmark.suite",
          "resolve_agent": "benchmark.suite"}
 

@@ -69,11 +69,19 @@ def test_empty_override_is_refused(flag):
 
 
 def test_public_names_import_from_the_package_and_agents():
-    from smpc_gym import LaneKeepingAgent, MPCAgent, SMPCAgent, load_rl_agent, rollout
+    from smpc_gym import (
+        LaneKeepingAgent,
+        MPCAgent,
+        SafetyFilterAgent,
+        SMPCAgent,
+        load_rl_agent,
+        rollout,
+    )
+    from smpc_gym.agents import SafetyFilterAgent as sfa
     from smpc_gym.agents import load_rl_agent as lra
     from smpc_gym.agents import rollout as ro
 
-    assert lra is load_rl_agent and ro is rollout
+    assert lra is load_rl_agent and ro is rollout and sfa is SafetyFilterAgent
     assert {SMPCAgent, MPCAgent, LaneKeepingAgent}
     env = smpc_gym.make("crosswind_bus", obstacles=[])
     assert env.unwrapped.config.params.name == "bus" and env.spec.id == "smpc_gym/Crosswind-v1"
