@@ -119,6 +119,32 @@ def planner_settings(agent: str) -> tuple[str, dict]:
     return name, settings
 
 
+AGENT_KEYWORDS = ("tracking", "vehicle", "lane_choice", "algorithm", "dt")
+"""Keyword arguments of an SMPC agent besides the planner settings."""
+FILTER_KEYWORDS = ("certify", "filter_weight")
+"""Those a safety filter adds."""
+
+
+def settings_problem(settings: dict, filtered: bool) -> str | None:
+    """Why ``settings`` (from :func:`planner_settings`) cannot build the agent, or None: an
+    unknown key, or a :class:`~smpc_gym.planning.PlannerSettings` field's value it refuses."""
+    from dataclasses import fields
+
+    from smpc_gym.planning import PlannerSettings
+
+    planner = {f.name for f in fields(PlannerSettings)}
+    allowed = planner | set(AGENT_KEYWORDS) | (set(FILTER_KEYWORDS) if filtered else set())
+    unknown = sorted(set(settings) - allowed)
+    if unknown:
+        return (f"unknown setting(s) {', '.join(unknown)}: PlannerSettings fields, "
+                f"{', '.join(AGENT_KEYWORDS)}" + (", certify, filter_weight" if filtered else ""))
+    try:
+        PlannerSettings(**{k: v for k, v in settings.items() if k in planner})
+    except (TypeError, ValueError) as e:
+        return str(e)
+    return None
+
+
 def _checkpoint(algo: str, scenario: str) -> str | None:
     """The checkpoint the benchmark suites run for ``algo`` on ``scenario`` (their
     ``checkpoints`` mappings: a recording's held-out split runs the policy trained on its
@@ -306,7 +332,8 @@ def _row(scenario: str, agent: str, label: str, eps: list[dict], outcomes: bool)
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--seeds", type=int, default=10, help="number of evaluation seeds")
     ap.add_argument("--start", type=int, default=10000, help="first seed")
     ap.add_argument("--envs", default="StaticObstacle,Crosswind",
@@ -337,6 +364,9 @@ def main() -> None:
                      "optionally +filter")
         if settings and not (name.endswith("+filter") or inner == "smpc"):
             ap.error(f"{agent!r}: settings after '@' need an SMPC or a filter")
+        problem = settings_problem(settings, name.endswith("+filter"))
+        if problem:
+            ap.error(f"{agent!r}: {problem}")
     sides = [Side("this" if args.rev is None else args.rev,
                   None if args.rev is None else package_at(args.rev))]
     if args.ref:
@@ -397,6 +427,8 @@ def main() -> None:
     if failed:
         print(f"\n{len(failed)} episodes failed on a side (named above); the cells above hold "
               "each side's completed episodes")
+        if not results:
+            sys.exit("every episode failed")
 
 
 if __name__ == "__main__":

@@ -47,3 +47,10 @@ def test_outcome_rows_give_solves_only_where_they_were_counted(bench):
     assert "fallback steps (1; QP solves median 3, max 3)" in rows[4]
     old = bench._row("Crosswind", "ppo+filter", "ref", [_episode([float("nan")] * 4)], True)
     assert "fallback steps (1) |" in old[4] and "QP solves" not in "".join(old)
+
+
+def test_unknown_settings_and_refused_values_are_named(bench):
+    assert bench.settings_problem({"horizon": 40, "certify": False}, filtered=True) is None
+    assert "unknown setting(s) horizn" in bench.settings_problem({"horizn": 40}, True)
+    assert "certify" in bench.settings_problem({"certify": False}, filtered=False)
+    assert "horizon" in bench.settings_problem({"horizon": "abc"}, True)
