@@ -136,8 +136,9 @@ def settings_problem(settings: dict, filtered: bool) -> str | None:
     allowed = planner | set(AGENT_KEYWORDS) | (set(FILTER_KEYWORDS) if filtered else set())
     unknown = sorted(set(settings) - allowed)
     if unknown:
+        keywords = AGENT_KEYWORDS + (FILTER_KEYWORDS if filtered else ())
         return (f"unknown setting(s) {', '.join(unknown)}: PlannerSettings fields, "
-                f"{', '.join(AGENT_KEYWORDS)}" + (", certify, filter_weight" if filtered else ""))
+                f"{', '.join(keywords)}")
     try:
         PlannerSettings(**{k: v for k, v in settings.items() if k in planner})
     except (TypeError, ValueError) as e:
@@ -182,12 +183,9 @@ class Worker:
 
         _, spec = scenario_entry(scenario)
         env = gym.make(spec["id"], **spec["kwargs"])
-        name, settings = planner_settings(agent)
+        name, settings = planner_settings(agent)  # checked by main() before any episode
         filtered = name.endswith("+filter")
         inner = name.removesuffix("+filter")
-        if settings and not (filtered or inner == "smpc"):
-            raise ValueError(f"{agent!r}: planner settings (after '@') need an SMPC or a "
-                             "filter")
         if inner in ("ppo", "sac"):
             ck = _checkpoint(inner, scenario)
             if ck is None:
