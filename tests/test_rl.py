@@ -425,3 +425,36 @@ def test_a_policy_refuses_an_observation_of_another_layout_naming_both():
     with pytest.raises(ValueError, match=r"shape \(2, 3, 379\)"):
         agent.predict(np.zeros((2, 3, 379), np.float32))
     assert agent.predict(np.zeros((2, 379), np.float32))[0].shape == (2, 2)
+
+
+def test_an_extended_run_records_every_budget_in_its_command(tmp_path):
+    """A run continued with ``extend`` records the budgets it went through, and its command
+    chains the first invocation with one ``--extend`` per larger budget (a single command
+    with the last budget would train another run: the learning rate's decay follows the
+    budget)."""
+    import json
+    from types import SimpleNamespace
+
+    pytest.importorskip("stable_baselines3")
+    from smpc_gym.agents.training import TrainingRun
+
+    first = TrainingRun("ppo", "smpc_gym/Crosswind-v1", timesteps=2000, eval_freq=500,
+                        out=tmp_path)
+    assert first.budgets == [2000]
+    assert first.command() == ("smpc-gym train --algo ppo --env smpc_gym/Crosswind-v1 "
+                               "--seed 0 --n-envs 8 --eval-freq 500 --timesteps 2000")
+    (tmp_path / "checkpoint").mkdir()
+    (tmp_path / "checkpoint" / "model.json").write_text(
+        json.dumps(first.meta(SimpleNamespace(num_timesteps=2000))))
+    for budget, chain in ((3000, [2000, 3000]), (4000, [2000, 3000, 4000])):
+        run = TrainingRun("ppo", "smpc_gym/Crosswind-v1", timesteps=budget, out=tmp_path,
+                          extend=True)
+        run.previous()
+        assert run.budgets == chain
+        meta = run.meta(SimpleNamespace(num_timesteps=budget))
+        assert meta["budgets"] == chain
+        parts = meta["command"].split(" && ")
+        assert parts[0] == first.command()
+        assert parts[1:] == [f"{first.command().rsplit(' --timesteps', 1)[0]} --timesteps {b} "
+                             "--extend" for b in chain[1:]]
+        (tmp_path / "checkpoint" / "model.json").write_text(json.dumps(meta))

@@ -136,6 +136,11 @@ class TrainingRun:
         self.progress = progress
         self.extend = bool(extend)
         self.hp = hp
+        self.cost_budget = cost_budget
+        self.hyperparams_file = None if hyperparams is None else str(hyperparams)
+        self.budgets = [self.timesteps]
+        """The budgets the run was trained to, in order: one, or one more per ``extend``
+        (read from the checkpoint by :meth:`previous`)."""
         self.rate_action = uses_rate_action(hp)
         self._writer = None
         self._t_wall = 0.0
@@ -238,7 +243,22 @@ class TrainingRun:
                                  f"({done} done); this one asks for {self.timesteps}: pass "
                                  "--extend to continue it to a larger budget, or use another "
                                  "--out")
+        earlier = [int(b) for b in meta.get("budgets") or [budget]]
+        self.budgets = earlier + ([self.timesteps] if self.timesteps != earlier[-1] else [])
         return meta
+
+    def command(self) -> str:
+        """The ``smpc-gym train`` invocations that reproduce the run: the first budget, then
+        one ``--extend`` per larger budget it was continued to, joined by ``&&``."""
+        base = (f"smpc-gym train --algo {self.algo} --env {self.scenario or self.env_id} "
+                f"--seed {self.seed} --n-envs {self.n_envs} --eval-freq {self.eval_freq}")
+        if self.cost_budget is not None:
+            base += f" --cost-budget {self.cost_budget:g}"
+        if self.hyperparams_file is not None:
+            base += f" --hyperparams {self.hyperparams_file}"
+        first, *later = self.budgets
+        return " && ".join([f"{base} --timesteps {first}",
+                            *(f"{base} --timesteps {b} --extend" for b in later)])
 
     def meta(self, model) -> dict[str, Any]:
         import stable_baselines3
@@ -249,10 +269,7 @@ class TrainingRun:
                 "hyperparams": self.hp, "sb3": stable_baselines3.__version__,
                 **({"lagrangian": self.multiplier.state()} if self.multiplier else {}),
                 "wall_time": self._t_wall + (time.perf_counter() - self._t0),
-                "command": f"smpc-gym train --algo {self.algo} "
-                           f"--env {self.scenario or self.env_id} "
-                           f"--timesteps {self.timesteps} --seed {self.seed} "
-                           f"--n-envs {self.n_envs}"}
+                "budgets": list(self.budgets), "command": self.command()}
 
     def checkpoint(self, model) -> None:
         """Resumable, weights-only state in ``out/checkpoint`` (:mod:`.weights`): written to a
