@@ -458,3 +458,29 @@ def test_an_extended_run_records_every_budget_in_its_command(tmp_path):
         assert parts[1:] == [f"{first.command().rsplit(' --timesteps', 1)[0]} --timesteps {b} "
                              "--extend" for b in chain[1:]]
         (tmp_path / "checkpoint" / "model.json").write_text(json.dumps(meta))
+    again = TrainingRun("ppo", "smpc_gym/Crosswind-v1", timesteps=4000, out=tmp_path,
+                        extend=True)
+    again.previous()  # a resume at the recorded budget adds no leg
+    assert again.budgets == [2000, 3000, 4000]
+    unfinished = {**meta, "timesteps": 3200}  # stopped at 3200 of its 4000
+    (tmp_path / "checkpoint" / "model.json").write_text(json.dumps(unfinished))
+    with pytest.raises(ValueError, match="budget of 4000 timesteps"):  # never a smaller one
+        TrainingRun("ppo", "smpc_gym/Crosswind-v1", timesteps=3500, out=tmp_path,
+                    extend=True).previous()
+    (tmp_path / "checkpoint" / "model.json").write_text(json.dumps(meta))
+    old = json.loads((tmp_path / "checkpoint" / "model.json").read_text())
+    del old["budgets"]  # a checkpoint written before budgets were recorded: one budget
+    (tmp_path / "checkpoint" / "model.json").write_text(json.dumps(old))
+    later = TrainingRun("ppo", "smpc_gym/Crosswind-v1", timesteps=5000, out=tmp_path,
+                        extend=True)
+    later.previous()
+    assert later.budgets == [4000, 5000]
+    # every leg is a command the CLI takes, the Lagrangian budget written exactly
+    from smpc_gym.cli.parser import build_parser
+
+    lag = TrainingRun("ppo_lag", "smpc_gym/Crosswind-v1", timesteps=2000, eval_freq=500,
+                      cost_budget=0.1234567, out=tmp_path / "lag")
+    for command in (*later.command().split(" && "), lag.command()):
+        args = build_parser().parse_args(command.split()[1:])
+        assert args.eval_freq == 500 and args.n_envs == 8
+    assert build_parser().parse_args(lag.command().split()[1:]).cost_budget == 0.1234567

@@ -238,22 +238,28 @@ class TrainingRun:
                              "resume it: use another --out")
         budget, done = int(meta.get("budget", -1)), int(meta.get("timesteps", 0))
         if budget != self.timesteps:
-            if not self.extend or self.timesteps < done:
+            if not self.extend or self.timesteps < max(done, budget):
                 raise ValueError(f"{self.out} is a run with a budget of {budget} timesteps "
                                  f"({done} done); this one asks for {self.timesteps}: pass "
                                  "--extend to continue it to a larger budget, or use another "
                                  "--out")
+        # a checkpoint written before ``budgets`` was recorded counts as one budget
         earlier = [int(b) for b in meta.get("budgets") or [budget]]
         self.budgets = earlier + ([self.timesteps] if self.timesteps != earlier[-1] else [])
         return meta
 
     def command(self) -> str:
-        """The ``smpc-gym train`` invocations that reproduce the run: the first budget, then
-        one ``--extend`` per larger budget it was continued to, joined by ``&&``."""
+        """The ``smpc-gym train`` invocations that train the run's budgets in order: the first
+        budget, then one ``--extend`` per larger budget it was continued to, joined by ``&&``,
+        each with the run's ``--eval-freq`` and ``--n-envs``. They give the run's learning-rate
+        schedule and evaluations (default evaluation seeds and ``--out``; a leg interrupted
+        and resumed restarts its envs, so its episodes differ). ``env_kwargs`` reach the CLI
+        only through a scenario preset: a run built with ``env_kwargs`` and no ``scenario``
+        has no CLI equivalent, its kwargs are in the metadata."""
         base = (f"smpc-gym train --algo {self.algo} --env {self.scenario or self.env_id} "
                 f"--seed {self.seed} --n-envs {self.n_envs} --eval-freq {self.eval_freq}")
         if self.cost_budget is not None:
-            base += f" --cost-budget {self.cost_budget:g}"
+            base += f" --cost-budget {float(self.cost_budget)!r}"
         if self.hyperparams_file is not None:
             base += f" --hyperparams {self.hyperparams_file}"
         first, *later = self.budgets
