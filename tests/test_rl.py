@@ -467,9 +467,8 @@ def test_an_extended_run_records_every_budget_in_its_command(tmp_path):
     with pytest.raises(ValueError, match="budget of 4000 timesteps"):  # never a smaller one
         TrainingRun("ppo", "smpc_gym/Crosswind-v1", timesteps=3500, out=tmp_path,
                     extend=True).previous()
-    (tmp_path / "checkpoint" / "model.json").write_text(json.dumps(meta))
-    old = json.loads((tmp_path / "checkpoint" / "model.json").read_text())
-    del old["budgets"]  # a checkpoint written before budgets were recorded: one budget
+    # a checkpoint written before budgets were recorded: one budget
+    old = {k: v for k, v in meta.items() if k != "budgets"}
     (tmp_path / "checkpoint" / "model.json").write_text(json.dumps(old))
     later = TrainingRun("ppo", "smpc_gym/Crosswind-v1", timesteps=5000, out=tmp_path,
                         extend=True)
